@@ -1,0 +1,71 @@
+"""Shared fixtures: small synthetic photos and image files written with Pillow."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from PIL import Image
+
+
+def synthetic_photo(height: int = 96, width: int = 128, seed: int = 0) -> np.ndarray:
+    """A photo-like ``(height, width, 3)`` uint8 image: colour gradients, discs, fine texture.
+
+    Different seeds give different content (and different bytes once encoded).
+    """
+    rng = np.random.default_rng(seed)
+    rows, cols = np.mgrid[0:height, 0:width].astype(np.float32)
+    rows /= max(height - 1, 1)
+    cols /= max(width - 1, 1)
+    base = rng.uniform(0.15, 0.85, size=3).astype(np.float32)
+    slope = rng.uniform(-0.3, 0.3, size=(2, 3)).astype(np.float32)
+    image = base + rows[..., None] * slope[0] + cols[..., None] * slope[1]
+    for _ in range(3):
+        centre = rng.uniform(0, 1, size=2)
+        radius = rng.uniform(0.1, 0.3)
+        inside = (rows - centre[0]) ** 2 + (cols - centre[1]) ** 2 < radius**2
+        image[inside] = rng.uniform(0, 1, size=3)
+    image += rng.normal(0, 0.03, size=image.shape).astype(np.float32)
+    return (np.clip(image, 0, 1) * 255 + 0.5).astype(np.uint8)
+
+
+@pytest.fixture
+def make_photo() -> Callable[..., np.ndarray]:
+    """``make_photo(height=96, width=128, seed=0)`` -> uint8 RGB array (see synthetic_photo)."""
+    return synthetic_photo
+
+
+def save_image(path: Path, pixels: np.ndarray | Image.Image, **save_options: Any) -> Path:
+    """Write an array or Pillow image to ``path`` (format from the suffix), creating folders."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    image = pixels if isinstance(pixels, Image.Image) else Image.fromarray(pixels)
+    image.save(path, **save_options)
+    return path
+
+
+@pytest.fixture
+def write_photos(tmp_path: Path) -> Callable[..., dict[str, Path]]:
+    """``write_photos(count, folder=tmp_path / "photos", size=(96, 128), start=0)``.
+
+    Writes ``count`` distinct synthetic JPEGs ``photo-<seed>.jpg`` and returns
+    them by name.
+    """
+
+    def write(
+        count: int,
+        folder: Path | None = None,
+        size: tuple[int, int] = (96, 128),
+        start: int = 0,
+    ) -> dict[str, Path]:
+        folder = tmp_path / "photos" if folder is None else folder
+        written = {}
+        for seed in range(start, start + count):
+            name = f"photo-{seed:03d}.jpg"
+            written[name] = save_image(folder / name, synthetic_photo(*size, seed=seed),
+                                       quality=90)
+        return written
+
+    return write

@@ -1,0 +1,424 @@
+"""Tests of worker.engine.compositing: seam costs, path-cost Voronoi, feathering (thesis ch. 5)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.spatial import cKDTree
+
+from worker.engine.compositing import (
+    boundary_proximity,
+    combined_edge_weight,
+    composite,
+    edge_weight,
+    feather_weights,
+    path_cost_labels,
+    photo_bboxes,
+)
+
+H, W = 60, 100
+TWO_SITES = np.array([[30.0, 30.0], [30.0, 70.0]])
+
+
+def _boundary_columns(labels: np.ndarray) -> set[int]:
+    """Columns ``c`` with ``labels[:, c] != labels[:, c + 1]`` on some row."""
+    return {int(c) for c in np.nonzero(np.diff(labels, axis=1))[1]}
+
+
+def _full_weights(weights, shape) -> np.ndarray:
+    out = np.zeros((len(weights), *shape))
+    for k, (box, weight) in enumerate(weights):
+        r0, c0, r1, c1 = box
+        out[k, r0:r1, c0:c1] = weight
+    return out
+
+
+def _step_photo(shape=(H + 20, W + 20), column=50) -> np.ndarray:
+    photo = np.full((*shape, 3), 0.1, dtype=np.float32)
+    photo[:, column:] = 0.9
+    return photo
+
+
+# --------------------------------------------------------------------------- edge weights
+
+
+def test_edge_weight_is_high_on_object_edges_and_low_on_texture():
+    rng = np.random.default_rng(0)
+    luma = np.zeros((80, 160), dtype=np.float32)
+    luma[:, 120:] = 1.0
+    luma[10:70, 10:80] = 0.3 + 0.4 * (rng.random((60, 70)) > 0.5)  # binary noise texture
+    e = edge_weight(luma)
+    assert e.shape == luma.shape
+    assert e.dtype == np.float32
+    assert e.min() >= 0.0
+    assert e.max() <= 1.0
+    edge_peak = e[20:60, 115:125].max(axis=1).min()
+    assert edge_peak > 0.5
+    assert e[20:60, 20:70].mean() < 0.05 * edge_peak  # texture edges removed
+    assert e[20:60, 140:].max() < 0.05  # flat
+
+
+def test_edge_weight_multiscale_sum_of_scales():
+    luma = np.zeros((64, 64), dtype=np.float32)
+    luma[:, 32:] = 1.0
+    one = edge_weight(luma, scales=1)
+    three = edge_weight(luma, scales=3)
+    # The coarse scales spread the edge wider than the finest scale alone.
+    assert np.count_nonzero(three[32] > 0.05) > np.count_nonzero(one[32] > 0.05)
+
+
+def test_boundary_proximity_is_one_on_boundaries_and_falls_off():
+    labels = np.zeros((H, W), dtype=np.int32)
+    labels[:, 50:] = 1
+    v = boundary_proximity(labels, radius=8.0)
+    assert v.dtype == np.float32
+    np.testing.assert_allclose(v[:, 49:51], 1.0, atol=1e-5)
+    profile = v[30, 50:]
+    assert np.all(np.diff(profile) <= 1e-7)
+    assert profile[20] < 0.05
+    assert v.min() >= 0.0
+    assert v.max() <= 1.0
+    assert np.all(boundary_proximity(np.zeros((5, 5), dtype=np.int32), radius=3.0) == 0)
+
+
+def test_boundary_proximity_junctions_are_clipped_to_one():
+    labels = np.zeros((40, 40), dtype=np.int32)
+    labels[:, 20:] = 1
+    labels[20:, :] += 2
+    v = boundary_proximity(labels, radius=6.0)
+    assert v.max() == pytest.approx(1.0)
+    assert v[19:21, 19:21].min() == pytest.approx(1.0)
+
+
+def test_combined_edge_weight_pastes_at_offset_and_takes_the_maximum():
+    photo = _step_photo(shape=(40, 60), column=20)
+    one = combined_edge_weight([photo], np.array([[5, 10]]), (H, W), None)
+    assert one.shape == (H, W)
+    assert 28 <= int(np.argmax(one[20])) <= 31  # edge at photo column 20 -> canvas column 30
+    assert np.all(one[:5] == 0)  # not covered
+    assert np.all(one[:, :10] == 0)
+    # A second, edge-free photo over the same place does not lower the maximum.
+    flat = np.full((40, 60, 3), 0.5, dtype=np.float32)
+    both = combined_edge_weight([photo, flat], np.array([[5, 10], [5, 10]]), (H, W), None)
+    np.testing.assert_allclose(both, one, atol=1e-6)
+    # The proximity weights it.
+    proximity = np.full((H, W), 0.5, dtype=np.float32)
+    half = combined_edge_weight([photo], np.array([[5, 10]]), (H, W), proximity)
+    np.testing.assert_allclose(half, 0.5 * one, atol=1e-6)
+
+
+def test_combined_edge_weight_clips_photos_outside_the_canvas():
+    photo = _step_photo(shape=(100, 200), column=80)
+    e = combined_edge_weight([photo], np.array([[-30, -40]]), (H, W), None)
+    assert 38 <= int(np.argmax(e[30])) <= 41
+    far = combined_edge_weight([photo], np.array([[500, 500]]), (H, W), None)
+    assert np.all(far == 0)
+
+
+# --------------------------------------------------------------------------- path cost
+
+
+def test_path_cost_boundary_follows_a_planted_edge():
+    cost = np.zeros((H, W))
+    cost[:, 39:42] = 1.0  # strong vertical edge centred on column 40, off the bisector (50)
+    plain = path_cost_labels(TWO_SITES, np.zeros((H, W)))
+    carved = path_cost_labels(TWO_SITES, cost)
+    assert _boundary_columns(plain) <= {49, 50}
+    assert _boundary_columns(carved) <= {39, 40, 41}
+    assert np.all(carved[:, :39] == 0)
+    assert np.all(carved[:, 42:] == 1)
+
+
+def test_cheap_line_does_not_attract_the_boundary():
+    # The opposite direction: a low-cost valley must NOT pull the boundary (regions grow
+    # fast along it, they do not stop there).
+    cost = np.full((H, W), 1.0)
+    cost[:, 39:42] = 0.0
+    labels = path_cost_labels(TWO_SITES, cost)
+    assert not _boundary_columns(labels) & {39, 40, 41}
+
+
+def test_end_to_end_boundary_moves_to_the_photo_edge():
+    voronoi = np.zeros((H, W), dtype=np.int32)
+    voronoi[:, 50:] = 1
+    photo = _step_photo(column=50)  # edge at canvas column 40 once placed at (-10, -10)
+    offsets = np.array([[-10, -10], [-10, -10]])
+    proximity = boundary_proximity(voronoi, radius=24.0)
+    e_final = combined_edge_weight([photo, photo], offsets, (H, W), proximity)
+    labels = path_cost_labels(TWO_SITES, e_final)
+    assert _boundary_columns(labels) <= {38, 39, 40, 41}
+
+
+def test_uniform_cost_equals_the_plain_voronoi_partition():
+    # Sites on an axis-aligned grid with odd spacing: no ties, and the 8-connected path
+    # metric orders them exactly as the Euclidean one does.
+    rows, cols = np.meshgrid([10.0, 31.0, 52.0], [12.0, 45.0, 78.0], indexing="ij")
+    sites = np.column_stack([rows.ravel(), cols.ravel()])
+    labels = path_cost_labels(sites, np.full((H, W), 0.3))
+    grid_r, grid_c = np.indices((H, W))
+    _, nearest = cKDTree(sites).query(np.column_stack([grid_r.ravel(), grid_c.ravel()]))
+    np.testing.assert_array_equal(labels.ravel(), nearest)
+
+
+def test_uniform_cost_nearly_equals_voronoi_for_random_sites():
+    rng = np.random.default_rng(3)
+    sites = np.rint(rng.uniform([0, 0], [H - 1, W - 1], size=(12, 2)))
+    labels = path_cost_labels(sites, np.zeros((H, W)))
+    grid_r, grid_c = np.indices((H, W))
+    _, nearest = cKDTree(sites).query(np.column_stack([grid_r.ravel(), grid_c.ravel()]))
+    assert np.mean(labels.ravel() == nearest) > 0.95
+    assert labels.dtype == np.int32
+
+
+def test_mask_leaves_outside_pixels_at_minus_one_and_keeps_paths_inside():
+    # Two mask regions separated by a gap: site 1 sits just across the gap, yet it cannot
+    # reach the left region, which all goes to site 0.
+    mask = np.zeros((H, W), dtype=bool)
+    mask[:, :45] = True
+    mask[:, 50:] = True
+    sites = np.array([[30.0, 2.0], [30.0, 52.0]])
+    labels = path_cost_labels(sites, np.zeros((H, W)), mask=mask)
+    assert np.all(labels[:, 45:50] == -1)
+    assert np.all(labels[:, :45] == 0)
+    assert np.all(labels[:, 50:] == 1)
+
+
+def test_sites_outside_the_mask_grow_nothing():
+    mask = np.zeros((H, W), dtype=bool)
+    mask[:, :50] = True
+    labels = path_cost_labels(TWO_SITES, np.zeros((H, W)), mask=mask)
+    assert np.all(labels[:, :50] == 0)
+    assert np.all(labels[:, 50:] == -1)
+
+
+def test_allowed_boxes_force_the_fallback_label():
+    fallback = np.full((H, W), 7, dtype=np.int32)
+    allowed = np.array([[0, 0, H, W], [0, 60, H, W]])  # photo 1 covers columns >= 60 only
+    labels = path_cost_labels(
+        TWO_SITES, np.zeros((H, W)), allowed=allowed, fallback_labels=fallback
+    )
+    plain = path_cost_labels(TWO_SITES, np.zeros((H, W)))
+    outside = (plain == 1) & (np.arange(W)[None, :] < 60)
+    assert outside.any()
+    assert np.all(labels[outside] == 7)
+    np.testing.assert_array_equal(labels[~outside], plain[~outside])
+
+
+def test_unreachable_mask_pixels_take_the_fallback():
+    mask = np.zeros((H, W), dtype=bool)
+    mask[:, :45] = True
+    mask[:, 50:] = True
+    fallback = np.full((H, W), 3, dtype=np.int32)
+    sites = np.array([[30.0, 2.0]])
+    labels = path_cost_labels(sites, np.zeros((H, W)), mask=mask, fallback_labels=fallback)
+    assert np.all(labels[:, :45] == 0)
+    assert np.all(labels[:, 45:50] == -1)
+    assert np.all(labels[:, 50:] == 3)
+
+
+# --------------------------------------------------------------------------- feathering
+
+
+def _two_tiles() -> np.ndarray:
+    labels = np.zeros((H, W), dtype=np.int32)
+    labels[:, 50:] = 1
+    return labels
+
+
+def test_feather_weights_sum_to_one_and_stay_in_range():
+    rng = np.random.default_rng(1)
+    labels = rng.integers(0, 4, size=(6, 10)).repeat(10, axis=0).repeat(10, axis=1)
+    strength = rng.random(labels.shape)
+    weights = feather_weights(labels.astype(np.int32), strength)
+    full = _full_weights(weights, labels.shape)
+    np.testing.assert_allclose(full.sum(axis=0), 1.0, atol=1e-5)
+    assert full.min() >= 0.0
+    assert full.max() <= 1.0 + 1e-6
+
+
+def test_feathering_is_sharper_where_the_edge_is_strong():
+    strength = np.zeros((H, W), dtype=np.float32)
+    strength[:30] = 1.0
+    full = _full_weights(feather_weights(_two_tiles(), strength), (H, W))
+
+    def width(row: int) -> int:
+        return int(np.count_nonzero((full[0, row] > 0.05) & (full[0, row] < 0.95)))
+
+    assert width(5) <= 2  # crisp along the edge
+    assert width(55) >= 10  # soft in the smooth region
+    assert full[0, 55, 45] < 0.95  # the neighbour bleeds in a few pixels away
+    assert full[0, 5, 45] > 0.99
+
+
+def test_feather_windows_are_grown_bounding_boxes_not_full_frames():
+    labels = np.zeros((200, 200), dtype=np.int32)
+    labels[:, 100:] = 1
+    labels[90:110, 90:110] = 2
+    weights = feather_weights(labels, np.zeros(labels.shape), radii=(1.0, 4.0))
+    r0, c0, r1, c1 = weights[2].bbox
+    assert (r0, c0) == (90 - 9, 90 - 9)
+    assert (r1, c1) == (110 + 9, 110 + 9)
+    assert weights[2].weights.shape == (r1 - r0, c1 - c0)
+
+
+def test_feather_weights_report_empty_tiles():
+    weights = feather_weights(_two_tiles(), np.zeros((H, W)), n_labels=3)
+    assert len(weights) == 3
+    assert weights[2].weights.size == 0
+
+
+# --------------------------------------------------------------------------- composite
+
+
+def test_composite_single_tile_returns_the_photo_exactly():
+    rng = np.random.default_rng(2)
+    photo = rng.random((H + 13, W + 7, 3))
+    canvas = np.zeros((H, W, 3))
+    out = composite(
+        canvas, [photo], np.array([[-5, -3]]), np.zeros((H, W), dtype=np.int32),
+        rng.random((H, W)),
+    )
+    assert out.dtype == np.float32
+    np.testing.assert_array_equal(out, photo[5 : 5 + H, 3 : 3 + W].astype(np.float32))
+
+
+def test_composite_mask_false_returns_the_canvas():
+    rng = np.random.default_rng(3)
+    canvas = rng.random((H, W, 3)).astype(np.float32)
+    photos = [rng.random((H, W, 3)), rng.random((H, W, 3))]
+    out = composite(
+        canvas, photos, np.zeros((2, 2), dtype=np.int64), _two_tiles(), np.zeros((H, W)),
+        mask=np.zeros((H, W), dtype=bool),
+    )
+    np.testing.assert_array_equal(out, canvas)
+
+
+def test_composite_mask_changes_only_the_masked_region_and_its_seam():
+    rng = np.random.default_rng(4)
+    canvas = rng.random((H, W, 3)).astype(np.float32)
+    photo = np.full((H, W, 3), 0.25, dtype=np.float32)
+    mask = np.zeros((H, W), dtype=bool)
+    mask[:, 60:] = True
+    labels = np.where(mask, 0, -1).astype(np.int32)
+    out = composite(canvas, [photo], np.array([[0, 0]]), labels, np.zeros((H, W)), mask=mask)
+    reach = 2 * 12 + 1
+    np.testing.assert_array_equal(out[:, : 60 - reach], canvas[:, : 60 - reach])
+    np.testing.assert_allclose(out[:, 60 + reach :], 0.25, atol=1e-6)
+    # Across the seam the collage goes over smoothly from the canvas to the photo.
+    assert np.abs(out[:, 55:65] - 0.25).max() > 0.01
+
+
+def test_composite_two_tiles_far_from_the_seam_show_their_photos():
+    photos = [np.zeros((H, W, 3)), np.ones((H, W, 3))]
+    out = composite(
+        np.full((H, W, 3), 0.5), photos, np.zeros((2, 2), dtype=np.int64), _two_tiles(),
+        np.zeros((H, W)),
+    )
+    np.testing.assert_allclose(out[:, :20], 0.0, atol=1e-6)
+    np.testing.assert_allclose(out[:, 80:], 1.0, atol=1e-6)
+    assert np.all(np.diff(out[30, :, 0]) >= -1e-6)  # monotone transition
+
+
+def test_composite_drops_photos_that_do_not_cover_a_pixel():
+    # Photo 1 only covers columns >= 55: on columns 50-54 of its tile, tile 0's photo
+    # (whose soft feather reaches there) fills in; where no photo reaches, the canvas.
+    photos = [np.zeros((H, W, 3)), np.ones((H, W - 55, 3))]
+    offsets = np.array([[0, 0], [0, 55]])
+    canvas = np.full((H, W, 3), 0.5)
+    soft = composite(canvas, photos, offsets, _two_tiles(), np.zeros((H, W)))
+    np.testing.assert_allclose(soft[:, 50:55], 0.0, atol=1e-6)
+    np.testing.assert_allclose(soft[:, 90:], 1.0, atol=1e-6)
+    crisp = composite(canvas, photos, offsets, _two_tiles(), np.ones((H, W)))
+    np.testing.assert_array_equal(crisp[:, 53:55], 0.5)
+
+
+def test_inputs_are_not_mutated():
+    rng = np.random.default_rng(5)
+    canvas = rng.random((H, W, 3))
+    photos = [rng.random((H + 4, W + 4, 3)), rng.random((H, W, 3))]
+    offsets = np.array([[-2, -2], [0, 0]])
+    labels = _two_tiles()
+    strength = rng.random((H, W))
+    mask = np.ones((H, W), dtype=bool)
+    mask[:10] = False
+    cost = rng.random((H, W))
+    sites = TWO_SITES.copy()
+    allowed = photo_bboxes(photos, offsets)
+    inputs = [canvas, *photos, offsets, labels, strength, mask, cost, sites, allowed]
+    before = [a.copy() for a in inputs]
+
+    composite(canvas, photos, offsets, labels, strength, mask=mask)
+    feather_weights(labels, strength)
+    path_cost_labels(sites, cost, allowed=allowed, fallback_labels=labels, mask=mask)
+    proximity = boundary_proximity(labels, radius=6.0)
+    combined_edge_weight(photos, offsets, (H, W), proximity)
+    edge_weight(strength)
+
+    for a, b in zip(inputs, before, strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_photo_bboxes():
+    photos = [np.zeros((10, 20, 3)), np.zeros((5, 6, 3))]
+    boxes = photo_bboxes(photos, np.array([[-3, 4], [7, -1]]))
+    np.testing.assert_array_equal(boxes, [[-3, 4, 7, 24], [7, -1, 12, 5]])
+
+
+# --------------------------------------------------------------------------- exceptions
+
+
+def test_path_cost_labels_rejects_invalid_input():
+    cost = np.zeros((H, W))
+    with pytest.raises(ValueError, match="sites"):
+        path_cost_labels(np.zeros((2, 3)), cost)
+    with pytest.raises(ValueError, match="cost"):
+        path_cost_labels(TWO_SITES, -np.ones((H, W)))
+    with pytest.raises(ValueError, match="cost"):
+        path_cost_labels(TWO_SITES, np.full((H, W), np.inf))
+    with pytest.raises(ValueError, match="fallback_labels"):
+        path_cost_labels(TWO_SITES, cost, allowed=np.zeros((2, 4), dtype=int))
+    with pytest.raises(ValueError, match="allowed"):
+        path_cost_labels(
+            TWO_SITES, cost, allowed=np.zeros((3, 4), dtype=int),
+            fallback_labels=np.zeros((H, W), dtype=np.int32),
+        )
+    with pytest.raises(ValueError, match="mask"):
+        path_cost_labels(TWO_SITES, cost, mask=np.ones((H, W + 1), dtype=bool))
+    with pytest.raises(ValueError, match="base_cost"):
+        path_cost_labels(TWO_SITES, cost, base_cost=0.0)
+    with pytest.raises(ValueError, match="connectivity"):
+        path_cost_labels(TWO_SITES, cost, connectivity=6)
+
+
+def test_other_functions_reject_invalid_input():
+    labels = _two_tiles()
+    with pytest.raises(ValueError, match="luma"):
+        edge_weight(np.zeros((4, 4, 3)))
+    with pytest.raises(ValueError, match="scales"):
+        edge_weight(np.zeros((4, 4)), scales=0)
+    with pytest.raises(ValueError, match="radius"):
+        boundary_proximity(labels, radius=-1.0)
+    with pytest.raises(ValueError, match="labels"):
+        boundary_proximity(labels.astype(float), radius=1.0)
+    with pytest.raises(ValueError, match="strength"):
+        feather_weights(labels, np.zeros((H, W + 1)))
+    with pytest.raises(ValueError, match="radii"):
+        feather_weights(labels, np.zeros((H, W)), radii=(0.0, 2.0))
+    with pytest.raises(ValueError, match="offsets"):
+        combined_edge_weight([np.zeros((4, 4, 3))], np.zeros((2, 2)), (H, W), None)
+    with pytest.raises(ValueError, match="proximity"):
+        combined_edge_weight([np.zeros((4, 4, 3))], np.zeros((1, 2)), (H, W), np.zeros((4, 4)))
+    with pytest.raises(ValueError, match="photos"):
+        composite(np.zeros((H, W, 3)), [np.zeros((4, 4))], np.zeros((1, 2)), labels, labels)
+    with pytest.raises(ValueError, match="labels"):
+        composite(
+            np.zeros((H, W, 3)), [np.zeros((4, 4, 3))], np.zeros((1, 2)), labels,
+            np.zeros((H, W)),
+        )
+    with pytest.raises(ValueError, match="strength"):  # checked even when nothing changes
+        composite(
+            np.zeros((H, W, 3)), [np.zeros((4, 4, 3))], np.zeros((1, 2)), np.zeros_like(labels),
+            np.zeros((H, W + 1)), mask=np.zeros((H, W), dtype=bool),
+        )
+    with pytest.raises(ValueError, match="canvas"):
+        composite(np.zeros((H, W)), [], np.zeros((0, 2)), labels, np.zeros((H, W)))

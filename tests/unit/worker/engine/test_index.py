@@ -1,0 +1,437 @@
+"""Tests of worker.engine.index: descriptors and the incremental index update."""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Callable, Iterable
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from tests.conftest import save_image, synthetic_photo
+from worker.engine import index
+from worker.engine.color import IQ_BOUND
+from worker.engine.features import texture_contrast
+from worker.engine.index import (
+    HIST_RANGES,
+    HIST_WINDOWS,
+    PREVIEW_SIDE,
+    PYRAMID_SIDES,
+    TAU_GAIN,
+    FileDuplicate,
+    FileRejected,
+    IndexEvent,
+    IndexFinished,
+    IndexProgress,
+    IndexStarted,
+    IndexSummary,
+    describe_file,
+    describe_image,
+    feature_channels,
+    find_images,
+    index_folder,
+    local_mean_histograms,
+    pyramid,
+    resize_long_side,
+    scaled_shape,
+    update_index,
+)
+from worker.engine.io import ImageDecodeError, read_image, to_uint8
+from worker.engine.store import Library, StoreNotFoundError, photo_file
+
+WritePhotos = Callable[..., dict[str, Path]]
+
+
+def _run(events: Iterable[IndexEvent]) -> tuple[IndexSummary, list[IndexEvent]]:
+    collected = list(events)
+    assert isinstance(collected[0], IndexStarted)
+    assert isinstance(collected[-1], IndexFinished)
+    return collected[-1].summary, collected
+
+
+def _index(sources: dict[str, Path], store: Path, **kwargs: int):
+    kwargs.setdefault("workers", 1)
+    return _run(update_index(sources, store, **kwargs))
+
+
+# --------------------------------------------------------------------------- descriptors
+
+
+def test_scaled_shape_keeps_the_aspect_ratio() -> None:
+    assert scaled_shape(3000, 4000, 256) == (192, 256)
+    assert scaled_shape(4000, 3000, 256) == (256, 192)
+    assert scaled_shape(10, 10, 64) == (64, 64)
+    assert scaled_shape(1, 5000, 64) == (1, 64)  # never zero
+    with pytest.raises(ValueError, match=">= 1"):
+        scaled_shape(0, 10, 64)
+
+
+def test_resize_long_side_shrinks_enlarges_and_can_refuse_to_enlarge() -> None:
+    rgb = synthetic_photo(30, 40, seed=0).astype(np.float32) / 255
+    assert resize_long_side(rgb, 20).shape == (15, 20, 3)
+    enlarged = resize_long_side(rgb, 80)
+    assert enlarged.shape == (60, 80, 3)
+    assert enlarged.min() >= 0 and enlarged.max() <= 1  # bicubic overshoot clipped
+    assert resize_long_side(rgb, 80, enlarge=False) is rgb
+    assert resize_long_side(rgb, 40) is rgb
+
+
+def test_pyramid_has_every_level_even_for_small_photos() -> None:
+    for height, width in [(30, 50), (600, 400), (64, 64)]:
+        rgb = synthetic_photo(height, width, seed=1)
+        levels = pyramid(rgb)
+        assert [max(level.shape[:2]) for level in levels] == list(PYRAMID_SIDES)
+        for level in levels:
+            assert level.shape[2] == 4 and level.dtype == np.float32
+            ratio = level.shape[0] / level.shape[1]
+            assert ratio == pytest.approx(height / width, abs=0.03)
+
+
+def test_feature_channels_are_yiq_and_texture_contrast() -> None:
+    rgb = synthetic_photo(40, 40, seed=2).astype(np.float32) / 255
+    features = feature_channels(rgb)
+    y = rgb @ np.array([0.299, 0.587, 0.114], dtype=np.float32)
+    np.testing.assert_allclose(features[..., 0], y, atol=1e-5)
+    np.testing.assert_allclose(features[..., 3], texture_contrast(features[..., 0], 2), atol=1e-6)
+    grey = np.repeat(rgb[..., :1], 3, axis=2)
+    np.testing.assert_allclose(feature_channels(grey)[..., 1:3], 0, atol=1e-5)
+
+
+def _brute_force_histograms(features: np.ndarray) -> np.ndarray:
+    """Every fully-inside window position, its mean, binned: the definition, with loops."""
+    height, width = features.shape[:2]
+    out = np.zeros((len(HIST_WINDOWS), 4, 8))
+    for k, fraction in enumerate(HIST_WINDOWS):
+        side = max(1, round(fraction * max(height, width)))
+        kh, kw = min(side, height), min(side, width)
+        for r in range(height - kh + 1):
+            for c in range(width - kw + 1):
+                means = features[r:r + kh, c:c + kw].reshape(-1, 4).mean(axis=0)
+                for channel, (lo, hi) in enumerate(HIST_RANGES):
+                    b = int(np.clip(np.floor((means[channel] - lo) / (hi - lo) * 8), 0, 7))
+                    out[k, channel, b] += 1
+    return out / out.sum(axis=2, keepdims=True)
+
+
+@pytest.mark.parametrize("shape", [(48, 64), (64, 21), (16, 64)])
+def test_local_mean_histograms_match_brute_force(shape: tuple[int, int]) -> None:
+    rgb = synthetic_photo(*shape, seed=3).astype(np.float32) / 255
+    features = feature_channels(rgb)
+    hist = local_mean_histograms(features)
+    assert hist.shape == (len(HIST_WINDOWS), 4, 8)
+    assert hist.dtype == np.float32
+    np.testing.assert_allclose(hist.sum(axis=2), 1.0, atol=1e-6)
+    np.testing.assert_allclose(hist, _brute_force_histograms(features), atol=1e-6)
+
+
+def test_local_mean_histograms_use_fixed_ranges() -> None:
+    flat = np.zeros((48, 64, 4), dtype=np.float32)
+    flat[..., 0] = 0.99  # top Y bin
+    flat[..., 1] = -IQ_BOUND  # bottom I bin
+    flat[..., 2] = 5.0  # out of range -> top Q bin
+    flat[..., 3] = 0.5 / TAU_GAIN  # middle of tau's range -> bin 4
+    hist = local_mean_histograms(flat)
+    assert np.all(hist[:, 0, 7] == 1) and np.all(hist[:, 1, 0] == 1)
+    assert np.all(hist[:, 2, 7] == 1) and np.all(hist[:, 3, 4] == 1)
+
+
+def test_describe_image_sizes_and_jpegs() -> None:
+    rgb = synthetic_photo(900, 1200, seed=4)
+    descriptor = describe_image(rgb)
+    assert [level.shape for level in descriptor.pyramid] == [(192, 256, 4), (96, 128, 4),
+                                                             (48, 64, 4)]
+    assert all(level.dtype == np.uint8 for level in descriptor.pyramid)
+    assert (descriptor.height, descriptor.width) == (900, 1200)
+    assert read_image(descriptor.thumbnail).shape == (192, 256, 3)
+    assert read_image(descriptor.preview).shape == (576, PREVIEW_SIDE, 3)
+    small = describe_image(synthetic_photo(60, 40, seed=5))
+    assert read_image(small.preview).shape == (60, 40, 3)  # the preview is never enlarged
+    assert small.pyramid[0].shape == (256, 171, 4)
+    with pytest.raises(ValueError, match=r"\(M, N, 3\)"):
+        describe_image(np.zeros((10, 10)))
+
+
+def test_describe_file_decodes_large_jpegs_reduced_but_keeps_the_original_size(
+    tmp_path: Path,
+) -> None:
+    big = cv2.resize(synthetic_photo(200, 300, seed=6), (2400, 1600))
+    path = save_image(tmp_path / "big.jpg", big, quality=90)
+    descriptor = describe_file(path)
+    assert (descriptor.height, descriptor.width) == (1600, 2400)
+    assert read_image(descriptor.preview).shape == (512, 768, 3)
+    with pytest.raises(ImageDecodeError, match="exceeds the limit"):
+        describe_file(path, max_pixels=1000)
+
+
+# --------------------------------------------------------------------------- update_index
+
+
+def test_round_trip_library_matches_descriptors_recomputed_from_the_files(
+    tmp_path: Path, write_photos: WritePhotos
+) -> None:
+    sources = write_photos(3)
+    sources["tall.png"] = save_image(tmp_path / "photos" / "tall.png",
+                                     synthetic_photo(150, 60, seed=9))
+    store = tmp_path / "store"
+    summary, events = _index(sources, store)
+    assert summary.added == summary.described == summary.photos == 4
+    assert [e.done for e in events if isinstance(e, IndexProgress)] == [1, 2, 3, 4]
+    library = Library.open(store)
+    assert len(library) == 4
+    assert sorted(library.names) == sorted(sources)
+    step = np.array([1, 2 * IQ_BOUND, 2 * IQ_BOUND, 1 / TAU_GAIN]) / 255
+    for i, name in enumerate(library.names):
+        path = sources[name]
+        rgb = read_image(path)
+        np.testing.assert_array_equal(library.sizes[i], rgb.shape[:2])
+        # the reference: float features of the file, resized as documented, not quantised
+        top = resize_long_side(resize_long_side(to_uint8(rgb), PREVIEW_SIDE, enlarge=False),
+                               PYRAMID_SIDES[0])
+        reference = pyramid(top)
+        for level, expected in enumerate(reference):
+            got = library.features(i, level)
+            assert got.shape == expected.shape
+            error = np.abs(got - expected).reshape(-1, 4).max(axis=0)
+            assert np.all(error <= step / 2 + 1e-5), (name, level, error)
+        np.testing.assert_allclose(library.hist[i], local_mean_histograms(reference[-1]),
+                                   atol=1e-6)
+        assert np.abs(library.preview(i) - rgb).mean() < 0.05  # JPEG q90 of a noisy image
+        assert read_image(library.thumbnail_path(i)).shape[:2] == reference[0].shape[:2]
+        assert library.source_path(i) == path.absolute()
+
+
+def test_duplicates_are_stored_once_with_both_names(
+    tmp_path: Path, write_photos: WritePhotos
+) -> None:
+    sources = write_photos(2)
+    copy = tmp_path / "photos" / "sub" / "copy.jpg"
+    copy.parent.mkdir()
+    copy.write_bytes(sources["photo-000.jpg"].read_bytes())
+    sources["sub/copy.jpg"] = copy
+    store = tmp_path / "store"
+    summary, events = _index(sources, store)
+    assert (summary.added, summary.described, summary.duplicates, summary.photos) == (2, 2, 1, 2)
+    assert FileDuplicate("sub/copy.jpg", "photo-000.jpg") in events
+    library = Library.open(store)
+    assert len(library) == 2
+    i = library.names.index("photo-000.jpg")
+    assert library.all_names(i) == ["photo-000.jpg", "sub/copy.jpg"]
+    # a later copy of indexed content is a duplicate too, and is not decoded
+    later = tmp_path / "photos" / "later.jpg"
+    later.write_bytes(sources["photo-001.jpg"].read_bytes())
+    summary, events = _index({**sources, "later.jpg": later}, store)
+    assert (summary.described, summary.duplicates, summary.unchanged) == (0, 1, 3)
+    assert FileDuplicate("later.jpg", "photo-001.jpg") in events
+
+
+def test_reindex_touches_only_new_and_changed_files(
+    tmp_path: Path, write_photos: WritePhotos, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    sources = write_photos(4)
+    store = tmp_path / "store"
+    _index(sources, store)
+    manifest_before = (store / "manifest.json").read_bytes()
+
+    # nothing changed: nothing hashed, decoded or written
+    def no_hashing(paths):
+        raise AssertionError(f"hashed {paths}")
+
+    monkeypatch.setattr(index, "_hash_files", no_hashing)
+    summary, events = _index(sources, store)
+    assert events[0] == IndexStarted(total=4, to_process=0)
+    assert (summary.unchanged, summary.added, summary.described) == (4, 0, 0)
+    assert (store / "manifest.json").read_bytes() == manifest_before
+    monkeypatch.undo()
+
+    # one changed, one new
+    save_image(sources["photo-001.jpg"], synthetic_photo(96, 128, seed=50), quality=90)
+    sources.update(write_photos(1, start=10))
+    summary, events = _index(sources, store)
+    assert events[0] == IndexStarted(total=5, to_process=2)
+    assert (summary.added, summary.described, summary.unchanged) == (2, 2, 3)
+    assert summary.photos == 5  # the old content of photo-001 is forgotten
+    library = Library.open(store)
+    i = library.names.index("photo-001.jpg")
+    np.testing.assert_array_equal(library.features_u8(i, 0),
+                                  describe_file(sources["photo-001.jpg"]).pyramid[0])
+
+
+def test_unchanged_size_and_mtime_means_the_file_is_not_read(
+    tmp_path: Path, write_photos: WritePhotos
+) -> None:
+    sources = write_photos(2)
+    store = tmp_path / "store"
+    _index(sources, store)
+    sha_before = Library.open(store).sha256
+    path = sources["photo-000.jpg"]
+    stat = path.stat()
+    data = bytearray(path.read_bytes())
+    data[len(data) // 2] ^= 0xFF  # different content, same size
+    path.write_bytes(bytes(data))
+    os.utime(path, ns=(stat.st_atime_ns, stat.st_mtime_ns))
+    summary, _ = _index(sources, store)
+    assert (summary.unchanged, summary.described) == (2, 0)
+    assert Library.open(store).sha256 == sha_before
+    # touching the file makes it a candidate: same content -> still unchanged, not decoded
+    path.write_bytes(path.read_bytes())
+    os.utime(sources["photo-001.jpg"], ns=(stat.st_atime_ns, stat.st_mtime_ns + 10**9))
+    summary, events = _index(sources, store)
+    assert events[0] == IndexStarted(total=2, to_process=2)
+    assert summary.unchanged == 1  # photo-001: touched only
+    assert summary.described == 1  # photo-000: its bytes really changed
+
+
+def test_removed_files_are_forgotten_and_renamed_ones_not_redecoded(
+    tmp_path: Path, write_photos: WritePhotos
+) -> None:
+    sources = write_photos(3)
+    store = tmp_path / "store"
+    _index(sources, store)
+    gone = Library.open(store)
+    gone_sha = gone.sha256[gone.names.index("photo-002.jpg")]
+    sources.pop("photo-002.jpg").unlink()
+    summary, _ = _index(sources, store)
+    assert (summary.removed, summary.photos) == (1, 2)
+    library = Library.open(store)
+    assert "photo-002.jpg" not in library.names
+    with pytest.raises(KeyError):
+        library.index_of(gone_sha)
+    assert not photo_file(store, gone_sha, "thumb").exists()
+    # a rename: removed + added, but the content is not decoded again
+    renamed = sources["photo-000.jpg"].with_name("renamed.jpg")
+    sources.pop("photo-000.jpg").rename(renamed)
+    sources["renamed.jpg"] = renamed
+    summary, _ = _index(sources, store)
+    assert (summary.removed, summary.added, summary.described, summary.photos) == (1, 1, 0, 2)
+    assert sorted(Library.open(store).names) == ["photo-001.jpg", "renamed.jpg"]
+
+
+def test_bad_files_are_reported_by_name_and_the_rest_indexed(
+    tmp_path: Path, write_photos: WritePhotos
+) -> None:
+    folder = tmp_path / "photos"
+    write_photos(2, folder=folder)
+    good = (folder / "photo-000.jpg").read_bytes()
+    (folder / "truncated.jpg").write_bytes(good[: len(good) // 2])
+    (folder / "empty.png").write_bytes(b"")
+    (folder / "notes.jpg").write_text("this is not a photo\n" * 10)
+    save_image(folder / "huge.png", synthetic_photo(200, 300, seed=7))
+    store = tmp_path / "store"
+    summary, events = _run(index_folder(folder, store, workers=1, max_pixels=20_000))
+    reasons = dict(summary.rejected)
+    assert sorted(reasons) == ["empty.png", "huge.png", "notes.jpg", "truncated.jpg"]
+    assert reasons["empty.png"] == "empty file"
+    assert reasons["notes.jpg"] == "not an image (unrecognised format)"
+    assert reasons["truncated.jpg"].startswith("truncated or corrupt JPEG")
+    assert reasons["huge.png"] == "300x200 = 0.1 MP exceeds the limit of 0.0 MP"
+    assert {e.name for e in events if isinstance(e, FileRejected)} == set(reasons)
+    assert (summary.added, summary.photos) == (2, 2)
+    assert sorted(Library.open(store).names) == ["photo-000.jpg", "photo-001.jpg"]
+    # unchanged bad files are reported again without being decoded
+    summary, events = _run(index_folder(folder, store, workers=1, max_pixels=20_000))
+    assert dict(summary.rejected) == reasons
+    assert events[0] == IndexStarted(total=6, to_process=0)
+    # a larger limit retries the oversize one
+    summary, _ = _run(index_folder(folder, store, workers=1, max_pixels=100_000))
+    assert "huge.png" not in dict(summary.rejected)
+    assert summary.photos == 3
+
+
+def test_interrupted_run_keeps_exactly_the_committed_batches(
+    tmp_path: Path, write_photos: WritePhotos, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    sources = write_photos(5)
+    store = tmp_path / "store"
+    real_describe = index.describe_file
+    calls = []
+
+    def crash_on_fourth(source, **kwargs):
+        calls.append(source)
+        if len(calls) == 4:
+            raise RuntimeError("simulated crash")
+        return real_describe(source, **kwargs)
+
+    monkeypatch.setattr(index, "describe_file", crash_on_fourth)
+    seen: list[IndexEvent] = []
+    with pytest.raises(RuntimeError, match="simulated crash"):
+        for event in update_index(sources, store, workers=1, batch_size=2):
+            seen.append(event)
+    assert max(e.done for e in seen if isinstance(e, IndexProgress)) == 3
+    library = Library.open(store)
+    assert sorted(library.names) == ["photo-000.jpg", "photo-001.jpg"]  # batch 1 only
+    for i in range(len(library)):
+        assert library.features(i, 2).shape == (48, 64, 4)
+    monkeypatch.undo()
+
+    summary, _ = _index(sources, store, batch_size=2)
+    assert (summary.unchanged, summary.added, summary.photos) == (2, 3, 5)
+    manifest = json.loads((store / "manifest.json").read_text())
+    on_disk = {p.name for p in (store / "segments").iterdir()}
+    assert on_disk == {f"seg-{s}{ext}" for s in manifest["segments"] for ext in (".bin",
+                                                                                 ".hist.npy")}
+    assert not (store / ".writing").exists()
+    thumbs = {p.name.split(".")[0] for p in (store / "photos").rglob("*.thumb.jpg")}
+    assert thumbs == set(Library.open(store).sha256)
+
+
+def test_abandoned_run_releases_the_store(tmp_path: Path, write_photos: WritePhotos) -> None:
+    sources = write_photos(3)
+    store = tmp_path / "store"
+    events = update_index(sources, store, workers=1, batch_size=100)
+    next(events)
+    next(events)
+    events.close()  # e.g. the consumer was cancelled
+    with pytest.raises(StoreNotFoundError):
+        Library.open(store)  # nothing was committed
+    summary, _ = _index(sources, store)
+    assert summary.photos == 3
+
+
+def test_worker_processes_give_the_same_store(tmp_path: Path, write_photos: WritePhotos) -> None:
+    sources = write_photos(6)
+    copy = tmp_path / "photos" / "copy.jpg"
+    copy.write_bytes(sources["photo-002.jpg"].read_bytes())
+    sources["copy.jpg"] = copy
+    (tmp_path / "photos" / "bad.jpg").write_bytes(b"\xff\xd8\xff garbage")
+    sources["bad.jpg"] = tmp_path / "photos" / "bad.jpg"
+    single, _ = _index(sources, tmp_path / "one", workers=1, batch_size=4)
+    double, _ = _index(sources, tmp_path / "two", workers=2, batch_size=4)
+    for field in ("added", "described", "duplicates", "rejected", "photos"):
+        assert getattr(single, field) == getattr(double, field)
+    one, two = Library.open(tmp_path / "one"), Library.open(tmp_path / "two")
+    assert one.sha256 == two.sha256 and one.names == two.names
+    np.testing.assert_array_equal(one.hist, two.hist)
+    for i in range(len(one)):
+        np.testing.assert_array_equal(one.features_u8(i, 0), two.features_u8(i, 0))
+
+
+def test_find_images_skips_hidden_files_other_suffixes_and_the_store(
+    tmp_path: Path, write_photos: WritePhotos
+) -> None:
+    folder = tmp_path / "photos"
+    write_photos(2, folder=folder)
+    write_photos(1, folder=folder / "nested" / "deeper", start=5)
+    save_image(folder / "UPPER.JPG", synthetic_photo(20, 20, seed=8))
+    save_image(folder / ".hidden.jpg", synthetic_photo(20, 20, seed=8))
+    write_photos(1, folder=folder / ".thumbnails", start=6)
+    (folder / "readme.txt").write_text("hello")
+    store = folder / "store"
+    _run(index_folder(folder, store, workers=1))
+    found = find_images(folder, exclude=[store])
+    assert sorted(found) == ["UPPER.JPG", "nested/deeper/photo-005.jpg", "photo-000.jpg",
+                             "photo-001.jpg"]
+    assert sorted(Library.open(store).names) == sorted(found)
+    with pytest.raises(NotADirectoryError):
+        find_images(folder / "readme.txt")
+
+
+def test_update_index_validates_its_arguments(tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match="workers"):
+        update_index({}, tmp_path, workers=0)
+    with pytest.raises(ValueError, match="batch_size"):
+        update_index({}, tmp_path, batch_size=0)
+    summary, _ = _index({}, tmp_path / "store")
+    assert summary.photos == 0

@@ -1,0 +1,244 @@
+"""Properties of the collage quality measures (worker.engine.metrics)."""
+
+from __future__ import annotations
+
+import json
+
+import cv2
+import numpy as np
+import pytest
+from skimage import data
+
+from worker.engine.color import luminance
+from worker.engine.metrics import (
+    accuracy_at_distance,
+    collage_metrics,
+    detail_correlation,
+    tile_statistics,
+    viewing_blur,
+)
+
+
+@pytest.fixture(scope="module")
+def photo() -> np.ndarray:
+    image = data.chelsea().astype(np.float32) / 255.0
+    return cv2.resize(image, (200, 150), interpolation=cv2.INTER_AREA)
+
+
+def noise(seed: int, shape: tuple[int, int] = (128, 128)) -> np.ndarray:
+    return np.random.default_rng(seed).random((*shape, 3)).astype(np.float32)
+
+
+def quadrant_labels(size: int = 128) -> np.ndarray:
+    labels = np.zeros((size, size), np.int64)
+    half = size // 2
+    labels[:half, half:] = 1
+    labels[half:, :half] = 2
+    labels[half:, half:] = 3
+    return labels
+
+
+def strict_json(value: object) -> str:
+    return json.dumps(value, allow_nan=False)
+
+
+# --- viewing_blur ----------------------------------------------------------------------
+
+
+def test_viewing_blur_sigma_is_a_fraction_of_the_diagonal(photo) -> None:
+    sigma = 0.02 * np.hypot(150, 200)  # = 5.0
+    expected = cv2.GaussianBlur(photo, (0, 0), sigma, borderType=cv2.BORDER_REFLECT)
+    np.testing.assert_allclose(viewing_blur(photo, 0.02), expected, atol=1e-6)
+    gray = luminance(photo)
+    assert viewing_blur(gray, 0.02).shape == gray.shape
+    unchanged = viewing_blur(photo, 0.0)
+    assert np.array_equal(unchanged, photo)
+    assert unchanged is not photo
+
+
+@pytest.mark.parametrize("fraction", [-0.01, float("nan"), float("inf")])
+def test_viewing_blur_rejects_bad_fractions(photo, fraction) -> None:
+    with pytest.raises(ValueError, match="fraction"):
+        viewing_blur(photo, fraction)
+
+
+# --- accuracy_at_distance --------------------------------------------------------------
+
+
+def test_identical_images_score_perfectly(photo) -> None:
+    scores = accuracy_at_distance(photo, photo.copy())
+    assert set(scores) == {"psnr_y", "ssim_y", "ciede2000_2pct"}
+    assert set(scores["psnr_y"]) == {"0.01", "0.02", "0.04"}
+    assert all(value >= 99.0 for value in scores["psnr_y"].values())
+    assert all(value == pytest.approx(1.0) for value in scores["ssim_y"].values())
+    assert scores["ciede2000_2pct"] == pytest.approx(0.0, abs=1e-6)
+
+
+def test_a_blurred_copy_looks_better_from_further_away(photo) -> None:
+    blurred = cv2.GaussianBlur(photo, (0, 0), 3.0)
+    scores = accuracy_at_distance(blurred, photo)
+    assert scores["psnr_y"]["0.01"] < scores["psnr_y"]["0.02"] < scores["psnr_y"]["0.04"]
+    assert scores["ssim_y"]["0.01"] < scores["ssim_y"]["0.04"]
+    assert scores["ciede2000_2pct"] > 0.0
+
+
+def test_accuracy_is_plain_json_and_takes_custom_fractions(photo) -> None:
+    scores = accuracy_at_distance(noise(0, (150, 200)), photo, fractions=(0.005, 0.03))
+    assert set(scores["psnr_y"]) == {"0.005", "0.03"}
+    assert all(type(value) is float for value in scores["psnr_y"].values())
+    assert type(scores["ciede2000_2pct"]) is float
+    strict_json(scores)
+
+
+def test_accuracy_does_not_mutate_and_validates(photo) -> None:
+    copy = photo.copy()
+    accuracy_at_distance(photo, photo)
+    assert np.array_equal(photo, copy)
+    with pytest.raises(ValueError, match="same shape"):
+        accuracy_at_distance(photo, photo[1:])
+    with pytest.raises(ValueError, match="target"):
+        accuracy_at_distance(photo, luminance(photo))
+    with pytest.raises(ValueError, match="fraction"):
+        accuracy_at_distance(photo, photo, fractions=(0.01, -1.0))
+    with pytest.raises(ValueError, match="fractions"):
+        accuracy_at_distance(photo, photo, fractions=())
+
+
+# --- tile_statistics -------------------------------------------------------------------
+
+
+def test_tile_statistics_on_a_hand_made_map() -> None:
+    # 4 x 6 pixels: tile 0 the left 2 x 2 block, 1 a 2 x 4 block, 2 a 2 x 3 block, 3 the rest.
+    labels = np.array(
+        [
+            [0, 0, 1, 1, 1, 1],
+            [0, 0, 1, 1, 1, 1],
+            [2, 2, 2, 3, 3, 3],
+            [2, 2, 2, 3, 3, 3],
+        ]
+    )
+    stats = tile_statistics(labels, np.array([7, 3, 7, 9]))
+    assert stats["tile_count"] == 4
+    assert stats["empty_tiles"] == 0
+    areas = stats["area_px"]
+    assert (areas["min"], areas["max"]) == (4, 8)
+    assert areas["median"] == 6.0
+    assert areas["mean"] == 6.0
+    assert areas["p10"] == pytest.approx(np.percentile([4, 8, 6, 6], 10))
+    assert areas["p90"] == pytest.approx(np.percentile([4, 8, 6, 6], 90))
+    assert stats["median_area_cells"] == pytest.approx(6.0 / 1024.0)
+    assert stats["distinct_photos"] == 3
+    assert stats["repeats"] == 2  # tiles 0 and 2 share photo 7
+    # Centroids (row, col): tile 0 (0.5, 0.5), tile 2 (2.5, 1.0).
+    assert stats["nearest_repeat_px"] == pytest.approx(np.hypot(2.0, 0.5))
+    strict_json(stats)
+
+
+def test_tile_statistics_nearest_repeat_is_the_closest_pair() -> None:
+    labels = np.repeat(np.arange(5)[None, :], 3, axis=0).repeat(10, axis=1)  # 3 x 50 strips
+    stats = tile_statistics(labels, np.array([1, 2, 1, 1, 2]))
+    assert stats["repeats"] == 5
+    assert stats["distinct_photos"] == 2
+    # Photo 1 at strips 0, 2, 3 (closest: 2 and 3, 10 px), photo 2 at 1 and 4 (30 px).
+    assert stats["nearest_repeat_px"] == pytest.approx(10.0)
+
+
+def test_tile_statistics_without_repeats_and_with_an_empty_tile() -> None:
+    labels = np.array([[0, 0, 2], [0, 0, 2]])
+    stats = tile_statistics(labels, np.array([4, 5, 6]))
+    assert stats["repeats"] == 0
+    assert stats["nearest_repeat_px"] is None
+    assert stats["empty_tiles"] == 1
+    assert stats["area_px"]["min"] == 0
+    strict_json(stats)
+
+
+def test_tile_statistics_validates() -> None:
+    labels = np.array([[0, 1], [1, 2]])
+    with pytest.raises(ValueError, match="labels"):
+        tile_statistics(labels, np.array([1, 2]))
+    with pytest.raises(ValueError, match="labels"):
+        tile_statistics(labels.astype(float), np.array([1, 2, 3]))
+    with pytest.raises(ValueError, match="photo_ids"):
+        tile_statistics(labels, np.array([[1, 2, 3]]))
+
+
+# --- detail_correlation ----------------------------------------------------------------
+
+
+def test_detail_correlation_of_an_image_with_itself_is_one(photo) -> None:
+    labels = quadrant_labels(150)[:, :100].repeat(2, axis=1)
+    per_tile = detail_correlation(photo, photo.copy(), labels)
+    assert per_tile.shape == (4,)
+    np.testing.assert_allclose(per_tile, 1.0, atol=1e-9)
+
+
+def test_detail_correlation_of_independent_noise_is_about_zero() -> None:
+    per_tile = detail_correlation(noise(1), noise(2), quadrant_labels())
+    assert np.abs(per_tile).max() < 0.1
+
+
+def test_detail_correlation_of_an_inverted_image_is_minus_one(photo) -> None:
+    labels = quadrant_labels(150)[:, :100].repeat(2, axis=1)
+    np.testing.assert_allclose(detail_correlation(1.0 - photo, photo, labels), -1.0, atol=1e-6)
+
+
+def test_detail_correlation_matches_a_per_tile_reference() -> None:
+    first, second = noise(3), noise(4)
+    mixed = np.clip(0.6 * first + 0.4 * second, 0.0, 1.0)
+    labels = quadrant_labels()
+    per_tile = detail_correlation(mixed, first, labels, sigma=1.5)
+
+    def detail(image: np.ndarray) -> np.ndarray:
+        y = luminance(image).astype(np.float64)
+        low = cv2.GaussianBlur(luminance(image), (0, 0), 1.5, borderType=cv2.BORDER_REFLECT)
+        return y - low
+
+    for k in range(4):
+        inside = labels == k
+        expected = np.corrcoef(detail(mixed)[inside], detail(first)[inside])[0, 1]
+        assert per_tile[k] == pytest.approx(expected, abs=1e-5)
+
+
+def test_detail_correlation_of_flat_tiles_is_nan_safe() -> None:
+    flat = np.full((64, 64, 3), 0.3, np.float32)
+    labels = quadrant_labels(64)
+    assert np.array_equal(detail_correlation(flat, flat + 0.2, labels), np.ones(4))
+    assert np.array_equal(detail_correlation(flat, noise(5, (64, 64)), labels), np.zeros(4))
+    with_empty = labels.copy()
+    with_empty[with_empty == 2] = 4  # label 2 now has no pixel
+    per_tile = detail_correlation(flat, flat, with_empty)
+    assert per_tile.shape == (5,)
+    assert np.isnan(per_tile[2])
+    assert np.all(per_tile[[0, 1, 3, 4]] == 1.0)
+
+
+def test_detail_correlation_validates(photo) -> None:
+    labels = np.zeros(photo.shape[:2], np.int64)
+    with pytest.raises(ValueError, match="labels"):
+        detail_correlation(photo, photo, labels[1:])
+    with pytest.raises(ValueError, match="sigma"):
+        detail_correlation(photo, photo, labels, sigma=0.0)
+    with pytest.raises(ValueError, match="labels"):
+        detail_correlation(photo, photo, labels - 1)
+
+
+# --- collage_metrics -------------------------------------------------------------------
+
+
+def test_collage_metrics_bundle_is_strict_json(photo) -> None:
+    labels = quadrant_labels(150)[:, :100].repeat(2, axis=1)
+    photo_ids = np.array([0, 1, 0, 2])
+    result = np.clip(photo + 0.05, 0.0, 1.0)
+    target = cv2.GaussianBlur(photo, (0, 0), 4.0)
+
+    plain = collage_metrics(result, target, labels, photo_ids)
+    assert set(plain) == {"accuracy", "tiles"}
+    assert plain["tiles"]["repeats"] == 2
+
+    full = collage_metrics(result, target, labels, photo_ids, uncorrected=photo)
+    assert set(full) == {"accuracy", "tiles", "accuracy_uncorrected", "detail_correlation"}
+    assert full["detail_correlation"]["median"] == pytest.approx(1.0, abs=1e-3)
+    assert full["accuracy_uncorrected"] == accuracy_at_distance(photo, target)
+    text = strict_json(full)
+    assert json.loads(text) == full

@@ -1,0 +1,284 @@
+"""Properties of the chapter-6 colour correction (worker.engine.postprocess)."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+from skimage import data
+
+from worker.engine.color import luminance
+from worker.engine.metrics import accuracy_at_distance, detail_correlation
+from worker.engine.postprocess import (
+    _bent_detail,
+    detail_enhancement,
+    new_base,
+    postprocess,
+    texture_simplify,
+)
+
+TILE = 85
+GRID = 3
+SIZE = TILE * GRID
+SCALE = TILE / np.sqrt(np.pi)  # equivalent radius of a tile
+
+
+def _float(image: np.ndarray) -> np.ndarray:
+    if image.ndim == 2:
+        image = np.dstack([image] * 3)
+    return image.astype(np.float32) / 255.0
+
+
+@pytest.fixture(scope="module")
+def scene() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Target astronaut and a crude collage of other sample photos in a 3 x 3 grid."""
+    target = cv2.resize(_float(data.astronaut()), (SIZE, SIZE), interpolation=cv2.INTER_AREA)
+    photos = [
+        _float(getattr(data, name)())
+        for name in ("coffee", "chelsea", "rocket", "hubble_deep_field",
+                     "immunohistochemistry", "camera")
+    ]
+    collage = np.empty_like(target)
+    labels = np.empty((SIZE, SIZE), np.int64)
+    for k in range(GRID * GRID):
+        row, col = divmod(k, GRID)
+        photo = cv2.resize(photos[k % len(photos)], (2 * TILE, 2 * TILE),
+                           interpolation=cv2.INTER_AREA)
+        dy, dx = (37 * k) % TILE, (53 * k) % TILE
+        tile = (slice(row * TILE, (row + 1) * TILE), slice(col * TILE, (col + 1) * TILE))
+        collage[tile] = photo[dy : dy + TILE, dx : dx + TILE]
+        labels[tile] = k
+    return target, collage, labels
+
+
+@pytest.fixture(scope="module")
+def corrected(scene: tuple[np.ndarray, np.ndarray, np.ndarray]) -> np.ndarray:
+    target, collage, _ = scene
+    return postprocess(collage, target, scale=SCALE)
+
+
+def high_pass(image: np.ndarray, sigma: float = 2.0) -> np.ndarray:
+    y = luminance(image)
+    return (y - cv2.GaussianBlur(y, (0, 0), sigma, borderType=cv2.BORDER_REFLECT)).ravel()
+
+
+def correlation(first: np.ndarray, second: np.ndarray) -> float:
+    return float(np.corrcoef(first, second)[0, 1])
+
+
+def psnr_2pct(image: np.ndarray, target: np.ndarray) -> float:
+    return accuracy_at_distance(image, target, fractions=(0.02,))["psnr_y"]["0.02"]
+
+
+# --- identity and shapes -------------------------------------------------------------
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_strength_zero_returns_the_collage_bit_identical(scene, dtype) -> None:
+    target, collage, _ = scene
+    collage = collage.astype(dtype)
+    result = postprocess(collage, target, scale=SCALE, strength=0.0)
+    assert result is not collage
+    assert result.dtype == collage.dtype
+    assert result.tobytes() == collage.tobytes()
+
+
+def test_no_base_blend_and_no_detail_is_the_identity(scene) -> None:
+    target, collage, _ = scene
+    result = postprocess(collage, target, scale=SCALE, base_blend=0.0, detail_amount=0.0)
+    assert np.array_equal(result, collage)
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_result_shape_dtype_and_range(scene, dtype) -> None:
+    target, collage, _ = scene
+    result = postprocess(collage.astype(dtype), target, scale=SCALE)
+    assert result.shape == collage.shape
+    assert result.dtype == dtype
+    assert result.min() >= 0.0
+    assert result.max() <= 1.0
+
+
+def test_inputs_are_not_mutated(scene) -> None:
+    target, collage, _ = scene
+    target_copy, collage_copy = target.copy(), collage.copy()
+    result = postprocess(collage, target, scale=SCALE)
+    base = texture_simplify(collage, radius=SCALE)
+    base_copy = base.copy()
+    new_base(target, base, radius=SCALE)
+    detail_enhancement(target, collage, radius_small=3.0)
+    assert np.array_equal(target, target_copy)
+    assert np.array_equal(collage, collage_copy)
+    assert np.array_equal(base, base_copy)
+    assert not np.shares_memory(result, collage)
+
+
+# --- accuracy, discernibility, no overlay --------------------------------------------
+
+
+def test_postprocess_raises_accuracy_at_a_distance(scene, corrected) -> None:
+    target, collage, _ = scene
+    before = accuracy_at_distance(collage, target)
+    after = accuracy_at_distance(corrected, target)
+    # Measured: 10.7 -> 16.6 dB at 2%; CIEDE2000 29.6 -> 14.5.
+    assert after["psnr_y"]["0.02"] > before["psnr_y"]["0.02"] + 3.0
+    for key in ("0.01", "0.04"):
+        assert after["psnr_y"][key] > before["psnr_y"][key] + 2.0
+    assert after["ciede2000_2pct"] < 0.7 * before["ciede2000_2pct"]
+
+
+def test_postprocess_keeps_each_photos_detail(scene, corrected) -> None:
+    _, collage, labels = scene
+    per_tile = detail_correlation(corrected, collage, labels)
+    # Measured: median 0.96, minimum 0.92.
+    assert np.median(per_tile) > 0.9
+    assert per_tile.min() > 0.8
+
+
+def test_target_detail_does_not_show_through(scene, corrected) -> None:
+    target, collage, _ = scene
+    hp_result, hp_collage, hp_target = high_pass(corrected), high_pass(collage), high_pass(target)
+    # Measured: 0.96 with the collage, 0.03 with the target.
+    assert correlation(hp_result, hp_collage) > 0.9
+    assert correlation(hp_result, hp_target) < 0.15
+    # The same thresholds catch an overlay of the target (0.45 with the target).
+    overlay = 0.7 * collage + 0.3 * target
+    assert correlation(high_pass(overlay), hp_target) > 0.15
+
+
+def test_strength_is_monotone(scene, corrected) -> None:
+    target, collage, _ = scene
+    half = postprocess(collage, target, scale=SCALE, strength=0.5)
+    scores = [psnr_2pct(image, target) for image in (collage, half, corrected)]
+    assert scores[0] < scores[1] < scores[2]
+    # Linear in strength away from clipping.
+    assert np.median(np.abs(2 * half - collage - corrected)) < 1e-6
+
+
+def test_new_base_weight_moves_towards_the_target(scene) -> None:
+    target, collage, _ = scene
+    scores = [
+        psnr_2pct(postprocess(collage, target, scale=SCALE, base_blend=b), target)
+        for b in (0.0, 1.0 / 3.0, 2.0 / 3.0, 1.0)
+    ]
+    assert scores == sorted(scores)
+
+
+# --- the layers ----------------------------------------------------------------------
+
+
+def textured_step(seed: int = 0) -> np.ndarray:
+    """Left half: high-contrast noise texture about 0.3; right half: flat 0.8."""
+    rng = np.random.default_rng(seed)
+    y = np.full((96, 128), 0.8, np.float32)
+    y[:, :64] = np.clip(0.3 + 0.15 * rng.standard_normal((96, 64)), 0, 1)
+    return np.dstack([y, y, y])
+
+
+def test_texture_simplify_removes_texture_and_keeps_the_step() -> None:
+    image = textured_step()
+    base = texture_simplify(image, radius=24.0)
+    inner_texture = (slice(16, -16), slice(8, 48))
+    assert base[inner_texture].std() < 0.1 * image[inner_texture].std()
+    # The step survives (a Gaussian blur of the same radius would halve it).
+    assert base[:, 56:60].mean() < 0.4
+    assert base[:, 68:72].mean() > 0.75
+    detail = image - base
+    assert np.abs(detail[:, 72:]).max() < 0.02
+
+
+def test_new_base_is_strongly_smoothing_where_the_guide_is_flat(scene) -> None:
+    target, _, _ = scene
+    flat_guide = np.full_like(target, 0.5)
+    base = new_base(target, flat_guide, radius=SCALE)
+    assert high_pass(base).std() < 0.05 * high_pass(target).std()
+    assert np.abs(base.mean(axis=(0, 1)) - target.mean(axis=(0, 1))).max() < 0.02
+
+
+def test_new_base_follows_the_guides_edges() -> None:
+    target = np.zeros((96, 128, 3), np.float32)
+    target[:, 64:] = 1.0
+    guide_step = target * 0.6 + 0.2
+    along = new_base(target, guide_step, radius=32.0)
+    across = new_base(target, np.full_like(target, 0.5), radius=32.0)
+    # Columns 60-61 and 66-67 straddle the edge at column 64.
+    assert along[:, 66:68].mean() - along[:, 60:62].mean() > 0.8
+    assert across[:, 66:68].mean() - across[:, 60:62].mean() < 0.2
+
+
+def test_detail_enhancement_is_luminance_only_and_linear_in_amount(scene) -> None:
+    target, collage, _ = scene
+    once = detail_enhancement(target, collage, radius_small=3.0)
+    twice = detail_enhancement(target, collage, radius_small=3.0, amount=2.0)
+    assert once.shape == collage.shape
+    assert np.array_equal(once[..., 0], once[..., 1])
+    assert np.array_equal(once[..., 0], once[..., 2])
+    assert np.abs(once).max() > 1e-3
+    np.testing.assert_allclose(twice, 2.0 * once, atol=1e-6)
+    assert not detail_enhancement(target, collage, radius_small=3.0, amount=0.0).any()
+
+
+def test_bent_detail_vanishes_where_the_collage_is_flat(scene) -> None:
+    target, _, _ = scene
+    target_y = luminance(target)
+    flat = np.full_like(target_y, 0.4)
+    # Same truncated Gaussian in both filters: exactly the same result.
+    assert np.abs(_bent_detail(target_y, flat, 4.0, 0.1)).max() < 1e-6
+
+
+def test_detail_enhancement_adds_nothing_to_a_flat_collage(scene) -> None:
+    target, _, _ = scene
+    flat = np.full_like(target, 0.4)
+    assert np.abs(detail_enhancement(target, flat, radius_small=3.0)).max() < 1e-6
+
+
+# --- validation ----------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("options", "name"),
+    [
+        ({"scale": 0.0}, "scale"),
+        ({"scale": -3.0}, "scale"),
+        ({"scale": float("nan")}, "scale"),
+        ({"strength": 1.5}, "strength"),
+        ({"strength": -0.1}, "strength"),
+        ({"base_blend": 1.01}, "base_blend"),
+        ({"detail_amount": -1.0}, "detail_amount"),
+        ({"detail_radius": 0.0}, "detail_radius"),
+        ({"range_sigma": 0.0}, "range_sigma"),
+    ],
+)
+def test_postprocess_rejects_bad_options(scene, options, name) -> None:
+    target, collage, _ = scene
+    kwargs = {"scale": SCALE, **options}
+    with pytest.raises(ValueError, match=name):
+        postprocess(collage, target, **kwargs)
+
+
+def test_postprocess_rejects_bad_images(scene) -> None:
+    target, collage, _ = scene
+    with pytest.raises(ValueError, match="same shape"):
+        postprocess(collage, target[:-1], scale=SCALE)
+    with pytest.raises(ValueError, match="collage"):
+        postprocess(collage[..., 0], target, scale=SCALE)
+    with pytest.raises(ValueError, match="float"):
+        postprocess((collage * 255).astype(np.uint8), target, scale=SCALE)
+    broken = target.copy()
+    broken[3, 4, 1] = np.nan
+    with pytest.raises(ValueError, match="target"):
+        postprocess(collage, broken, scale=SCALE)
+
+
+def test_layer_functions_reject_bad_options(scene) -> None:
+    target, collage, _ = scene
+    with pytest.raises(ValueError, match="radius"):
+        texture_simplify(collage, radius=0.0)
+    with pytest.raises(ValueError, match="texture_radius"):
+        texture_simplify(collage, radius=10.0, texture_radius=0)
+    with pytest.raises(ValueError, match="same shape"):
+        new_base(target, collage[:, :-1], radius=10.0)
+    with pytest.raises(ValueError, match="radius_small"):
+        detail_enhancement(target, collage, radius_small=-1.0)
+    with pytest.raises(ValueError, match="amount"):
+        detail_enhancement(target, collage, radius_small=2.0, amount=-0.5)

@@ -1,0 +1,264 @@
+"""The ``photocollage`` command line.
+
+Each subcommand is a :class:`Subcommand` in :data:`SUBCOMMANDS`: a help line,
+a function adding its arguments to its sub-parser and a function running it
+(``Namespace -> exit code``). Add one with the :func:`subcommand` decorator::
+
+    def _make_arguments(parser: argparse.ArgumentParser) -> None:
+        parser.add_argument("target", type=Path)
+
+    @subcommand("make", help="make a collage", arguments=_make_arguments)
+    def _make(args: argparse.Namespace) -> int:
+        ...
+        return 0
+
+The engine yields events; this module is the only place they become text
+(progress bars on stderr, results on stdout).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from dataclasses import dataclass
+from importlib import metadata
+from pathlib import Path
+
+from worker.engine.index import (
+    FileDuplicate,
+    FileRejected,
+    IndexEvent,
+    IndexFinished,
+    IndexProgress,
+    IndexStarted,
+    IndexSummary,
+    find_images,
+    update_index,
+)
+from worker.engine.io import DEFAULT_MAX_PIXELS
+from worker.engine.store import StoreError
+
+__all__ = ["DEMO_PHOTOS", "SUBCOMMANDS", "Subcommand", "build_parser", "main", "subcommand"]
+
+#: scikit-image's bundled colour photographs used by ``photocollage demo``.
+DEMO_PHOTOS = (
+    "astronaut.png",
+    "chelsea.png",
+    "coffee.png",
+    "hubble_deep_field.jpg",
+    "ihc.png",
+    "motorcycle_left.png",
+    "motorcycle_right.png",
+    "retina.jpg",
+    "rocket.jpg",
+)
+
+EXIT_OK = 0
+EXIT_FAILED = 1
+EXIT_USAGE = 2
+EXIT_INTERRUPTED = 130
+
+
+@dataclass(frozen=True, slots=True)
+class Subcommand:
+    """One ``photocollage NAME`` command."""
+
+    help: str
+    add_arguments: Callable[[argparse.ArgumentParser], None]
+    run: Callable[[argparse.Namespace], int]
+
+
+#: Registered subcommands by name, in the order they appear in ``--help``.
+SUBCOMMANDS: dict[str, Subcommand] = {}
+
+
+def subcommand(
+    name: str,
+    *,
+    help: str,
+    arguments: Callable[[argparse.ArgumentParser], None] = lambda parser: None,
+) -> Callable[[Callable[[argparse.Namespace], int]], Callable[[argparse.Namespace], int]]:
+    """Register the decorated ``run(args) -> exit code`` as ``photocollage NAME``."""
+
+    def register(run: Callable[[argparse.Namespace], int]) -> Callable[[argparse.Namespace], int]:
+        if name in SUBCOMMANDS:
+            msg = f"subcommand {name!r} is already registered"
+            raise ValueError(msg)
+        SUBCOMMANDS[name] = Subcommand(help=help, add_arguments=arguments, run=run)
+        return run
+
+    return register
+
+
+def _version() -> str:
+    try:
+        return metadata.version("photocollage")
+    except metadata.PackageNotFoundError:  # pragma: no cover - running from a bare checkout
+        return "unknown"
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser with every registered subcommand."""
+    parser = argparse.ArgumentParser(
+        prog="photocollage",
+        description="Photocollages: a target image rendered as a few large irregular tiles "
+        "cut from a photo library.",
+    )
+    parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
+    commands = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    for name, command in SUBCOMMANDS.items():
+        sub = commands.add_parser(name, help=command.help, description=command.help)
+        command.add_arguments(sub)
+        sub.set_defaults(run=command.run)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``photocollage`` console script; returns the exit code."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.run(args)
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+
+
+# --------------------------------------------------------------------------- index
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        msg = f"expected a positive integer, got {text!r}"
+        raise argparse.ArgumentTypeError(msg)
+    return value
+
+
+def _add_index_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--max-pixels", type=_positive_int, default=DEFAULT_MAX_PIXELS,
+                        metavar="N",
+                        help="reject photos larger than N pixels (default %(default)s)")
+    parser.add_argument("--workers", type=_positive_int, default=min(2, os.cpu_count() or 1),
+                        metavar="N", help="processes decoding photos (default %(default)s)")
+    parser.add_argument("--batch-size", type=_positive_int, default=256, metavar="N",
+                        help="photos per committed batch (default %(default)s)")
+
+
+def _index_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("folder", type=Path, metavar="DIR",
+                        help="folder of photos, searched recursively")
+    parser.add_argument("--store", type=Path, required=True, metavar="PATH",
+                        help="photo store to create or update")
+    _add_index_options(parser)
+
+
+def _progress(events: Iterator[IndexEvent]) -> IndexSummary:
+    """Draw a progress bar on stderr (rate, ETA) from the events; return the summary."""
+    from tqdm import tqdm
+
+    bar: tqdm | None = None
+    summary: IndexSummary | None = None
+    try:
+        for event in events:
+            match event:
+                case IndexStarted(to_process=to_process):
+                    bar = tqdm(total=to_process, file=sys.stderr, unit="photo",
+                               desc="indexing", dynamic_ncols=True, disable=None)
+                case IndexProgress(done=done, name=name) if bar is not None:
+                    bar.update(done - bar.n)
+                    bar.set_postfix_str(name[-40:], refresh=False)
+                case FileRejected() | FileDuplicate():
+                    pass  # counted and listed at the end, from the summary
+                case IndexFinished(summary=done_summary):
+                    summary = done_summary
+    finally:
+        if bar is not None:
+            bar.close()
+    if summary is None:  # pragma: no cover - update_index always finishes with a summary
+        msg = "indexing ended without a summary"
+        raise RuntimeError(msg)
+    return summary
+
+
+def _report(summary: IndexSummary, store: Path) -> None:
+    if summary.rejected:
+        print(f"rejected {len(summary.rejected)} file(s):")
+        for name, reason in summary.rejected:
+            print(f"  {name}: {reason}")
+    rate = summary.described / summary.elapsed if summary.elapsed > 0 else 0.0
+    print(
+        f"{summary.added} added ({summary.described} decoded, {rate:.0f} photos/s), "
+        f"{summary.unchanged} unchanged, {summary.duplicates} duplicate(s), "
+        f"{summary.removed} removed, {len(summary.rejected)} rejected "
+        f"in {summary.elapsed:.1f} s; {summary.photos} photos in {store}"
+    )
+
+
+def _run_index(sources: Mapping[str, Path], store: Path, args: argparse.Namespace) -> int:
+    try:
+        events = update_index(sources, store, max_pixels=args.max_pixels,
+                              workers=args.workers, batch_size=args.batch_size)
+        summary = _progress(events)
+    except StoreError as exc:
+        print(f"photocollage: {exc}", file=sys.stderr)
+        return EXIT_FAILED
+    _report(summary, store)
+    if sources and summary.photos == 0:
+        print("photocollage: no photo could be indexed", file=sys.stderr)
+        return EXIT_FAILED
+    return EXIT_OK
+
+
+@subcommand("index", help="index a folder of photos into a photo store",
+            arguments=_index_arguments)
+def _index(args: argparse.Namespace) -> int:
+    folder: Path = args.folder
+    if not folder.is_dir():
+        print(f"photocollage index: not a folder: {folder}", file=sys.stderr)
+        return EXIT_USAGE
+    sources = find_images(folder, exclude=[args.store])
+    if not sources:
+        print(f"no image files in {folder}")
+    return _run_index(sources, args.store, args)
+
+
+# --------------------------------------------------------------------------- demo
+
+
+def _demo_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--data-dir", type=Path, default=Path("data"), metavar="DIR",
+                        help="where the demo store goes (default ./data)")
+    _add_index_options(parser)
+
+
+def demo_sources() -> dict[str, Path]:
+    """scikit-image's bundled colour photos (those of :data:`DEMO_PHOTOS` that are installed)."""
+    import skimage.data
+
+    folder = Path(skimage.data.__file__).parent
+    return {name: folder / name for name in DEMO_PHOTOS if (folder / name).is_file()}
+
+
+@subcommand("demo", help="index scikit-image's sample photos into DATA_DIR/demo-store",
+            arguments=_demo_arguments)
+def _demo(args: argparse.Namespace) -> int:
+    sources = demo_sources()
+    if not sources:
+        print("photocollage demo: scikit-image's sample photos are not installed",
+              file=sys.stderr)
+        return EXIT_FAILED
+    store = args.data_dir / "demo-store"
+    code = _run_index(sources, store, args)
+    if code == EXIT_OK:
+        print(f"demo photo store: {store.resolve()}")
+    return code
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,758 @@
+"""Compositing a collage from placed photos (thesis chapter 5, ALGORITHM.md section 5).
+
+After matching, tile ``k`` of a level has a *placed photo*: an RGB float image
+``photos[k]`` of shape ``(h_k, w_k, 3)`` whose top-left pixel lands on the collage
+pixel ``offsets[k] = (row, col)`` (integers; the photo may stick out of the canvas on
+any side, it is clipped). Compositing then
+
+1. builds an edge-weight map from the placed photos (eq 5.1-5.3 / 7.8-7.10):
+   :func:`edge_weight` per photo, :func:`boundary_proximity` around the original
+   Voronoi boundaries, :func:`combined_edge_weight` for their maximum;
+2. re-partitions the collage from the tile sites with path cost instead of
+   Euclidean distance (:func:`path_cost_labels`), so that region boundaries run
+   along the photos' object edges;
+3. feathers each region's mask with a radius that shrinks where the edge weight is
+   strong (:func:`feather_weights`) and blends the photos (:func:`composite`).
+
+Coordinates are ``(row, col)``; boxes are ``(r0, c0, r1, c1)`` with exclusive ends.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import NamedTuple
+
+import cv2
+import numpy as np
+from scipy import ndimage
+from scipy.sparse import csr_array
+from scipy.sparse.csgraph import dijkstra
+
+from worker.engine.color import luminance
+from worker.engine.features import corner_map, gaussian_blur, gradient_magnitude
+
+__all__ = [
+    "TileWeight",
+    "boundary_proximity",
+    "combined_edge_weight",
+    "composite",
+    "edge_weight",
+    "feather_weights",
+    "path_cost_labels",
+    "photo_bboxes",
+]
+
+# Default feather radii (pixels), smallest used on strong edges, largest in smooth areas.
+DEFAULT_RADII: tuple[float, ...] = (1.0, 4.0, 12.0)
+
+
+class TileWeight(NamedTuple):
+    """Feather weight of one tile, stored only inside its (grown) bounding box.
+
+    Attributes
+    ----------
+    bbox : tuple of int
+        ``(r0, c0, r1, c1)`` of the window in the collage, exclusive ends (empty for a
+        tile without pixels).
+    weights : (r1 - r0, c1 - c0) float32 ndarray
+        The tile's blending weight at each window pixel, in [0, 1].
+    """
+
+    bbox: tuple[int, int, int, int]
+    weights: np.ndarray
+
+
+# --------------------------------------------------------------------------- validation
+
+
+def _check_image_2d(image: np.ndarray, name: str) -> np.ndarray:
+    image = np.asarray(image)
+    if image.ndim != 2:
+        msg = f"{name} must be a 2-D (H, W) array, got shape {image.shape}"
+        raise ValueError(msg)
+    if image.size == 0:
+        msg = f"{name} is empty"
+        raise ValueError(msg)
+    return image
+
+
+def _check_finite_real(image: np.ndarray, name: str) -> None:
+    if image.dtype.kind not in "biuf":
+        msg = f"{name} must be a real array, got dtype {image.dtype}"
+        raise ValueError(msg)
+    if not np.all(np.isfinite(image)):
+        msg = f"{name} must be finite"
+        raise ValueError(msg)
+
+
+def _check_labels(labels: np.ndarray, name: str = "labels") -> np.ndarray:
+    labels = _check_image_2d(labels, name)
+    if labels.dtype.kind not in "iu":
+        msg = f"{name} must be an integer array, got dtype {labels.dtype}"
+        raise ValueError(msg)
+    return labels
+
+
+def _check_placements(
+    photos: Sequence[np.ndarray], offsets: np.ndarray
+) -> tuple[list[np.ndarray], np.ndarray]:
+    photos = list(photos)
+    for k, photo in enumerate(photos):
+        if photo.ndim != 3 or photo.shape[2] != 3 or photo.shape[0] == 0 or photo.shape[1] == 0:
+            msg = f"photos[{k}] must be a non-empty (h, w, 3) RGB image, got shape {photo.shape}"
+            raise ValueError(msg)
+    offsets = np.asarray(offsets)
+    if offsets.shape != (len(photos), 2):
+        msg = f"offsets must have shape ({len(photos)}, 2) (one per photo), got {offsets.shape}"
+        raise ValueError(msg)
+    if offsets.size and not np.array_equal(offsets, np.round(offsets)):
+        msg = "offsets must be integer (row, col) positions"
+        raise ValueError(msg)
+    return photos, offsets.astype(np.int64)
+
+
+def _check_radii(radii: Sequence[float]) -> np.ndarray:
+    """Feather radii as a sorted array of distinct finite values > 0."""
+    radii_array = np.asarray(radii, dtype=np.float64).ravel()
+    if radii_array.size == 0 or not np.all(np.isfinite(radii_array)) or np.any(radii_array <= 0):
+        msg = f"radii must be one or more finite values > 0, got {list(np.ravel(radii))}"
+        raise ValueError(msg)
+    return np.unique(radii_array)
+
+
+def _clip_box(
+    box: tuple[int, int, int, int], shape: tuple[int, int]
+) -> tuple[int, int, int, int]:
+    r0, c0, r1, c1 = box
+    return max(r0, 0), max(c0, 0), min(r1, shape[0]), min(c1, shape[1])
+
+
+def photo_bboxes(photos: Sequence[np.ndarray], offsets: np.ndarray) -> np.ndarray:
+    """The rectangle each placed photo covers, ``(K, 4)`` int64 ``(r0, c0, r1, c1)``.
+
+    Not clipped to any canvas; usable as ``allowed`` in :func:`path_cost_labels`.
+
+    Parameters
+    ----------
+    photos : sequence of (h_k, w_k, 3) ndarray
+        The placed photos.
+    offsets : (K, 2) int ndarray
+        Collage ``(row, col)`` of each photo's top-left pixel.
+    """
+    photos, offsets = _check_placements(photos, offsets)
+    sizes = np.array([p.shape[:2] for p in photos], dtype=np.int64).reshape(-1, 2)
+    return np.concatenate([offsets, offsets + sizes], axis=1)
+
+
+# --------------------------------------------------------------------------- edge weights
+
+
+def edge_weight(
+    luma: np.ndarray,
+    *,
+    scales: int = 3,
+    corner_radius: int = 3,
+) -> np.ndarray:
+    """Edge contribution ``e(I)`` of one photo to the seam cost (eq 5.1 / 7.8).
+
+    ``e(I) = sum_{i=0..M} |grad(G_{2^i} * I)|`` over ``M + 1 = scales`` scales, with
+    the texture edges removed by the corner map (thesis 5.2.1, chapter 3): each
+    scale-normalised gradient magnitude ``xi_{2^i}`` (:func:`features.gradient_magnitude`)
+    is replaced by ``Corner(xi_{2^i}, corner_radius * 2^i)``. The corner map folds
+    away stationary textures (where the gradient magnitude is a texture itself) and keeps
+    the thin ridges of object edges; its median window grows with the scale so that the
+    ridge of a coarse edge, about ``2^i`` pixels wide, stays thinner than the window.
+    The sum is divided by ``scales``, so a unit step edge scores about 0.7 and the map
+    lies in [0, 1].
+
+    Parameters
+    ----------
+    luma : (h, w) ndarray
+        Luminance of the photo in [0, 1], in the photo's own frame.
+    scales : int
+        Number of scales ``M + 1 >= 1``; Gaussian radii 1, 2, 4, ... (``sigma = r / 2``).
+        Three scales catch both prominent details and large object outlines.
+    corner_radius : int
+        Median radius of the corner map at the finest scale, ``>= 1``.
+
+    Returns
+    -------
+    (h, w) float32 ndarray
+        Edge strength in [0, 1], high on object edges, ~0 in flat and textured regions.
+    """
+    luma = _check_image_2d(luma, "luma")
+    _check_finite_real(luma, "luma")
+    if isinstance(scales, bool) or int(scales) != scales or scales < 1:
+        msg = f"scales must be an integer >= 1, got {scales!r}"
+        raise ValueError(msg)
+    if isinstance(corner_radius, bool) or int(corner_radius) != corner_radius or corner_radius < 1:
+        msg = f"corner_radius must be an integer >= 1, got {corner_radius!r}"
+        raise ValueError(msg)
+    image = luma.astype(np.float32)
+    total = np.zeros(image.shape, dtype=np.float32)
+    for i in range(int(scales)):
+        radius = 2**i
+        xi = gradient_magnitude(image, radius)
+        total += np.clip(corner_map(xi, int(corner_radius) * radius), 0.0, 1.0)
+    total *= np.float32(1.0 / scales)
+    return total
+
+
+def _line_peak(radius: float) -> float:
+    """Value of ``G_R`` applied to an infinite two-pixel-wide boundary line, on the line."""
+    half = int(math.ceil(2.0 * radius)) + 4
+    stripe = np.zeros((3, 2 * half + 2), dtype=np.float32)
+    stripe[:, half : half + 2] = 1.0
+    blurred = gaussian_blur(stripe, radius)
+    return float(blurred[1, half])
+
+
+def boundary_proximity(labels: np.ndarray, *, radius: float) -> np.ndarray:
+    """Proximity ``v = G_R(TileBoundary)`` to the original Voronoi boundaries (eq 5.3 / 7.10).
+
+    ``TileBoundary`` marks every pixel with a 4-neighbour of another label (so a boundary
+    is two pixels wide, one on each side). It is blurred with ``G_R`` (``sigma = R / 2``)
+    and divided by the blurred value on a straight boundary, then clipped, so that
+    ``v = 1`` on the boundaries (also at junctions) and falls off like a Gaussian of the
+    distance to them. Multiplying the photos' edges by ``v`` keeps the new path-cost
+    boundaries near the old ones, which guided the matching (thesis 5.2.1).
+
+    Parameters
+    ----------
+    labels : (H, W) int ndarray
+        Labels of the ORIGINAL (Euclidean) Voronoi tiling.
+    radius : float
+        ``R >= 0``, on the order of the distance across which tiles are blended
+        (about the largest feather radius); 0 returns the binary boundary map.
+
+    Returns
+    -------
+    (H, W) float32 ndarray
+        ``v`` in [0, 1], 1 on tile boundaries (all zeros for a single tile).
+    """
+    labels = _check_labels(labels)
+    if not radius >= 0:
+        msg = f"radius must be >= 0, got {radius}"
+        raise ValueError(msg)
+    boundary = np.zeros(labels.shape, dtype=bool)
+    vertical = labels[1:, :] != labels[:-1, :]
+    horizontal = labels[:, 1:] != labels[:, :-1]
+    boundary[1:, :] |= vertical
+    boundary[:-1, :] |= vertical
+    boundary[:, 1:] |= horizontal
+    boundary[:, :-1] |= horizontal
+    marks = boundary.astype(np.float32)
+    if radius == 0 or not boundary.any():
+        return marks
+    blurred = gaussian_blur(marks, radius) * np.float32(1.0 / _line_peak(radius))
+    return np.clip(blurred, 0.0, 1.0)
+
+
+def combined_edge_weight(
+    photos: Sequence[np.ndarray],
+    offsets: np.ndarray,
+    labels_shape: tuple[int, int],
+    proximity: np.ndarray | None,
+    *,
+    scales: int = 3,
+    corner_radius: int = 3,
+) -> np.ndarray:
+    """Edge-weight map ``e_final = max_k e(I_k) * v`` of a set of placed photos (eq 5.2 / 7.9).
+
+    Each ``e(I_k)`` (:func:`edge_weight`) is computed on the photo's luminance in its own
+    frame (only on the part within reach of the collage), pasted at its offset, and the
+    maximum is taken over the photos overlapping each collage pixel; the maximum is then
+    weighted by the boundary proximity ``v`` (:func:`boundary_proximity`). Pixels covered
+    by no photo get 0.
+
+    Parameters
+    ----------
+    photos : sequence of (h_k, w_k, 3) ndarray
+        Placed RGB photos in [0, 1].
+    offsets : (K, 2) int ndarray
+        Collage ``(row, col)`` of each photo's top-left pixel (may be negative).
+    labels_shape : tuple of int
+        ``(H, W)`` of the collage.
+    proximity : (H, W) ndarray or None
+        ``v`` in [0, 1]; None means 1 everywhere (no preference for the old boundaries).
+    scales, corner_radius : int
+        Passed to :func:`edge_weight`.
+
+    Returns
+    -------
+    (H, W) float32 ndarray
+        ``e_final`` in [0, 1].
+    """
+    photos, offsets = _check_placements(photos, offsets)
+    if len(labels_shape) != 2 or any(int(s) != s or s < 1 for s in labels_shape):
+        msg = f"labels_shape must be two positive integers (H, W), got {tuple(labels_shape)}"
+        raise ValueError(msg)
+    shape = (int(labels_shape[0]), int(labels_shape[1]))
+    if proximity is not None:
+        proximity = _check_image_2d(proximity, "proximity")
+        if proximity.shape != shape:
+            msg = f"proximity must have shape {shape} (labels_shape), got {proximity.shape}"
+            raise ValueError(msg)
+    # Context kept around the visible part so that blurs and medians see real content.
+    coarsest = 2 ** (int(scales) - 1)
+    margin = 2 * coarsest + int(corner_radius) * coarsest + 2
+    out = np.zeros(shape, dtype=np.float32)
+    for photo, (off_r, off_c) in zip(photos, offsets, strict=True):
+        height, width = photo.shape[:2]
+        visible = _clip_box((off_r, off_c, off_r + height, off_c + width), shape)
+        if visible[0] >= visible[2] or visible[1] >= visible[3]:
+            continue
+        # Crop of the photo (own frame) = visible part grown by the margin.
+        p0 = max(visible[0] - off_r - margin, 0)
+        q0 = max(visible[1] - off_c - margin, 0)
+        p1 = min(visible[2] - off_r + margin, height)
+        q1 = min(visible[3] - off_c + margin, width)
+        edges = edge_weight(
+            luminance(photo[p0:p1, q0:q1]), scales=scales, corner_radius=corner_radius
+        )
+        r0, c0, r1, c1 = visible
+        part = edges[r0 - off_r - p0 : r1 - off_r - p0, c0 - off_c - q0 : c1 - off_c - q0]
+        np.maximum(out[r0:r1, c0:c1], part, out=out[r0:r1, c0:c1])
+    if proximity is not None:
+        out *= proximity.astype(np.float32)
+    return out
+
+
+# --------------------------------------------------------------------------- path cost
+
+
+def _grid_graph(cost: np.ndarray, mask: np.ndarray | None, base: float, connectivity: int):
+    """Symmetric directed CSR graph of the pixel grid with seam-cost edge weights.
+
+    Every pixel has exactly ``connectivity`` out-edges; a neighbour outside the image or
+    the mask is replaced by a self-loop, which Dijkstra ignores, so the CSR arrays are
+    built by plain reshapes (no sorting, no boolean compaction).
+    """
+    height, width = cost.shape
+    n = height * width
+    steps = [(0, 1), (1, 0), (0, -1), (-1, 0)]
+    if connectivity == 8:
+        steps += [(1, 1), (1, -1), (-1, 1), (-1, -1)]
+    padded = np.pad(cost.astype(np.float64), 1, mode="edge")
+    index_type = np.int32 if n * len(steps) < np.iinfo(np.int32).max else np.int64
+    index = np.arange(n, dtype=index_type).reshape(height, width)
+    valid = np.ones((height, width), dtype=bool) if mask is None else mask
+    padded_index = np.pad(np.where(valid, index, -1), 1, constant_values=-1)
+    neighbours = np.empty((height, width, len(steps)), dtype=index_type)
+    weights = np.empty((height, width, len(steps)), dtype=np.float64)
+    for k, (dr, dc) in enumerate(steps):
+        window = (slice(1 + dr, 1 + dr + height), slice(1 + dc, 1 + dc + width))
+        other = padded_index[window]
+        neighbours[..., k] = np.where((other >= 0) & valid, other, index)
+        if dr == 0 or dc == 0:
+            weights[..., k] = base + 0.5 * (cost + padded[window])
+        else:
+            # A diagonal step pays the dearer of the two diagonals of its 2x2 block, so it
+            # cannot slip between two edge pixels that touch only at a corner.
+            beside = padded[1 + dr : 1 + dr + height, 1 : 1 + width]
+            across = padded[1 : 1 + height, 1 + dc : 1 + dc + width]
+            dearer = np.maximum(0.5 * (cost + padded[window]), 0.5 * (beside + across))
+            weights[..., k] = math.sqrt(2.0) * (base + dearer)
+    indptr = np.arange(0, n * len(steps) + 1, len(steps), dtype=index_type)
+    return csr_array((weights.reshape(-1), neighbours.reshape(-1), indptr), shape=(n, n))
+
+
+def path_cost_labels(
+    sites: np.ndarray,
+    cost: np.ndarray,
+    *,
+    allowed: np.ndarray | None = None,
+    fallback_labels: np.ndarray | None = None,
+    mask: np.ndarray | None = None,
+    base_cost: float = 0.05,
+    connectivity: int = 8,
+) -> np.ndarray:
+    """Path-cost Voronoi partition: each pixel joins the site of least path cost (thesis 5.2.1).
+
+    The distance from a pixel to a site is the cost of the cheapest path between them
+    through the pixel grid, found for all sites at once by a multi-source Dijkstra
+    (``O(N log N)`` in pixels, thesis 5.2.1 after Mould). Stepping between neighbours
+    ``p, q`` costs ``base_cost + (cost[p] + cost[q]) / 2`` (times ``sqrt 2`` diagonally).
+
+    Direction of the cost: ``cost`` is the edge weight ``e_final`` (:func:`combined_edge_weight`),
+    HIGH on strong photo edges. Crossing an edge is then expensive, so a region's growth
+    stops at the edge ("the least cost path will not pass through the edge, but go around
+    it", thesis 5.2.1) and the region of the site on the other side, which need not cross
+    it, fills up to the edge: the two regions meet ON the edge, and objects are carved
+    out whole. With a uniform ``cost`` this is the plain Voronoi diagram, up to the
+    octagonal approximation of Euclidean distance by 8-connected paths (exact for sites on
+    an axis-aligned grid; about 98% of pixels agree for random sites).
+
+    Parameters
+    ----------
+    sites : (K, 2) ndarray
+        ``(row, col)`` of each site, rounded to the nearest pixel (clipped into the image).
+        Sites outside ``mask``, and all but one of several sites on the same pixel, grow no
+        region.
+    cost : (H, W) ndarray
+        Non-negative, finite edge weight per pixel, about [0, 1].
+    allowed : (K, 4) int ndarray, optional
+        Per site the rectangle ``(r0, c0, r1, c1)`` (exclusive ends) its photo covers
+        (:func:`photo_bboxes`). A pixel won by a site outside its rectangle takes
+        ``fallback_labels`` at that pixel instead. Requires ``fallback_labels``.
+    fallback_labels : (H, W) int ndarray, optional
+        Label used where the winner's photo does not reach (and for mask pixels no site
+        can reach); the plain Voronoi labels, whose photos always cover their tiles.
+    mask : (H, W) bool ndarray, optional
+        Only mask pixels take part (paths stay inside it); the others get -1. For
+        refinement passes that re-partition only the active region.
+    base_cost : float
+        Cost of one step on a pixel without edges, ``> 0``. It sets how far a boundary
+        may move to reach an edge: moving a boundary by ``d`` pixels lengthens one
+        region's paths by ``2 d`` steps, so an edge whose crossing costs ``X`` (the sum
+        of ``cost`` across it) attracts a boundary from up to ``X / (2 base_cost)``
+        pixels. A unit step edge sums to about 2.8 in :func:`edge_weight`, so at the
+        default 0.05 it pulls a boundary from up to ~28 pixels times its proximity
+        weight ``v``; weaker or farther edges pull less.
+    connectivity : {4, 8}
+        Pixel neighbourhood; 8 gives more isotropic (octagonal) distances.
+
+    Returns
+    -------
+    (H, W) int32 ndarray
+        Site index per pixel in ``[0, K)``, -1 outside ``mask`` (and where no site and
+        no fallback reaches).
+    """
+    sites = np.asarray(sites, dtype=np.float64)
+    if sites.ndim != 2 or sites.shape[1] != 2 or sites.shape[0] == 0:
+        msg = f"sites must have shape (K, 2) with K >= 1, got {sites.shape}"
+        raise ValueError(msg)
+    if not np.all(np.isfinite(sites)):
+        msg = "sites must be finite"
+        raise ValueError(msg)
+    cost = _check_image_2d(cost, "cost")
+    _check_finite_real(cost, "cost")
+    if np.any(cost < 0):
+        msg = "cost must be non-negative"
+        raise ValueError(msg)
+    shape = cost.shape
+    n_sites = sites.shape[0]
+    if allowed is not None:
+        allowed = np.asarray(allowed)
+        if allowed.shape != (n_sites, 4):
+            msg = f"allowed must have shape ({n_sites}, 4) (one box per site), got {allowed.shape}"
+            raise ValueError(msg)
+        if fallback_labels is None:
+            msg = "allowed requires fallback_labels (the label used outside a photo's box)"
+            raise ValueError(msg)
+    if fallback_labels is not None:
+        fallback_labels = _check_labels(fallback_labels, "fallback_labels")
+        if fallback_labels.shape != shape:
+            msg = f"fallback_labels must have shape {shape} (cost), got {fallback_labels.shape}"
+            raise ValueError(msg)
+    if mask is not None:
+        mask = _check_image_2d(mask, "mask")
+        if mask.shape != shape:
+            msg = f"mask must have shape {shape} (cost), got {mask.shape}"
+            raise ValueError(msg)
+        mask = mask.astype(bool)
+    if not base_cost > 0:
+        msg = f"base_cost must be > 0, got {base_cost}"
+        raise ValueError(msg)
+    if connectivity not in (4, 8):
+        msg = f"connectivity must be 4 or 8, got {connectivity}"
+        raise ValueError(msg)
+
+    height, width = shape
+    pixel_r = np.clip(np.rint(sites[:, 0]), 0, height - 1).astype(np.int64)
+    pixel_c = np.clip(np.rint(sites[:, 1]), 0, width - 1).astype(np.int64)
+    nodes = pixel_r * width + pixel_c
+    active = np.ones(n_sites, dtype=bool) if mask is None else mask[pixel_r, pixel_c]
+    # One site per pixel: the first one wins a shared pixel.
+    _, first = np.unique(nodes, return_index=True)
+    unique_site = np.zeros(n_sites, dtype=bool)
+    unique_site[first] = True
+    seeds = np.flatnonzero(active & unique_site)
+
+    out = np.full(height * width, -1, dtype=np.int32)
+    if seeds.size:
+        graph = _grid_graph(cost, mask, float(base_cost), connectivity)
+        _, _, sources = dijkstra(
+            graph, directed=True, indices=nodes[seeds], min_only=True, return_predecessors=True
+        )
+        site_of_node = np.full(height * width, -1, dtype=np.int32)
+        site_of_node[nodes[seeds]] = seeds.astype(np.int32)
+        reached = sources >= 0
+        out[reached] = site_of_node[sources[reached]]
+    out = out.reshape(shape)
+    if mask is not None:
+        out[~mask] = -1
+
+    if fallback_labels is not None:
+        inside = np.ones(shape, dtype=bool) if mask is None else mask
+        replace = inside & (out < 0)
+        if allowed is not None:
+            rows, cols = np.indices(shape)
+            winner = np.clip(out, 0, None)
+            box = allowed[winner]
+            outside_box = (
+                (rows < box[..., 0]) | (cols < box[..., 1])
+                | (rows >= box[..., 2]) | (cols >= box[..., 3])
+            )
+            replace |= inside & (out >= 0) & outside_box
+        out[replace] = fallback_labels[replace]
+    return out
+
+
+# --------------------------------------------------------------------------- feathering
+
+
+def _radius_position(strength: np.ndarray, radii: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per pixel, the bracketing radius index and interpolation fraction for ``strength``.
+
+    The wanted radius is geometric in strength: ``r(s) = r_max (r_min / r_max)^s``, so
+    ``s = 1`` gives the smallest radius and ``s = 0`` the largest; it is located among
+    the given radii by its logarithm.
+    """
+    if radii.size == 1:
+        zeros = np.zeros(strength.shape, dtype=np.float32)
+        return zeros.astype(np.int64), zeros
+    logs = np.log(radii)
+    wanted = logs[-1] + np.clip(strength, 0.0, 1.0) * (logs[0] - logs[-1])
+    position = np.interp(wanted, logs, np.arange(radii.size, dtype=np.float64))
+    lower = np.minimum(np.floor(position).astype(np.int64), radii.size - 2)
+    return lower, (position - lower).astype(np.float32)
+
+
+def feather_weights(
+    labels: np.ndarray,
+    strength: np.ndarray,
+    *,
+    radii: Sequence[float] = DEFAULT_RADII,
+    spread: float | None = None,
+    n_labels: int | None = None,
+) -> list[TileWeight]:
+    """Adaptive feathering of the tile masks: crisp along edges, soft elsewhere (thesis 5.2.1).
+
+    Each binary tile mask is blurred with ``G_r`` for every ``r`` in ``radii``; per pixel
+    the blur of radius ``r(s) = r_max (r_min / r_max)^s`` is interpolated (linearly in
+    ``log r``) from the two nearest radii, ``s`` being the edge strength there: strong
+    edges get the smallest radius (crisp transitions along object edges), smooth regions
+    the largest (soft transitions), as in the thesis's "adaptive Gaussian blur" of the
+    region masks. The work is done inside each tile's bounding box grown by the reach of
+    the largest blur (``2 r_max``), never full frame per tile. The weights of all tiles
+    are finally divided by their sum, so they add up to 1 at every labelled pixel.
+
+    The strength is first spread with a max filter and a blur of radius ``spread``: a
+    seam lying on an edge is then crisp over the whole width of the transition, not only
+    on the edge's one- to three-pixel ridge (which would let the wide blur bleed through
+    next to it).
+
+    Parameters
+    ----------
+    labels : (H, W) int ndarray
+        Tile index per pixel; negative values belong to no tile.
+    strength : (H, W) ndarray
+        Edge strength in [0, 1] (``e_final``); values outside are clipped.
+    radii : sequence of float
+        Feather radii ``> 0`` (``sigma = r / 2``). The defaults (1, 4, 12) go from a
+        nearly hard cut on edges to a soft blend about 25 pixels wide.
+    spread : float, optional
+        Radius of the strength spreading; default ``r_max / 2``; 0 disables it.
+    n_labels : int, optional
+        Number of tiles ``K``; default ``labels.max() + 1``.
+
+    Returns
+    -------
+    list of TileWeight
+        ``K`` entries, entry ``k`` the weight of tile ``k`` in its window (empty window for
+        a tile without pixels).
+    """
+    labels = _check_labels(labels)
+    strength = _check_image_2d(strength, "strength")
+    _check_finite_real(strength, "strength")
+    if strength.shape != labels.shape:
+        msg = f"strength must have shape {labels.shape} (labels), got {strength.shape}"
+        raise ValueError(msg)
+    radii_array = _check_radii(radii)
+    largest = float(radii_array[-1])
+    spread = largest / 2.0 if spread is None else spread
+    if not spread >= 0:
+        msg = f"spread must be >= 0, got {spread}"
+        raise ValueError(msg)
+    top = int(labels.max())
+    if n_labels is None:
+        n_labels = max(top + 1, 0)
+    elif isinstance(n_labels, bool) or int(n_labels) != n_labels or n_labels < top + 1:
+        msg = f"n_labels must be an integer >= labels.max() + 1 = {top + 1}, got {n_labels!r}"
+        raise ValueError(msg)
+    n_labels = int(n_labels)
+
+    shape = (int(labels.shape[0]), int(labels.shape[1]))
+    level = np.clip(strength.astype(np.float32), 0.0, 1.0)
+    if spread > 0:
+        size = 2 * int(math.ceil(spread)) + 1
+        level = cv2.dilate(level, np.ones((size, size), dtype=np.uint8))
+        level = gaussian_blur(level, spread)
+    lower, fraction = _radius_position(level, radii_array)
+
+    reach = int(math.ceil(2.0 * largest)) + 1
+    slices = _tile_slices(labels, n_labels)
+    raw: list[TileWeight] = []
+    total = np.zeros(shape, dtype=np.float32)
+    for k, box in enumerate(slices):
+        if box is None:
+            raw.append(TileWeight((0, 0, 0, 0), np.zeros((0, 0), dtype=np.float32)))
+            continue
+        r0, c0, r1, c1 = _clip_box(
+            (box[0] - reach, box[1] - reach, box[2] + reach, box[3] + reach), shape
+        )
+        tile = (labels[r0:r1, c0:c1] == k).astype(np.float32)
+        blurred = np.stack([gaussian_blur(tile, float(r)) for r in radii_array])
+        if radii_array.size == 1:
+            weight = blurred[0]
+        else:
+            low = lower[r0:r1, c0:c1]
+            below = np.take_along_axis(blurred, low[None], axis=0)[0]
+            above = np.take_along_axis(blurred, low[None] + 1, axis=0)[0]
+            weight = below + fraction[r0:r1, c0:c1] * (above - below)
+        weight = np.clip(weight, 0.0, 1.0)
+        total[r0:r1, c0:c1] += weight
+        raw.append(TileWeight((r0, c0, r1, c1), weight))
+
+    out: list[TileWeight] = []
+    for bbox, weight in raw:
+        r0, c0, r1, c1 = bbox
+        if weight.size:
+            window = total[r0:r1, c0:c1]
+            weight = np.divide(weight, window, out=np.zeros_like(weight), where=window > 0)
+        out.append(TileWeight(bbox, weight))
+    return out
+
+
+def _tile_slices(labels: np.ndarray, n_labels: int) -> list[tuple[int, int, int, int] | None]:
+    """Bounding box ``(r0, c0, r1, c1)`` of each label ``0..n_labels-1`` (None if absent)."""
+    shifted = np.where(labels >= 0, labels + 1, 0)
+    found = ndimage.find_objects(shifted, max_label=n_labels)
+    return [
+        None if s is None else (s[0].start, s[1].start, s[0].stop, s[1].stop) for s in found
+    ]
+
+
+# --------------------------------------------------------------------------- compositing
+
+
+def composite(
+    canvas: np.ndarray,
+    photos: Sequence[np.ndarray],
+    offsets: np.ndarray,
+    labels: np.ndarray,
+    strength: np.ndarray,
+    *,
+    radii: Sequence[float] = DEFAULT_RADII,
+    mask: np.ndarray | None = None,
+    spread: float | None = None,
+) -> np.ndarray:
+    """Blend the placed photos into the collage with adaptive feathering (thesis 5.2.1).
+
+    Tile ``k`` (pixels with ``labels == k``) shows ``photos[k]`` placed at ``offsets[k]``,
+    blended across the seams with the weights of :func:`feather_weights`. Pixels outside
+    every tile (``labels < 0``, or ``mask`` False) keep the ``canvas``: for a refinement
+    pass the canvas is the previous collage and it takes part in the feathering as one
+    more tile, so the new tiles blend into it with the same adaptive seam (which reaches
+    up to about ``2 r`` pixels outside the mask; pixels farther away are copied
+    unchanged, bit for bit). Where a photo does not cover a pixel its weight is dropped
+    and the others are renormalised (the canvas if no photo remains).
+
+    Parameters
+    ----------
+    canvas : (H, W, 3) ndarray
+        The collage so far (for the first level anything, e.g. zeros; it only shows where
+        no photo covers). Not modified.
+    photos : sequence of (h_k, w_k, 3) ndarray
+        The placed RGB photo of each tile ``k = 0..K-1``.
+    offsets : (K, 2) int ndarray
+        Collage ``(row, col)`` of each photo's top-left pixel; may be negative.
+    labels : (H, W) int ndarray
+        Tile per pixel in ``[-1, K)`` (:func:`path_cost_labels`).
+    strength : (H, W) ndarray
+        Edge strength in [0, 1] driving the feather radius (``e_final``).
+    radii : sequence of float
+        Feather radii, see :func:`feather_weights`.
+    mask : (H, W) bool ndarray, optional
+        Region to re-composite; None means every labelled pixel.
+    spread : float, optional
+        Strength spreading radius, see :func:`feather_weights`.
+
+    Returns
+    -------
+    (H, W, 3) float32 ndarray
+        The new collage.
+    """
+    canvas = np.asarray(canvas)
+    if canvas.ndim != 3 or canvas.shape[2] != 3 or canvas.shape[0] == 0 or canvas.shape[1] == 0:
+        msg = f"canvas must be a non-empty (H, W, 3) RGB image, got shape {canvas.shape}"
+        raise ValueError(msg)
+    photos, offsets = _check_placements(photos, offsets)
+    labels = _check_labels(labels)
+    shape = (int(canvas.shape[0]), int(canvas.shape[1]))
+    if labels.shape != shape:
+        msg = f"labels must have shape {shape} (canvas), got {labels.shape}"
+        raise ValueError(msg)
+    if int(labels.max()) >= len(photos):
+        msg = f"labels must be < the number of photos ({len(photos)}), got {int(labels.max())}"
+        raise ValueError(msg)
+    strength = _check_image_2d(strength, "strength")
+    _check_finite_real(strength, "strength")
+    if strength.shape != shape:
+        msg = f"strength must have shape {shape} (canvas), got {strength.shape}"
+        raise ValueError(msg)
+    _check_radii(radii)
+    if spread is not None and not spread >= 0:
+        msg = f"spread must be >= 0, got {spread}"
+        raise ValueError(msg)
+    if mask is not None:
+        mask = _check_image_2d(mask, "mask")
+        if mask.shape != shape:
+            msg = f"mask must have shape {shape} (canvas), got {mask.shape}"
+            raise ValueError(msg)
+    n_tiles = len(photos)
+
+    out = canvas.astype(np.float32, copy=True)
+    tiles = labels.astype(np.int64, copy=True)
+    if mask is not None:
+        tiles[~mask.astype(bool)] = -1
+    keep_canvas = tiles < 0
+    if keep_canvas.all():
+        return out
+    uses_canvas = bool(keep_canvas.any())
+    if uses_canvas:
+        tiles[keep_canvas] = n_tiles
+    weights = feather_weights(
+        tiles, strength, radii=radii, spread=spread, n_labels=n_tiles + int(uses_canvas)
+    )
+
+    accum = np.zeros((*shape, 3), dtype=np.float32)
+    wsum = np.zeros(shape, dtype=np.float32)
+    for k in range(n_tiles):
+        bbox, weight = weights[k]
+        if weight.size == 0:
+            continue
+        off_r, off_c = offsets[k]
+        height, width = photos[k].shape[:2]
+        r0, c0, r1, c1 = bbox
+        i0, j0, i1, j1 = _clip_box((off_r, off_c, off_r + height, off_c + width), shape)
+        i0, j0, i1, j1 = max(i0, r0), max(j0, c0), min(i1, r1), min(j1, c1)
+        if i0 >= i1 or j0 >= j1:
+            continue
+        w = weight[i0 - r0 : i1 - r0, j0 - c0 : j1 - c0]
+        pixels = photos[k][i0 - off_r : i1 - off_r, j0 - off_c : j1 - off_c].astype(np.float32)
+        accum[i0:i1, j0:j1] += w[..., None] * pixels
+        wsum[i0:i1, j0:j1] += w
+
+    # Only pixels some photo contributes to change; everything else is the canvas, exactly.
+    touched = wsum > 0
+    if uses_canvas:
+        canvas_weight = np.zeros(shape, dtype=np.float32)
+        r0, c0, r1, c1 = weights[n_tiles].bbox
+        canvas_weight[r0:r1, c0:c1] = weights[n_tiles].weights
+        accum += canvas_weight[..., None] * out
+        wsum += canvas_weight
+    out[touched] = accum[touched] / wsum[touched][:, None]
+    return out

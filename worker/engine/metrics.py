@@ -1,0 +1,384 @@
+"""Quality measures of a collage (ALGORITHM.md section 0, 7 and the note after it).
+
+Two qualities pull against each other (thesis chapter 1, 7.2): *accuracy*, how
+much the collage looks like the target from a distance, and *discernibility*,
+how much of each library photo survives. Accuracy is measured on the images
+blurred by a Gaussian whose sigma is a fraction of the image diagonal (the
+viewing-distance model of Tran et al. cited in thesis 6.2.1): PSNR and SSIM of
+luminance, and the mean CIEDE2000 colour difference. Discernibility after
+post-processing is measured per tile as the correlation between the high-pass
+detail of the result and that of the uncorrected collage (each tile's source
+photo as placed).
+
+Every image is an ``(M, N, 3)`` RGB float array in [0, 1] unless said
+otherwise; inputs are never mutated. Every dictionary returned holds only
+``str`` keys, plain ``int`` / ``float`` values, ``None`` and nested
+dictionaries, so ``json.dumps`` works on it (also in strict mode: PSNR is
+capped, see :func:`accuracy_at_distance`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import cv2
+import numpy as np
+from scipy.spatial.distance import pdist
+from skimage.color import deltaE_ciede2000, rgb2lab
+from skimage.metrics import structural_similarity
+
+from worker.engine.color import luminance
+
+__all__ = [
+    "accuracy_at_distance",
+    "collage_metrics",
+    "detail_correlation",
+    "tile_statistics",
+    "viewing_blur",
+]
+
+# PSNR cap: the MSE is floored at 1e-10, so identical images score 100 dB, not inf.
+_MSE_FLOOR = 1e-10
+# Reference cell for relative tile areas (a classical 32 x 32 photomosaic cell).
+_CELL_AREA = 32 * 32
+# Variance below which a tile's high-pass detail counts as flat.
+_FLAT_VARIANCE = 1e-10
+
+
+def _check_rgb(image: np.ndarray, name: str) -> None:
+    if image.ndim != 3 or image.shape[2] != 3:
+        msg = f"{name} must be an (M, N, 3) RGB image, got shape {image.shape}"
+        raise ValueError(msg)
+    if image.shape[0] == 0 or image.shape[1] == 0:
+        msg = f"{name} is empty"
+        raise ValueError(msg)
+
+
+def _check_pair(first: np.ndarray, second: np.ndarray, names: tuple[str, str]) -> None:
+    _check_rgb(first, names[0])
+    _check_rgb(second, names[1])
+    if first.shape != second.shape:
+        msg = (
+            f"{names[0]} and {names[1]} must have the same shape, "
+            f"got {first.shape} and {second.shape}"
+        )
+        raise ValueError(msg)
+
+
+def _check_labels(labels: np.ndarray, shape: tuple[int, ...] | None = None) -> None:
+    if labels.ndim != 2 or labels.size == 0:
+        msg = f"labels must be a non-empty (H, W) array, got shape {labels.shape}"
+        raise ValueError(msg)
+    if not np.issubdtype(labels.dtype, np.integer):
+        msg = f"labels must be integers, got dtype {labels.dtype}"
+        raise ValueError(msg)
+    if labels.min() < 0:
+        msg = f"labels must be >= 0, got minimum {labels.min()}"
+        raise ValueError(msg)
+    if shape is not None and labels.shape != shape:
+        msg = f"labels must have shape {shape}, got {labels.shape}"
+        raise ValueError(msg)
+
+
+def _check_fraction(fraction: float) -> None:
+    if not (np.isfinite(fraction) and fraction >= 0):
+        msg = f"fraction must be a finite number >= 0, got {fraction}"
+        raise ValueError(msg)
+
+
+def _blur(image: np.ndarray, fraction: float) -> np.ndarray:
+    sigma = float(fraction) * float(np.hypot(image.shape[0], image.shape[1]))
+    image = np.ascontiguousarray(image, dtype=np.float32)
+    if sigma == 0:
+        return image.copy()
+    return cv2.GaussianBlur(image, (0, 0), sigmaX=sigma, sigmaY=sigma,
+                            borderType=cv2.BORDER_REFLECT)
+
+
+def viewing_blur(image: np.ndarray, fraction: float) -> np.ndarray:
+    """Gaussian blur modelling a viewing distance, ``sigma = fraction * diagonal``.
+
+    Parameters
+    ----------
+    image : (M, N) or (M, N, C) ndarray
+        Float image.
+    fraction : float
+        Sigma as a fraction of the image diagonal ``sqrt(M^2 + N^2)``, >= 0
+        (0 returns a copy). 0.02 on a 1024 x 768 image is a sigma of 25.6 px.
+
+    Returns
+    -------
+    ndarray of image's shape, float32
+        Blurred with reflected borders (``cv2.BORDER_REFLECT``).
+    """
+    if image.ndim not in (2, 3) or image.shape[0] == 0 or image.shape[1] == 0:
+        msg = f"image must be a non-empty (M, N) or (M, N, C) array, got shape {image.shape}"
+        raise ValueError(msg)
+    _check_fraction(fraction)
+    return _blur(image, fraction)
+
+
+def _psnr(first: np.ndarray, second: np.ndarray) -> float:
+    mse = float(np.mean((first.astype(np.float64) - second) ** 2))
+    return float(10.0 * np.log10(1.0 / max(mse, _MSE_FLOOR)))
+
+
+def _fraction_key(fraction: float) -> str:
+    return f"{fraction:g}"
+
+
+def accuracy_at_distance(
+    collage: np.ndarray,
+    target: np.ndarray,
+    *,
+    fractions: Sequence[float] = (0.01, 0.02, 0.04),
+) -> dict[str, Any]:
+    """Accuracy of a collage as seen from a distance.
+
+    For each viewing fraction, both images are blurred with
+    :func:`viewing_blur` and compared on luminance ``Y`` (YIQ, ALGORITHM.md
+    section 0): PSNR (data range 1) and SSIM
+    (``skimage.metrics.structural_similarity``, ``data_range=1``). The mean
+    CIEDE2000 difference (``skimage.color.deltaE_ciede2000`` on ``rgb2lab``) is
+    taken after the 2% blur, whatever ``fractions`` holds.
+
+    Parameters
+    ----------
+    collage, target : (M, N, 3) ndarray
+        RGB float images in [0, 1] of the same shape.
+    fractions : sequence of float
+        Blur sigmas as fractions of the image diagonal, each >= 0.
+
+    Returns
+    -------
+    dict
+        ``{"psnr_y": {"0.01": dB, ...}, "ssim_y": {"0.01": s, ...},
+        "ciede2000_2pct": mean deltaE}``, keys formatted with ``{:g}``. PSNR is
+        capped at 100 dB (MSE floored at 1e-10), so identical images give
+        100.0 rather than inf and the dictionary stays strict JSON.
+    """
+    _check_pair(collage, target, ("collage", "target"))
+    if len(fractions) == 0:
+        msg = "fractions must name at least one viewing fraction"
+        raise ValueError(msg)
+    for fraction in fractions:
+        _check_fraction(fraction)
+
+    collage_y = luminance(collage)
+    target_y = luminance(target)
+    psnr: dict[str, float] = {}
+    ssim: dict[str, float] = {}
+    for fraction in fractions:
+        blurred_c = _blur(collage_y, fraction)
+        blurred_t = _blur(target_y, fraction)
+        key = _fraction_key(fraction)
+        psnr[key] = _psnr(blurred_c, blurred_t)
+        ssim[key] = float(structural_similarity(blurred_c, blurred_t, data_range=1.0))
+
+    lab_c = rgb2lab(np.clip(_blur(collage, 0.02), 0.0, 1.0))
+    lab_t = rgb2lab(np.clip(_blur(target, 0.02), 0.0, 1.0))
+    ciede = float(np.mean(deltaE_ciede2000(lab_c, lab_t)))
+    return {"psnr_y": psnr, "ssim_y": ssim, "ciede2000_2pct": ciede}
+
+
+def _centroids(labels: np.ndarray, areas: np.ndarray, count: int) -> np.ndarray:
+    rows, cols = np.indices(labels.shape)
+    flat = labels.ravel()
+    safe = np.maximum(areas, 1)
+    centroid_r = np.bincount(flat, weights=rows.ravel(), minlength=count) / safe
+    centroid_c = np.bincount(flat, weights=cols.ravel(), minlength=count) / safe
+    return np.stack([centroid_r, centroid_c], axis=1)
+
+
+def tile_statistics(labels: np.ndarray, photo_ids: np.ndarray) -> dict[str, Any]:
+    """Counts and sizes of the tiles of a collage and how often photos repeat.
+
+    Parameters
+    ----------
+    labels : (H, W) int ndarray
+        Tile index of every pixel, in ``[0, K)``.
+    photo_ids : (K,) int ndarray
+        Library photo placed in each tile.
+
+    Returns
+    -------
+    dict
+        ``tile_count`` (K), ``empty_tiles`` (labels with no pixel),
+        ``area_px`` with ``min``, ``p10``, ``median``, ``mean``, ``p90``, ``max``
+        over all K tiles (pixels), ``median_area_cells`` (median area over a
+        32 x 32 cell), ``distinct_photos``, ``repeats`` (tiles whose photo is
+        also placed in another tile) and ``nearest_repeat_px``: the smallest
+        distance between the centroids (row, col) of two non-empty tiles
+        sharing a photo, or ``None`` if no photo repeats.
+    """
+    _check_labels(labels)
+    photo_ids = np.asarray(photo_ids)
+    if photo_ids.ndim != 1 or photo_ids.size == 0:
+        msg = f"photo_ids must be a non-empty (K,) array, got shape {photo_ids.shape}"
+        raise ValueError(msg)
+    if not np.issubdtype(photo_ids.dtype, np.integer):
+        msg = f"photo_ids must be integers, got dtype {photo_ids.dtype}"
+        raise ValueError(msg)
+    count = int(photo_ids.size)
+    if labels.max() >= count:
+        msg = f"labels must be < len(photo_ids) = {count}, got maximum {labels.max()}"
+        raise ValueError(msg)
+
+    areas = np.bincount(labels.ravel(), minlength=count)
+    _, inverse, uses = np.unique(photo_ids, return_inverse=True, return_counts=True)
+    repeated = uses[inverse] > 1
+
+    nearest: float | None = None
+    candidates = repeated & (areas > 0)
+    if np.count_nonzero(candidates) > 1:
+        centroids = _centroids(labels, areas, count)
+        groups = inverse[candidates]
+        points = centroids[candidates]
+        order = np.argsort(groups, kind="stable")
+        groups, points = groups[order], points[order]
+        starts = np.flatnonzero(np.r_[True, groups[1:] != groups[:-1]])
+        ends = np.r_[starts[1:], groups.size]
+        best = np.inf
+        for start, end in zip(starts, ends, strict=True):
+            if end - start > 1:
+                best = min(best, float(pdist(points[start:end]).min()))
+        nearest = None if np.isinf(best) else best
+
+    percentiles = np.percentile(areas, [10, 50, 90])
+    return {
+        "tile_count": count,
+        "empty_tiles": int(np.count_nonzero(areas == 0)),
+        "area_px": {
+            "min": int(areas.min()),
+            "p10": float(percentiles[0]),
+            "median": float(percentiles[1]),
+            "mean": float(areas.mean()),
+            "p90": float(percentiles[2]),
+            "max": int(areas.max()),
+        },
+        "median_area_cells": float(percentiles[1] / _CELL_AREA),
+        "distinct_photos": int(uses.size),
+        "repeats": int(np.count_nonzero(repeated)),
+        "nearest_repeat_px": nearest,
+    }
+
+
+def _high_pass(y: np.ndarray, sigma: float) -> np.ndarray:
+    low = cv2.GaussianBlur(y, (0, 0), sigmaX=sigma, sigmaY=sigma,
+                           borderType=cv2.BORDER_REFLECT)
+    return (y - low).astype(np.float64)
+
+
+def detail_correlation(
+    result: np.ndarray,
+    source_rendering: np.ndarray,
+    labels: np.ndarray,
+    *,
+    sigma: float = 2.0,
+) -> np.ndarray:
+    """Per-tile Pearson correlation of the high-pass detail of two renderings.
+
+    The detail of an image is ``D = Y - G_sigma(Y)`` of its luminance (sigma in
+    pixels, reflected borders). For every tile ``k`` the correlation of
+    ``D(result)`` and ``D(source_rendering)`` over the pixels labelled ``k`` is
+    returned: 1 when the tile's photo detail survived, ~0 when it was replaced.
+    Computed with ``np.bincount`` (two passes: means, then centred moments).
+
+    Parameters
+    ----------
+    result : (M, N, 3) ndarray
+        The post-processed collage, RGB in [0, 1].
+    source_rendering : (M, N, 3) ndarray
+        Each tile's photo placed as in the collage (the uncorrected collage).
+    labels : (M, N) int ndarray
+        Tile index of every pixel, >= 0; ``K = labels.max() + 1``.
+    sigma : float
+        Gaussian sigma of the high-pass, > 0.
+
+    Returns
+    -------
+    (K,) float64 ndarray
+        Correlation in [-1, 1]. A tile whose detail is flat in both images
+        scores 1.0, flat in only one 0.0; a label with no pixel is NaN.
+    """
+    _check_pair(result, source_rendering, ("result", "source_rendering"))
+    _check_labels(labels, result.shape[:2])
+    if not (np.isfinite(sigma) and sigma > 0):
+        msg = f"sigma must be a finite number > 0, got {sigma}"
+        raise ValueError(msg)
+
+    count = int(labels.max()) + 1
+    flat = labels.ravel()
+    detail_r = _high_pass(luminance(result), sigma).ravel()
+    detail_s = _high_pass(luminance(source_rendering), sigma).ravel()
+
+    n = np.bincount(flat, minlength=count).astype(np.float64)
+    safe_n = np.maximum(n, 1.0)
+    centred_r = detail_r - (np.bincount(flat, weights=detail_r, minlength=count) / safe_n)[flat]
+    centred_s = detail_s - (np.bincount(flat, weights=detail_s, minlength=count) / safe_n)[flat]
+    var_r = np.bincount(flat, weights=centred_r * centred_r, minlength=count) / safe_n
+    var_s = np.bincount(flat, weights=centred_s * centred_s, minlength=count) / safe_n
+    cov = np.bincount(flat, weights=centred_r * centred_s, minlength=count) / safe_n
+
+    flat_r = var_r <= _FLAT_VARIANCE
+    flat_s = var_s <= _FLAT_VARIANCE
+    denominator = np.sqrt(np.where(flat_r | flat_s, 1.0, var_r * var_s))
+    correlation = np.clip(cov / denominator, -1.0, 1.0)
+    correlation = np.where(flat_r | flat_s, np.where(flat_r & flat_s, 1.0, 0.0), correlation)
+    return np.where(n > 0, correlation, np.nan)
+
+
+def collage_metrics(
+    result: np.ndarray,
+    target: np.ndarray,
+    labels: np.ndarray,
+    photo_ids: np.ndarray,
+    *,
+    uncorrected: np.ndarray | None = None,
+) -> dict[str, Any]:
+    """All measures of one collage pass, ready for ``json.dumps``.
+
+    Parameters
+    ----------
+    result : (M, N, 3) ndarray
+        The collage to judge (post-processed or not), RGB in [0, 1].
+    target : (M, N, 3) ndarray
+        The target image.
+    labels : (M, N) int ndarray
+        Tile index of every pixel, in ``[0, K)``.
+    photo_ids : (K,) int ndarray
+        Library photo placed in each tile.
+    uncorrected : (M, N, 3) ndarray, optional
+        The collage before post-processing. When given, its own accuracy is
+        reported (the matching is judged by it, ALGORITHM.md note after
+        section 7) and the per-tile detail correlation of ``result`` with it.
+
+    Returns
+    -------
+    dict
+        ``accuracy`` (:func:`accuracy_at_distance` of ``result``), ``tiles``
+        (:func:`tile_statistics`) and, with ``uncorrected``,
+        ``accuracy_uncorrected`` and ``detail_correlation`` with ``median``,
+        ``mean``, ``min`` and ``p10`` over the non-empty tiles.
+    """
+    _check_pair(result, target, ("result", "target"))
+    _check_labels(labels, result.shape[:2])
+    if uncorrected is not None:
+        _check_pair(result, uncorrected, ("result", "uncorrected"))
+
+    metrics: dict[str, Any] = {
+        "accuracy": accuracy_at_distance(result, target),
+        "tiles": tile_statistics(labels, photo_ids),
+    }
+    if uncorrected is not None:
+        metrics["accuracy_uncorrected"] = accuracy_at_distance(uncorrected, target)
+        correlation = detail_correlation(result, uncorrected, labels)
+        correlation = correlation[np.isfinite(correlation)]
+        metrics["detail_correlation"] = {
+            "median": float(np.median(correlation)),
+            "mean": float(np.mean(correlation)),
+            "min": float(np.min(correlation)),
+            "p10": float(np.percentile(correlation, 10)),
+        }
+    return metrics

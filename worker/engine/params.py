@@ -1,0 +1,181 @@
+"""The collage parameters: thesis defaults, ranges, explanations, presets, JSON schema.
+
+One frozen dataclass, :class:`Params`. Every field carries its range and a
+one-line explanation in its metadata; :meth:`Params.validate` checks them all
+before any work starts and names the parameter and its range in the error.
+The same metadata generates the JSON schema the UI renders (``json_schema``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+__all__ = ["PRESETS", "Params", "json_schema", "make_params"]
+
+
+def _p(default: float | int, lo: float | int, hi: float | int, doc: str, group: str) -> Any:
+    return field(default=default, metadata={"min": lo, "max": hi, "doc": doc, "group": group})
+
+
+@dataclass(frozen=True)
+class Params:
+    """Every engine parameter, with the thesis's default values (ALGORITHM.md)."""
+
+    # output
+    size: int = _p(1024, 128, 4096, "Long side of the collage in pixels (working resolution).",
+                   "output")
+    # tiling (section 3)
+    levels: int = _p(3, 1, 5, "Refinement levels: 1 is a single pass of large tiles.", "tiling")
+    initial_tiles: float = _p(10.0, 1.0, 200.0,
+                              "Tiles at level 0 for a 640x480 target; scaled by area.", "tiling")
+    tile_growth: float = _p(5.0, 2.0, 8.0,
+                            "How many times more tiles each level has than the one before.",
+                            "tiling")
+    lloyd_iterations: int = _p(7, 0, 30, "Lloyd iterations of the centroidal Voronoi tiling.",
+                               "tiling")
+    # matching (section 4)
+    s_roi: float = _p(1.5, 1.0, 3.0,
+                      "Photo size relative to its tile: small keeps more of each photo, "
+                      "large gives more positions to choose from.", "matching")
+    w_luminance: float = _p(1.0, 0.0, 4.0, "Weight of luminance (Y) in the match energy.",
+                            "matching")
+    w_chroma: float = _p(0.5, 0.0, 4.0, "Weight of chrominance (I, Q) in the match energy.",
+                         "matching")
+    w_texture: float = _p(0.0, 0.0, 4.0, "Weight of texture contrast in the match energy.",
+                          "matching")
+    reduction_coarse: float = _p(0.33, 0.01, 1.0,
+                                 "Share of the library kept by the histogram pre-selection.",
+                                 "matching")
+    reduction_fine: float = _p(0.06, 0.002, 1.0,
+                               "Share of the library searched at 1/4 resolution.", "matching")
+    max_candidates_coarse: int = _p(300, 10, 5000,
+                                    "Cap on photos searched at 1/16 resolution per tile.",
+                                    "matching")
+    max_candidates_fine: int = _p(40, 2, 1000,
+                                  "Cap on photos searched at 1/4 resolution per tile.",
+                                  "matching")
+    tile_margin: float = _p(0.15, 0.0, 0.5,
+                            "Tiles are matched this much beyond their bounding box so seams "
+                            "can move.", "matching")
+    centre_bias: float = _p(0.15, 0.0, 2.0,
+                            "Preference for the central part of each photo.", "matching")
+    repetition_penalty: float = _p(0.5, 0.0, 4.0,
+                                   "Penalty for reusing a photo (more next to its own copy); "
+                                   "0 allows free repetition.", "matching")
+    # feature maps (section 1)
+    edge_floor: float = _p(0.1, 0.0, 0.95, "Minimum weight c of the edge map F.", "features")
+    salience_floor: float = _p(0.2, 0.0, 1.0, "Minimum of the salience map S.", "features")
+    # compositing (section 5)
+    feather: float = _p(8.0, 0.0, 64.0,
+                        "Largest feathering radius in pixels (used in smooth regions).",
+                        "compositing")
+    # refinement (section 6)
+    refine_fraction: float = _p(0.25, 0.0, 1.0,
+                                "Share of the next level's tiles refined (the worst matched).",
+                                "refinement")
+    # post-processing (section 7)
+    post_strength: float = _p(1.0, 0.0, 1.0,
+                              "Colour correction towards the target: 0 none, 1 full.",
+                              "postprocess")
+    base_blend: float = _p(0.67, 0.0, 1.0,
+                           "Weight of the new (target) base against the collage's own base.",
+                           "postprocess")
+    detail_amount: float = _p(0.5, 0.0, 2.0,
+                              "Detail enhancement: target detail bent into the photos' texture.",
+                              "postprocess")
+
+    def validate(self) -> Params:
+        """Raise ``ValueError`` naming the first parameter out of its range."""
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            lo, hi = f.metadata["min"], f.metadata["max"]
+            if isinstance(value, bool) or not isinstance(value, int | float):
+                msg = f"parameter {f.name!r} must be a number in [{lo}, {hi}], got {value!r}"
+                raise ValueError(msg)
+            if f.type in ("int", int) and int(value) != value:
+                msg = f"parameter {f.name!r} must be a whole number in [{lo}, {hi}], got {value!r}"
+                raise ValueError(msg)
+            if not lo <= value <= hi:
+                msg = f"parameter {f.name!r} = {value} is out of range [{lo}, {hi}]"
+                raise ValueError(msg)
+        if self.reduction_fine > self.reduction_coarse:
+            msg = (f"parameter 'reduction_fine' = {self.reduction_fine} must not exceed "
+                   f"'reduction_coarse' = {self.reduction_coarse}")
+            raise ValueError(msg)
+        return self
+
+    def replace(self, **changes: Any) -> Params:
+        """A validated copy with ``changes`` applied (unknown names are an error)."""
+        return make_params(dataclasses.asdict(self) | changes)
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+PRESETS: dict[str, dict[str, Any]] = {
+    # few, large tiles; most of each photo kept; gentle correction
+    "discernible": {"initial_tiles": 7.0, "s_roi": 1.3, "levels": 2, "refine_fraction": 0.2,
+                    "post_strength": 0.8, "detail_amount": 0.3},
+    "balanced": {},
+    # more tiles, more positions to choose from, more refinement
+    "accurate": {"initial_tiles": 14.0, "s_roi": 2.0, "levels": 3, "refine_fraction": 0.35,
+                 "tile_growth": 5.0, "detail_amount": 0.7},
+}
+
+
+def _coerce(name: str, value: Any, annotation: Any) -> Any:
+    if isinstance(value, str):
+        try:
+            value = json.loads(value)
+        except json.JSONDecodeError:
+            msg = f"parameter {name!r} must be a number, got {value!r}"
+            raise ValueError(msg) from None
+    if annotation in ("float", float) and isinstance(value, int) and not isinstance(value, bool):
+        value = float(value)
+    return value
+
+
+def make_params(values: Mapping[str, Any] | None = None, *, preset: str = "balanced") -> Params:
+    """Build validated :class:`Params` from a preset plus overrides (strings are parsed).
+
+    Unknown names and out-of-range values raise ``ValueError`` before any work.
+    """
+    if preset not in PRESETS:
+        msg = f"unknown preset {preset!r}; choose one of {', '.join(PRESETS)}"
+        raise ValueError(msg)
+    fields = {f.name: f for f in dataclasses.fields(Params)}
+    merged: dict[str, Any] = dict(PRESETS[preset])
+    for name, value in (values or {}).items():
+        if name not in fields:
+            msg = f"unknown parameter {name!r}; known: {', '.join(sorted(fields))}"
+            raise ValueError(msg)
+        merged[name] = _coerce(name, value, fields[name].type)
+    return Params(**merged).validate()
+
+
+def json_schema() -> dict[str, Any]:
+    """JSON schema of :class:`Params` with defaults, ranges, explanations and presets."""
+    properties: dict[str, Any] = {}
+    defaults = Params()
+    for f in dataclasses.fields(Params):
+        kind = "integer" if f.type in ("int", int) else "number"
+        properties[f.name] = {
+            "type": kind,
+            "default": getattr(defaults, f.name),
+            "minimum": f.metadata["min"],
+            "maximum": f.metadata["max"],
+            "description": f.metadata["doc"],
+            "x-group": f.metadata["group"],
+        }
+    return {
+        "$schema": "https://json-schema.org/draft/2020-12/schema",
+        "title": "Photocollage parameters",
+        "type": "object",
+        "additionalProperties": False,
+        "properties": properties,
+        "x-presets": {name: make_params(preset=name).to_dict() for name in PRESETS},
+    }

@@ -1,0 +1,491 @@
+"""The multi-pass collage pipeline as a stream of typed events (ALGORITHM.md sections 1-8).
+
+``iter_events(target, library, params, rng=...)`` yields :data:`Event` values:
+stage changes, progress, one :class:`PassDone` per refinement level (that
+pass's collage, its error map and an image of the next level's active tiles)
+and finally :class:`Finished` with the corrected collage, the label map and
+the plan. It never prints and touches no file: the CLI draws progress bars
+from the events, the worker publishes them.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import Executor
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+import cv2
+import numpy as np
+
+from . import compositing, metrics, postprocess, refine, tiling
+from .color import rgb_to_yiq
+from .features import edge_maps, salience_map, texture_contrast
+from .matching import (
+    COARSE_FACTOR,
+    FINE_FACTOR,
+    Candidate,
+    MatchTarget,
+    TileJob,
+    match_tiles,
+    select_placements,
+)
+from .params import Params
+
+__all__ = [
+    "MIN_LIBRARY_PHOTOS",
+    "Event",
+    "Finished",
+    "PassDone",
+    "Progress",
+    "StageStarted",
+    "iter_events",
+    "run",
+]
+
+#: A collage needs at least this many indexed photos.
+MIN_LIBRARY_PHOTOS = 2
+#: Texture contrast radius at the matching resolutions (the index uses the same).
+TAU_RADIUS = 2
+
+
+@dataclass(frozen=True)
+class StageStarted:
+    stage: str
+    level: int | None = None
+    type: Literal["stage"] = "stage"
+
+
+@dataclass(frozen=True)
+class Progress:
+    stage: str
+    done: int
+    total: int
+    level: int | None = None
+    type: Literal["progress"] = "progress"
+
+
+@dataclass(frozen=True)
+class PassDone:
+    """One refinement level composited: ``collage`` (H, W, 3) uncorrected RGB,
+    ``error_map`` (H, W) ``E_final`` (eq 4.8) against the next level's edge map,
+    ``active_overlay`` (H, W, 3) the collage with the next level's active tiles
+    outlined (None after the last level)."""
+
+    level: int
+    collage: np.ndarray
+    error_map: np.ndarray
+    active_overlay: np.ndarray | None
+    n_tiles: int
+    n_active: int
+    next_active: int
+    metrics: dict[str, Any]
+    type: Literal["pass"] = "pass"
+
+
+@dataclass(frozen=True)
+class Finished:
+    """The corrected ``result`` and ``uncorrected`` collage (H, W, 3), the
+    ``labels`` (H, W) int32 index into ``plan["tiles"]``, the JSON-ready plan."""
+
+    result: np.ndarray
+    uncorrected: np.ndarray
+    labels: np.ndarray
+    correction: np.ndarray
+    plan: dict[str, Any]
+    type: Literal["done"] = "done"
+
+
+Event = StageStarted | Progress | PassDone | Finished
+
+#: Runs ``match_tiles`` over job chunks; the default runs them in this process.
+MatchRunner = Callable[[Sequence[TileJob], MatchTarget, Params], Iterator[list[list[Candidate]]]]
+
+
+@dataclass
+class _Placed:
+    """A tile as composited: the photo, where it sits, and which level made it."""
+
+    photo: int
+    level: int
+    size: tuple[int, int]
+    offset: tuple[int, int]
+    energy: float
+
+
+@dataclass
+class _State:
+    canvas: np.ndarray
+    owner: np.ndarray  # (H, W) int32 index into placed, -1 = not yet covered
+    placed: list[_Placed] = field(default_factory=list)
+    use_counts: dict[int, int] = field(default_factory=dict)
+
+
+def resize_target(target: np.ndarray, size: int) -> np.ndarray:
+    """The target as float32 RGB with its long side ``size`` (INTER_AREA to shrink)."""
+    if target.ndim != 3 or target.shape[2] != 3:
+        msg = f"target must be an (M, N, 3) RGB image, got shape {target.shape}"
+        raise ValueError(msg)
+    image = target.astype(np.float32)
+    if image.max() > 1.0 + 1e-6:
+        image = image / 255.0
+    h, w = image.shape[:2]
+    scale = size / max(h, w)
+    shape = (max(1, round(w * scale)), max(1, round(h * scale)))
+    interp = cv2.INTER_AREA if scale < 1 else cv2.INTER_CUBIC
+    return np.clip(cv2.resize(image, shape, interpolation=interp), 0.0, 1.0)
+
+
+def _shrink(image: np.ndarray, factor: int) -> np.ndarray:
+    h, w = image.shape[:2]
+    shape = (max(1, -(-w // factor)), max(1, -(-h // factor)))
+    return cv2.resize(image, shape, interpolation=cv2.INTER_AREA)
+
+
+def _pass_features(yiq: np.ndarray, factor: int) -> np.ndarray:
+    small = _shrink(yiq, factor)
+    tau = texture_contrast(small[..., 0], TAU_RADIUS)
+    return np.concatenate([small, tau[..., None]], axis=2).astype(np.float32)
+
+
+def _tile_radii(shape: tuple[int, int], counts: Sequence[int]) -> list[float]:
+    area = shape[0] * shape[1]
+    return [math.sqrt(area / (math.pi * n)) for n in counts]
+
+
+def _local_runner(library) -> MatchRunner:
+    def run(jobs, target, params):
+        for job in jobs:
+            yield match_tiles([job], target, library, params)
+
+    return run
+
+
+def executor_runner(executor: Executor, library_path: str, *, chunks: int = 8) -> MatchRunner:
+    """A runner that splits a pass's tiles over ``executor``'s processes."""
+
+    def run(jobs, target, params):
+        if not jobs:
+            return
+        size = max(1, math.ceil(len(jobs) / chunks))
+        parts = [jobs[i:i + size] for i in range(0, len(jobs), size)]
+        futures = [executor.submit(_match_in_worker, library_path, part, target, params)
+                   for part in parts]
+        for future in futures:
+            yield future.result()
+
+    return run
+
+
+_WORKER_LIBRARIES: dict[str, Any] = {}
+
+
+def _match_in_worker(library_path: str, jobs, target, params) -> list[list[Candidate]]:
+    """Process-pool entry point: the library is opened once per process."""
+    from .store import Library
+
+    library = _WORKER_LIBRARIES.get(library_path)
+    if library is None:
+        cv2.setNumThreads(1)
+        library = _WORKER_LIBRARIES[library_path] = Library.open(library_path)
+    return match_tiles(jobs, target, library, params)
+
+
+def _tile_jobs(tiles: tiling.Tiling, active: np.ndarray, level: int, margin: float,
+               shape: tuple[int, int]) -> list[TileJob]:
+    """Matching jobs for the active tiles: bounding boxes grown by ``margin``
+    times the tile's long side; the mask M is the tile dilated into that margin
+    with a soft falloff, so the match stays valid when the seam moves."""
+    boxes = tiles.bboxes()
+    jobs = []
+    for k in active:
+        r0, c0, r1, c1 = (int(v) for v in boxes[k])
+        grow = max(1, round(margin * max(r1 - r0, c1 - c0)))
+        g0, h0 = max(0, r0 - grow), max(0, c0 - grow)
+        g1, h1 = min(shape[0], r1 + grow), min(shape[1], c1 + grow)
+        inside = (tiles.labels[g0:g1, h0:h1] == k).astype(np.float32)
+        sigma = max(0.5, grow / 2.0)
+        soft = cv2.GaussianBlur(inside, (0, 0), sigma) * 2.0
+        mask = np.clip(np.maximum(inside, soft), 0.0, 1.0)
+        jobs.append(TileJob(int(k), level, (g0, h0, g1, h1), mask))
+    return jobs
+
+
+def _adjacency(labels: np.ndarray, n: int) -> list[set[int]]:
+    """Tiles sharing a boundary, from horizontally and vertically adjacent pixels."""
+    pairs = []
+    for a, b in ((labels[:, :-1], labels[:, 1:]), (labels[:-1, :], labels[1:, :])):
+        differ = a != b
+        pairs.append(np.stack([a[differ], b[differ]], axis=1))
+    both = np.unique(np.concatenate(pairs), axis=0)
+    neighbours: list[set[int]] = [set() for _ in range(n)]
+    for p, q in both:
+        if p >= 0 and q >= 0:
+            neighbours[p].add(int(q))
+            neighbours[q].add(int(p))
+    return neighbours
+
+
+def _context_photos(state: _State, tiles: tiling.Tiling, active: np.ndarray) -> list[set[int]]:
+    """Photos of already composited tiles under or next to each active tile."""
+    out = []
+    boxes = tiles.bboxes()
+    kernel = np.ones((7, 7), np.uint8)
+    h, w = state.owner.shape
+    for k in active:
+        r0, c0, r1, c1 = (int(v) for v in boxes[k])
+        r0, c0, r1, c1 = max(0, r0 - 3), max(0, c0 - 3), min(h, r1 + 3), min(w, c1 + 3)
+        near = cv2.dilate((tiles.labels[r0:r1, c0:c1] == k).astype(np.uint8), kernel)
+        owners = np.unique(state.owner[r0:r1, c0:c1][near.astype(bool)])
+        out.append({state.placed[o].photo for o in owners if o >= 0})
+    return out
+
+
+class _Photos:
+    """Photo pixels at working resolution, from the index's previews (cached)."""
+
+    def __init__(self, library) -> None:
+        self.library = library
+        self.cache: dict[int, np.ndarray] = {}
+
+    def render(self, photo: int, size: tuple[int, int]) -> np.ndarray:
+        preview = self.cache.get(photo)
+        if preview is None:
+            preview = self.cache[photo] = self.library.preview(photo)
+        h, w = size
+        interp = cv2.INTER_AREA if h < preview.shape[0] else cv2.INTER_LINEAR
+        return cv2.resize(preview, (w, h), interpolation=interp)
+
+
+def _overlay(collage: np.ndarray, labels: np.ndarray, active: np.ndarray) -> np.ndarray:
+    """The collage dimmed outside the active tiles, their outlines drawn in."""
+    inside = np.isin(labels, active)
+    out = collage.copy()
+    out[~inside] *= 0.45
+    edges = np.zeros(labels.shape, bool)
+    edges[:, 1:] |= labels[:, 1:] != labels[:, :-1]
+    edges[1:, :] |= labels[1:, :] != labels[:-1, :]
+    edges = cv2.dilate(edges.astype(np.uint8), np.ones((2, 2), np.uint8)).astype(bool) & inside
+    out[edges] = (1.0, 0.25, 0.1)
+    return out
+
+
+def iter_events(
+    target: np.ndarray,
+    library,
+    params: Params,
+    *,
+    rng: np.random.Generator | int | None = None,
+    runner: MatchRunner | None = None,
+) -> Iterator[Event]:
+    """Run the whole pipeline, yielding events; see the module docstring.
+
+    Parameters
+    ----------
+    target : (M, N, 3) ndarray
+        RGB target, float in [0, 1] or uint8.
+    library : Library
+        An opened photo index (``store.Library``).
+    params : Params
+        Validated before any work.
+    rng : Generator, int or None
+        Seeds the tilings; a seed reproduces the collage bit for bit.
+    runner : callable, optional
+        Runs the matching of a pass (see :func:`executor_runner`); default: here.
+    """
+    params.validate()
+    if len(library) < MIN_LIBRARY_PHOTOS:
+        msg = (f"the library has {len(library)} photo(s); a collage needs at least "
+               f"{MIN_LIBRARY_PHOTOS}: index more photos first")
+        raise ValueError(msg)
+    rng = np.random.default_rng(rng)
+    runner = runner or _local_runner(library)
+    timings: dict[str, float] = {}
+    clock = time.perf_counter()
+
+    def lap(name: str) -> None:
+        nonlocal clock
+        now = time.perf_counter()
+        timings[name] = timings.get(name, 0.0) + now - clock
+        clock = now
+
+    yield StageStarted("features")
+    image = resize_target(target, params.size)
+    shape = image.shape[:2]
+    yiq = rgb_to_yiq(image)
+    counts = tiling.tile_counts(shape, initial_tiles=params.initial_tiles,
+                                growth=params.tile_growth, levels=params.levels)
+    radii = _tile_radii(shape, counts)
+    half = _shrink(yiq[..., 0], 2)
+    edge_radii = [float(np.clip(r / 12.0, 1.0, 24.0)) for r in radii]
+    edge_half = edge_maps(half, edge_radii, floor=params.edge_floor)
+    edge_full = np.stack([cv2.resize(e, (shape[1], shape[0]), interpolation=cv2.INTER_LINEAR)
+                          for e in edge_half])
+    sal_radius = max(2, round(radii[-1] / 16))
+    salience = cv2.resize(salience_map(half, sal_radius, floor=params.salience_floor),
+                          (shape[1], shape[0]), interpolation=cv2.INTER_LINEAR)
+    match_target = MatchTarget(
+        coarse=_pass_features(yiq, COARSE_FACTOR),
+        fine=_pass_features(yiq, FINE_FACTOR),
+        edge_coarse=np.stack([_shrink(e, COARSE_FACTOR) for e in edge_full]),
+        edge_fine=np.stack([_shrink(e, FINE_FACTOR) for e in edge_full]),
+    )
+    lap("features")
+
+    photos = _Photos(library)
+    state = _State(canvas=np.zeros((*shape, 3), np.float32),
+                   owner=np.full(shape, -1, dtype=np.int32))
+
+    yield StageStarted("tiling", 0)
+    tiles = _tiling(edge_full[0], counts[0], params, rng)
+    active = np.arange(tiles.n_tiles)
+    lap("tiling")
+    for level in range(params.levels):
+        yield StageStarted("matching", level)
+        jobs = _tile_jobs(tiles, active, level, params.tile_margin, shape)
+        candidates: list[list[Candidate]] = []
+        yield Progress("matching", 0, len(jobs), level)
+        for part in runner(jobs, match_target, params):
+            candidates.extend(part)
+            yield Progress("matching", len(candidates), len(jobs), level)
+        neighbours_all = _adjacency(tiles.labels, tiles.n_tiles)
+        local = {int(k): i for i, k in enumerate(active)}
+        neighbours = [[local[j] for j in neighbours_all[k] if j in local] for k in active]
+        context = _context_photos(state, tiles, active) if level > 0 else None
+        chosen = select_placements(candidates, neighbours, penalty=params.repetition_penalty,
+                                   context=context, use_counts=state.use_counts)
+        lap("matching")
+
+        yield StageStarted("compositing", level)
+        _composite(state, tiles, active, chosen, level, photos, params)
+        lap("compositing")
+
+        collage_yiq = rgb_to_yiq(state.canvas)
+        next_level = level + 1
+        if next_level < params.levels:
+            yield StageStarted("tiling", next_level)
+            next_tiles = _tiling(edge_full[next_level], counts[next_level], params, rng)
+            errors = refine.error_map(collage_yiq, yiq, salience, edge_full[next_level],
+                                      w_luminance=params.w_luminance, w_chroma=params.w_chroma)
+            density = refine.error_density(errors, next_tiles.labels, next_tiles.n_tiles)
+            next_active = refine.select_active(density, params.refine_fraction)
+            overlay = _overlay(state.canvas, next_tiles.labels, next_active)
+            lap("tiling")
+        else:
+            errors = refine.error_map(collage_yiq, yiq, salience, edge_full[level],
+                                      w_luminance=params.w_luminance, w_chroma=params.w_chroma)
+            next_tiles, next_active, overlay = None, np.zeros(0, int), None
+        pass_metrics = metrics.accuracy_at_distance(state.canvas, image)
+        yield PassDone(level, state.canvas.copy(), errors, overlay, tiles.n_tiles, len(active),
+                       len(next_active), pass_metrics)
+        lap("metrics")
+        if next_tiles is None or len(next_active) == 0:
+            break
+        tiles, active = next_tiles, next_active
+
+    yield StageStarted("postprocess")
+    labels, visible = _visible_labels(state.owner)
+    uncorrected = state.canvas
+    photo_ids = np.array([state.placed[i].photo for i in visible], dtype=np.int64)
+    areas = np.bincount(labels.ravel(), minlength=len(visible))
+    scale = _prominent_radius(areas)
+    result = postprocess.postprocess(uncorrected, image, scale=scale,
+                                     strength=params.post_strength, base_blend=params.base_blend,
+                                     detail_amount=params.detail_amount)
+    lap("postprocess")
+    yield StageStarted("metrics")
+    report = metrics.collage_metrics(result, image, labels, photo_ids, uncorrected=uncorrected)
+    report["uncorrected"] = metrics.accuracy_at_distance(uncorrected, image)
+    lap("metrics")
+    plan = _plan(state, visible, labels, library, params, shape, timings, report)
+    yield Finished(result, uncorrected, labels, (result - uncorrected).astype(np.float32), plan)
+
+
+def _tiling(edge: np.ndarray, n: int, params: Params, rng: np.random.Generator) -> tiling.Tiling:
+    """Centroidal Voronoi tiling with the edge map as mass: denser where there is
+    structure (low F), at most 3x denser, so tiles stay roughly equal (section 3)."""
+    density = 0.5 + (1.0 - edge)
+    return tiling.centroidal_voronoi(density, n, iterations=params.lloyd_iterations, rng=rng)
+
+
+def _composite(state: _State, tiles: tiling.Tiling, active: np.ndarray,
+               chosen: Sequence[Candidate], level: int, photos: _Photos, params: Params) -> None:
+    """Path-cost regions over the chosen photos' edges, then feathered blending (section 5)."""
+    shape = state.owner.shape
+    images = [photos.render(c.photo, c.size) for c in chosen]
+    offsets = [c.offset for c in chosen]
+    sites = tiles.sites[active]
+    region = np.isin(tiles.labels, active)
+    lookup = np.full(tiles.n_tiles, -1, dtype=np.int32)
+    lookup[active] = np.arange(len(active), dtype=np.int32)
+    fallback = lookup[tiles.labels]
+    radius = max(2.0, math.sqrt(np.mean(tiles.areas()[active]) / math.pi) / 4.0)
+    proximity = compositing.boundary_proximity(tiles.labels, radius=radius)
+    cost = compositing.combined_edge_weight(images, offsets, shape, proximity)
+    allowed = np.array([(r, c, r + s[0], c + s[1]) for (r, c), s in
+                        zip(offsets, (c.size for c in chosen), strict=True)], dtype=np.int64)
+    labels = compositing.path_cost_labels(sites, cost, allowed=allowed, fallback_labels=fallback,
+                                          mask=region if level > 0 else None)
+    strength = np.clip(cost / max(float(cost.max()), 1e-6), 0.0, 1.0)
+    radii = (1.0, max(1.0, params.feather / 3.0), max(1.0, params.feather))
+    state.canvas = compositing.composite(state.canvas, images, offsets, labels, strength,
+                                         radii=radii, mask=region if level > 0 else None)
+    base = len(state.placed)
+    for c in chosen:
+        state.placed.append(_Placed(c.photo, level, c.size, c.offset, c.energy))
+    inside = labels >= 0
+    state.owner[inside] = labels[inside] + base
+
+
+def _visible_labels(owner: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Renumber the owner map to the tiles that are still visible."""
+    visible, labels = np.unique(owner, return_inverse=True)
+    return labels.reshape(owner.shape).astype(np.int32), visible
+
+
+def _prominent_radius(areas: np.ndarray) -> float:
+    """Equivalent radius of the tile holding the median pixel (the prominent tiles)."""
+    order = np.sort(areas)
+    cumulative = np.cumsum(order)
+    median_area = order[np.searchsorted(cumulative, cumulative[-1] / 2)]
+    return max(4.0, math.sqrt(median_area / math.pi))
+
+
+def _plan(state: _State, visible: np.ndarray, labels: np.ndarray, library, params: Params,
+          shape: tuple[int, int], timings: dict[str, float], report: dict[str, Any]) -> dict:
+    boxes = tiling.Tiling(np.zeros((len(visible), 2)), labels).bboxes()
+    areas = np.bincount(labels.ravel(), minlength=len(visible))
+    tiles = []
+    for i, owner in enumerate(visible):
+        placed = state.placed[owner]
+        height, width = (int(v) for v in library.sizes[placed.photo])
+        tiles.append({
+            "id": i,
+            "photo": {"sha256": library.sha256[placed.photo], "name": library.names[placed.photo]},
+            "level": placed.level,
+            "size": list(placed.size),
+            "scale": placed.size[0] / height,
+            "translation": list(placed.offset),
+            "bbox": [int(v) for v in boxes[i]],
+            "area": int(areas[i]),
+            "energy": placed.energy,
+        })
+    return {
+        "format": 1,
+        "size": list(shape),
+        "params": params.to_dict(),
+        "timings": {k: round(v, 4) for k, v in timings.items()},
+        "tiles": tiles,
+        "metrics": report,
+    }
+
+
+def run(target: np.ndarray, library, params: Params, **kwargs: Any) -> Finished:
+    """Run :func:`iter_events` to the end and return its :class:`Finished` event."""
+    for event in iter_events(target, library, params, **kwargs):
+        if isinstance(event, Finished):
+            return event
+    msg = "the pipeline ended without a result"
+    raise RuntimeError(msg)

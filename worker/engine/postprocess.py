@@ -1,0 +1,426 @@
+"""Colour correction of a finished collage (thesis chapter 6, ALGORITHM.md section 7).
+
+The collage ``C`` is split into an object (base) layer and a texture (detail)
+layer, ``C = C_B + C_D`` (eq 6.1), by an edge-preserving smoothing that also
+removes high-contrast texture (:func:`texture_simplify`, eq 6.12-6.13). The
+base is replaced by the target ``T`` filtered across the collage's objects,
+``P_B = B_cross(T, C_B)`` (:func:`new_base`, eq 6.6), so that the target's low
+frequencies take the shapes of the photos' objects while the target's own
+edges and details do not pass. Fine target detail only comes in bent along the
+collage's own details and where the collage is already textured,
+``P_0 = tau(C) [B_cross(T, C) - G_r(T)]`` (:func:`detail_enhancement`, eq 6.8).
+The result is ``P_final = P_B' + C_D + P_0`` (eq 6.9), the old base blended
+back in, ``P_B' = b P_B + (1 - b) C_B`` (thesis 7.2.14: the new base about twice
+as prominent as the old, ``b = 2/3``); see :func:`postprocess`.
+
+Filters
+-------
+The thesis uses (cross-)bilateral filters throughout. A windowed joint bilateral
+filter at tile scale (radii of 30-100 px) costs seconds per megapixel and grows
+with the square of the window, so each step uses the fastest filter that
+behaves like it there:
+
+- :func:`texture_simplify` uses the domain transform
+  (``cv2.ximgproc.dtFilter``, recursive mode ``DTF_RF``; Gastal and Oliveira
+  2011), whose cost does not depend on the radius. Guided by the simplified
+  image ``I'`` it gives the same flat, edge-bounded abstraction as a joint
+  bilateral filter with that guide (compared side by side on sample photos;
+  the final per-tile detail correlation differed by 0.01, 0.96 against 0.97).
+- :func:`new_base` uses the guided filter (``cv2.ximgproc.guidedFilter``; He
+  et al. 2013) with ``C_B`` as the guide. Its output is, around every pixel, an
+  affine function of the guide whose coefficients are box-averaged at the tile
+  scale: all its fine structure comes from the collage, none from the target.
+  It looks like the joint bilateral ``B_cross(T, C_B)``. The domain transform
+  was rejected here: its edge distance accumulates along the collage's smooth
+  shading, its effective radius shrinks there, and the target's face showed
+  through ``P_B`` on the sample photos.
+- :func:`detail_enhancement` uses ``cv2.ximgproc.jointBilateralFilter`` (the
+  window is small, so it is cheap) because its spatial kernel is exactly the
+  truncated Gaussian of ``cv2.GaussianBlur`` with the same window: where the
+  collage has no detail, ``B_cross(T, C) - G_r(T)`` is then exactly 0, so no
+  target detail leaks in there.
+
+Colour space
+------------
+Guides and texture contrast are computed in YIQ (ALGORITHM.md section 0): the
+guides' colour distance is then dominated by luminance, where the objects'
+edges are, chrominance edges count less, and ``tau`` is the texture contrast of
+``Y``. The layers themselves are combined in RGB: every filter is linear in the
+image it filters (the guide fixes the weights), so filtering R, G, B or Y, I, Q
+gives the same result. ``P_0`` is luminance only (equal in R, G and B, which
+changes Y and leaves I and Q alone since the Y column of YIQ -> RGB is all
+ones): fine chrominance detail would show as colour fringes.
+
+A radius ``r`` means a spatial sigma of ``r / 2``, the convention of ``G_r`` in
+``features.gaussian_blur``.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from worker.engine.color import luminance, rgb_to_yiq
+from worker.engine.features import median_filter, texture_contrast
+
+__all__ = [
+    "detail_enhancement",
+    "new_base",
+    "postprocess",
+    "texture_simplify",
+]
+
+# tau is divided by this percentile of itself, floored at _TAU_FLOOR (a luminance
+# contrast), and clipped to [0, 1]: the most textured 5% of the image count as fully
+# textured, and a nearly flat image is not inflated to full texture.
+_TAU_PERCENTILE = 95.0
+_TAU_FLOOR = 0.02
+# Domain-transform iterations (3 is the authors' recommendation).
+_DT_ITERATIONS = 3
+_DEFAULT_RANGE_SIGMA = 0.1
+
+
+def _check_image(image: np.ndarray, name: str) -> np.ndarray:
+    if image.ndim != 3 or image.shape[2] != 3:
+        msg = f"{name} must be an (M, N, 3) RGB image, got shape {image.shape}"
+        raise ValueError(msg)
+    if image.shape[0] < 2 or image.shape[1] < 2:
+        msg = f"{name} must be at least 2 x 2 pixels, got shape {image.shape}"
+        raise ValueError(msg)
+    if not np.issubdtype(image.dtype, np.floating):
+        msg = f"{name} must be a float image in [0, 1], got dtype {image.dtype}"
+        raise ValueError(msg)
+    if not np.isfinite(image).all():
+        msg = f"{name} contains NaN or infinite values"
+        raise ValueError(msg)
+    return np.ascontiguousarray(image, dtype=np.float32)
+
+
+def _check_same_shape(first: np.ndarray, second: np.ndarray, names: tuple[str, str]) -> None:
+    if first.shape != second.shape:
+        msg = (
+            f"{names[0]} and {names[1]} must have the same shape, "
+            f"got {first.shape} and {second.shape}"
+        )
+        raise ValueError(msg)
+
+
+def _check_positive(value: float, name: str) -> None:
+    if not (np.isfinite(value) and value > 0):
+        msg = f"{name} must be a finite number > 0, got {value!r}"
+        raise ValueError(msg)
+
+
+def _check_non_negative(value: float, name: str) -> None:
+    if not (np.isfinite(value) and value >= 0):
+        msg = f"{name} must be a finite number >= 0, got {value!r}"
+        raise ValueError(msg)
+
+
+def _check_unit(value: float, name: str) -> None:
+    if not 0.0 <= value <= 1.0:
+        msg = f"{name} must be in [0, 1], got {value!r}"
+        raise ValueError(msg)
+
+
+def _check_texture_radius(texture_radius: int | None) -> None:
+    if texture_radius is not None and not (
+        isinstance(texture_radius, int | np.integer) and texture_radius >= 1
+    ):
+        msg = f"texture_radius must be an integer >= 1 or None, got {texture_radius!r}"
+        raise ValueError(msg)
+
+
+def _texture_weight(y: np.ndarray, radius: int) -> np.ndarray:
+    """Texture contrast ``tau_r(Y)`` (eq 3.1) normalised to [0, 1].
+
+    Divided by its 95th percentile (at least 0.02, a faint texture) and clipped.
+    """
+    tau = texture_contrast(y, radius)
+    reference = max(float(np.percentile(tau, _TAU_PERCENTILE)), _TAU_FLOOR)
+    return np.clip(tau * np.float32(1.0 / reference), 0.0, 1.0)
+
+
+def _wide_blur(image: np.ndarray, radius: float) -> np.ndarray:
+    """``G_R`` (sigma ``R / 2``) of an (M, N, C) image, computed at reduced resolution.
+
+    The image is area-averaged by a factor ``f ~ sigma / 4``, blurred with the
+    remaining sigma and brought back by bilinear interpolation: a smooth
+    approximation of the full-resolution blur (used only as a guide) at a
+    fraction of its cost for the tile-scale radii.
+    """
+    sigma = radius / 2.0
+    factor = int(sigma // 4.0)
+    rows, cols = image.shape[:2]
+    if factor < 2 or min(rows, cols) < 4 * factor:
+        return cv2.GaussianBlur(image, (0, 0), sigmaX=sigma, sigmaY=sigma,
+                                borderType=cv2.BORDER_REFLECT)
+    small = cv2.resize(image, (-(-cols // factor), -(-rows // factor)),
+                       interpolation=cv2.INTER_AREA)
+    # Area averaging already spreads by a box of width f (variance f^2 / 12).
+    rest = np.sqrt(max(sigma**2 - factor**2 / 12.0, 0.25)) / factor
+    small = cv2.GaussianBlur(small, (0, 0), sigmaX=rest, sigmaY=rest,
+                             borderType=cv2.BORDER_REFLECT)
+    return cv2.resize(small, (cols, rows), interpolation=cv2.INTER_LINEAR)
+
+
+def _simplified_guide(yiq: np.ndarray, tau: np.ndarray, texture_radius: int,
+                      radius: float) -> np.ndarray:
+    """``I' = (1 - tau) I + tau G_R(I)`` per YIQ channel (eq 6.13), with ``I = M(C, r_tau)``."""
+    median = np.dstack([median_filter(yiq[..., k], texture_radius) for k in range(3)])
+    blurred = _wide_blur(yiq, radius)
+    return median + tau[..., None] * (blurred - median)
+
+
+def texture_simplify(
+    image: np.ndarray,
+    *,
+    radius: float,
+    range_sigma: float = _DEFAULT_RANGE_SIGMA,
+    texture_radius: int | None = None,
+) -> np.ndarray:
+    """Object layer ``C_B = TextureSimplify(C)``: textures removed, object edges kept.
+
+    A cross filter of the image whose edge term comes from
+    ``I' = (1 - tau(C)) I + tau(C) G_R(I)`` (eq 6.12-6.13), ``G_R`` the Gaussian
+    at the filter's own radius. Where the image is textured the guide is its
+    blur, so texture edges, even high-contrast ones, no longer stop the
+    smoothing; clean step edges, where ``tau ~ 0`` (``features.texture_contrast``),
+    stay in the guide and are kept. ``I`` is the median ``M(C, r_tau)`` rather
+    than ``C`` itself: sparse fine details (stars, thin lines, single hairs)
+    raise no median-based ``tau`` but should go to the detail layer too; the
+    median removes them from the guide while keeping step edges. The smoothing
+    is the domain transform (``cv2.ximgproc.dtFilter``, recursive mode) guided
+    by ``I'`` in YIQ; see the module notes.
+
+    Parameters
+    ----------
+    image : (M, N, 3) ndarray
+        The collage ``C``, RGB float in [0, 1].
+    radius : float
+        Smoothing radius ``R`` in pixels (spatial sigma ``R / 2``), on the
+        order of the tiles; > 0.
+    range_sigma : float
+        Edge sensitivity in YIQ units, > 0: an edge of height ``h`` in the guide
+        stops the smoothing as much as a distance of ``h / range_sigma``
+        spatial sigmas.
+    texture_radius : int, optional
+        Radius ``r_tau`` of ``tau`` and of the guide's median; default
+        ``max(2, round(radius / 8))``.
+
+    Returns
+    -------
+    (M, N, 3) float32 ndarray
+        ``C_B``; the detail layer is ``C_D = image - C_B``.
+    """
+    collage = _check_image(image, "image")
+    _check_positive(radius, "radius")
+    _check_positive(range_sigma, "range_sigma")
+    _check_texture_radius(texture_radius)
+    if texture_radius is None:
+        texture_radius = max(2, round(radius / 8))
+
+    yiq = rgb_to_yiq(collage)
+    tau = _texture_weight(yiq[..., 0], int(texture_radius))
+    guide = _simplified_guide(yiq, tau, int(texture_radius), radius)
+    return cv2.ximgproc.dtFilter(
+        guide, collage, radius / 2.0, range_sigma,
+        mode=cv2.ximgproc.DTF_RF, numIters=_DT_ITERATIONS,
+    )
+
+
+def new_base(
+    target: np.ndarray,
+    collage_base: np.ndarray,
+    *,
+    radius: float,
+    range_sigma: float = _DEFAULT_RANGE_SIGMA,
+) -> np.ndarray:
+    """New base layer ``P_B = B_cross(T, C_B)`` (eq 6.6).
+
+    The target smoothed at tile scale with the collage's object layer as the
+    edge guide: its low frequencies follow the photos' objects, and its own
+    detail and edges do not survive. Guided filter
+    (``cv2.ximgproc.guidedFilter``, guide ``C_B`` in YIQ, box radius
+    ``radius / 2``, an effective spatial sigma of about ``0.4 radius``,
+    regularisation ``range_sigma ** 2``): around every pixel the output is an
+    affine function of the guide with coefficients smoothed at that radius, so
+    every fine structure in ``P_B`` is the collage's; see the module notes.
+
+    Parameters
+    ----------
+    target : (M, N, 3) ndarray
+        The target ``T``, RGB float in [0, 1].
+    collage_base : (M, N, 3) ndarray
+        ``C_B`` from :func:`texture_simplify`, same shape.
+    radius : float
+        Smoothing radius in pixels, > 0: on the order of the most prominent
+        tiles (thesis 7.2.14), so that the target is strongly smoothed.
+    range_sigma : float
+        Edge sensitivity in YIQ units, > 0: guide variations well below it are
+        smoothed over, those well above it are followed.
+
+    Returns
+    -------
+    (M, N, 3) float32 ndarray
+    """
+    target_rgb = _check_image(target, "target")
+    base = _check_image(collage_base, "collage_base")
+    _check_same_shape(target_rgb, base, ("target", "collage_base"))
+    _check_positive(radius, "radius")
+    _check_positive(range_sigma, "range_sigma")
+    box_radius = max(1, round(radius / 2.0))
+    return cv2.ximgproc.guidedFilter(rgb_to_yiq(base), target_rgb, box_radius, range_sigma**2)
+
+
+def _bent_detail(target_y: np.ndarray, collage_y: np.ndarray, radius: float,
+                 range_sigma: float) -> np.ndarray:
+    """``B_cross(T, C) - G_r(T)`` on luminance, with one and the same spatial kernel."""
+    sigma = radius / 2.0
+    window = 2 * int(np.ceil(2.0 * sigma)) + 1
+    # jointBilateralFilter weights its square window with the same truncated Gaussian
+    # as GaussianBlur with ksize = window (bit-equal on a constant guide).
+    crossed = cv2.ximgproc.jointBilateralFilter(
+        collage_y, target_y, window, range_sigma, sigma, borderType=cv2.BORDER_REFLECT,
+    )
+    low = cv2.GaussianBlur(target_y, (window, window), sigma, borderType=cv2.BORDER_REFLECT)
+    return crossed - low
+
+
+def detail_enhancement(
+    target: np.ndarray,
+    collage: np.ndarray,
+    *,
+    radius_small: float,
+    amount: float = 1.0,
+    range_sigma: float = _DEFAULT_RANGE_SIGMA,
+    texture_radius: int | None = None,
+) -> np.ndarray:
+    """Target detail bent into the collage's own detail, ``P_0`` (eq 6.8).
+
+    ``P_0 = amount * tau(C) * [B_cross(T, C) - G_r(T)]`` on luminance: the
+    target is filtered at a small radius across the collage (joint bilateral,
+    guide ``Y(C)``) and its Gaussian low-pass at the same radius is taken
+    away. Where the collage is flat within the window the two filters are the
+    same (same truncated Gaussian kernel) and the difference is exactly 0;
+    where it has detail, the difference is the target's variation across the
+    collage's own edges, "as a scene is distorted when viewed through textured
+    glass" (thesis 6.3.1). ``tau(C)`` in [0, 1] keeps it to where the collage is
+    textured.
+
+    Parameters
+    ----------
+    target : (M, N, 3) ndarray
+        The target ``T``, RGB float in [0, 1].
+    collage : (M, N, 3) ndarray
+        The collage ``C``, same shape.
+    radius_small : float
+        Radius ``r`` of the detail scale in pixels (sigma ``r / 2``, a window of
+        +-2 sigma, i.e. +-r), > 0. The joint bilateral filter's cost grows with
+        the square of the window: about 0.1 s at ``r = 4`` on 1024 x 768.
+    amount : float
+        Multiplier, >= 0 (0 gives zeros).
+    range_sigma : float
+        Range sigma of the joint bilateral filter on ``Y(C)``, > 0.
+    texture_radius : int, optional
+        Radius of ``tau(C)``; default ``max(2, round(radius_small))``.
+
+    Returns
+    -------
+    (M, N, 3) float32 ndarray
+        A luminance-only detail: the three channels are equal, so adding it
+        changes Y and leaves I and Q unchanged.
+    """
+    target_rgb = _check_image(target, "target")
+    collage_rgb = _check_image(collage, "collage")
+    _check_same_shape(target_rgb, collage_rgb, ("target", "collage"))
+    _check_positive(radius_small, "radius_small")
+    _check_non_negative(amount, "amount")
+    _check_positive(range_sigma, "range_sigma")
+    _check_texture_radius(texture_radius)
+    if texture_radius is None:
+        texture_radius = max(2, round(radius_small))
+
+    collage_y = luminance(collage_rgb)
+    detail = _bent_detail(luminance(target_rgb), collage_y, radius_small, range_sigma)
+    tau = _texture_weight(collage_y, int(texture_radius))
+    out = np.float32(amount) * tau * detail
+    return np.repeat(out[..., None], 3, axis=2)
+
+
+def postprocess(
+    collage: np.ndarray,
+    target: np.ndarray,
+    *,
+    scale: float,
+    strength: float = 1.0,
+    base_blend: float = 2.0 / 3.0,
+    detail_amount: float = 1.0,
+    detail_radius: float | None = None,
+    range_sigma: float = _DEFAULT_RANGE_SIGMA,
+) -> np.ndarray:
+    """Colour-correct a collage towards its target, ``P_final = P_B' + C_D + P_0`` (eq 6.9).
+
+    ``C_B = TextureSimplify(C)`` (eq 6.12-6.13), ``C_D = C - C_B`` (eq 6.1),
+    ``P_B = B_cross(T, C_B)`` (eq 6.6) blended with the old base,
+    ``P_B' = base_blend P_B + (1 - base_blend) C_B`` (thesis 7.2.14, against
+    gradient reversals), and ``P_0 = detail_amount tau(C) [B_cross(T, C) - G_r(T)]``
+    (eq 6.8). The result is ``C + strength (P_final - C)``, clipped to [0, 1].
+    Every detail of the result comes from the collage's photos: the target
+    enters only smoothed at tile scale across the photos' objects (``P_B``) and
+    bent into the photos' own texture (``P_0``), never as an overlay.
+
+    Parameters
+    ----------
+    collage : (M, N, 3) ndarray
+        The uncorrected collage ``C``, RGB float in [0, 1].
+    target : (M, N, 3) ndarray
+        The target ``T``, same shape.
+    scale : float
+        Radius in pixels of the base/detail split and of the new base, > 0: on
+        the order of the most prominent tiles (thesis 6.3, within a factor of
+        2), e.g. the median tile's equivalent radius ``sqrt(area / pi)``.
+    strength : float
+        In [0, 1]: 0 returns a bit-identical copy of ``collage``, 1 the full
+        correction ``P_final``.
+    base_blend : float
+        In [0, 1]: weight of the new base against the collage's own.
+    detail_amount : float
+        Multiplier of the detail enhancement ``P_0``, >= 0 (0 turns it off).
+    detail_radius : float, optional
+        Radius ``r`` of the detail enhancement, > 0; default
+        ``clip(scale / 16, 2, 4)`` pixels.
+    range_sigma : float
+        Edge sensitivity of every cross filter in YIQ units, > 0.
+
+    Returns
+    -------
+    (M, N, 3) ndarray
+        Of the collage's float dtype, in [0, 1]. Computed in float32.
+    """
+    collage_rgb = _check_image(collage, "collage")
+    target_rgb = _check_image(target, "target")
+    _check_same_shape(collage, target, ("collage", "target"))
+    _check_positive(scale, "scale")
+    _check_unit(strength, "strength")
+    _check_unit(base_blend, "base_blend")
+    _check_non_negative(detail_amount, "detail_amount")
+    if detail_radius is not None:
+        _check_positive(detail_radius, "detail_radius")
+    _check_positive(range_sigma, "range_sigma")
+    if strength == 0:
+        return collage.copy()
+    if detail_radius is None:
+        detail_radius = float(np.clip(scale / 16.0, 2.0, 4.0))
+
+    collage_base = texture_simplify(collage_rgb, radius=scale, range_sigma=range_sigma)
+    base = new_base(target_rgb, collage_base, radius=scale, range_sigma=range_sigma)
+    # P_final - C = base_blend (P_B - C_B) + P_0, since C = C_B + C_D.
+    change = np.float32(base_blend) * (base - collage_base)
+    if detail_amount > 0:
+        change += detail_enhancement(
+            target_rgb, collage_rgb, radius_small=detail_radius,
+            amount=detail_amount, range_sigma=range_sigma,
+        )
+    result = collage + collage.dtype.type(strength) * change.astype(collage.dtype)
+    return np.clip(result, 0.0, 1.0)
