@@ -69,3 +69,37 @@ def write_photos(tmp_path: Path) -> Callable[..., dict[str, Path]]:
         return written
 
     return write
+
+
+#: scikit-image's bundled colour photos: a small real library for engine tests.
+SAMPLE_PHOTOS = ("astronaut.png", "chelsea.png", "coffee.png", "rocket.jpg",
+                 "hubble_deep_field.jpg", "motorcycle_left.png", "retina.jpg", "ihc.png")
+
+
+@pytest.fixture(scope="session")
+def sample_store(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A real photo store indexed from scikit-image's sample photos plus crops and
+    flips of them (24 photos), built once per test session."""
+    import skimage.data
+
+    from worker.engine.index import update_index
+
+    folder = tmp_path_factory.mktemp("sample-photos")
+    sources: dict[str, Path] = {}
+    data = Path(skimage.data.__file__).parent
+    for filename in SAMPLE_PHOTOS:
+        name = filename.rsplit(".", 1)[0]
+        pixels = np.asarray(Image.open(data / filename).convert("RGB"))
+        h, w = pixels.shape[:2]
+        variants = {
+            name: pixels,
+            f"{name}-flip": pixels[:, ::-1],
+            f"{name}-crop": pixels[h // 4 :, : 3 * w // 4],
+        }
+        for key, image in variants.items():
+            sources[f"{key}.png"] = save_image(folder / f"{key}.png",
+                                               np.ascontiguousarray(image))
+    store = tmp_path_factory.mktemp("sample-store") / "store"
+    for _ in update_index(sources, store, workers=1):
+        pass
+    return store

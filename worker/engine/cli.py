@@ -260,5 +260,172 @@ def _demo(args: argparse.Namespace) -> int:
     return code
 
 
+# --------------------------------------------------------------------------- make
+
+
+def _setting(text: str) -> tuple[str, str]:
+    name, sep, value = text.partition("=")
+    if not sep or not name:
+        msg = f"expected name=value, got {text!r}"
+        raise argparse.ArgumentTypeError(msg)
+    return name.strip(), value.strip()
+
+
+def _make_arguments(parser: argparse.ArgumentParser) -> None:
+    from worker.engine.params import PRESETS
+
+    parser.add_argument("target", type=Path, metavar="TARGET", help="the image to render")
+    parser.add_argument("--library", type=Path, required=True, metavar="DIR_OR_STORE",
+                        help="a photo store, or a folder of photos (indexed into "
+                        "DIR/.photocollage-store first)")
+    parser.add_argument("-o", "--output", type=Path, required=True, metavar="OUT.png")
+    parser.add_argument("--preset", choices=list(PRESETS), default="balanced")
+    parser.add_argument("--size", type=_positive_int, help="long side in pixels")
+    parser.add_argument("--levels", type=_positive_int, help="refinement levels")
+    parser.add_argument("--tiles", type=float, help="initial tiles per 640x480")
+    parser.add_argument("--set", dest="settings", type=_setting, action="append", default=[],
+                        metavar="NAME=VALUE", help="any engine parameter (repeatable)")
+    parser.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    parser.add_argument("--workers", type=_positive_int, default=min(2, os.cpu_count() or 1),
+                        metavar="N", help="matching processes (default %(default)s)")
+
+
+def _open_library(path: Path, args: argparse.Namespace):
+    """The store at ``path``, or ``path/.photocollage-store`` indexed from ``path`` first."""
+    from worker.engine.store import Library
+
+    if (path / "manifest.json").is_file():
+        return Library.open(path)
+    if not path.is_dir():
+        msg = f"no photo store or folder at {path}"
+        raise StoreError(msg)
+    store = path / ".photocollage-store"
+    sources = find_images(path, exclude=[store])
+    args.max_pixels, args.batch_size = DEFAULT_MAX_PIXELS, 256
+    if _run_index(sources, store, args) != EXIT_OK:
+        msg = f"could not index {path}"
+        raise StoreError(msg)
+    return Library.open(store)
+
+
+def _collage_events(args, target, library, params, runner):
+    """Run the pipeline, drawing one progress bar per stage on stderr."""
+    from tqdm import tqdm
+
+    from worker.engine.pipeline import iter_events
+
+    bar = None
+    try:
+        for event in iter_events(target, library, params, rng=args.seed, runner=runner):
+            if event.type == "stage":
+                if bar is not None:
+                    bar.close()
+                    bar = None
+                level = "" if event.level is None else f" (level {event.level})"
+                print(f"{event.stage}{level}", file=sys.stderr)
+            elif event.type == "progress":
+                if bar is None:
+                    bar = tqdm(total=event.total, file=sys.stderr, unit="tile",
+                               desc=f"  {event.stage}", dynamic_ncols=True, disable=None)
+                bar.update(event.done - bar.n)
+            yield event
+    finally:
+        if bar is not None:
+            bar.close()
+
+
+def _write_outputs(out: Path, events, args, params) -> dict:
+    """OUT.png plus, in the folder beside it, every pass, the label map and collage.json."""
+    import json
+
+    import cv2
+    import numpy as np
+
+    from worker.engine.io import atomic_write_bytes, write_png
+
+    folder = out.with_suffix("")
+    folder.mkdir(parents=True, exist_ok=True)
+    passes = []
+    for event in events:
+        if event.type == "pass":
+            stem = f"pass{event.level}"
+            names = {"collage": f"{stem}.png", "error_map": f"{stem}_error.png"}
+            write_png(folder / names["collage"], event.collage)
+            scale = float(np.percentile(event.error_map, 99.5)) or 1.0
+            heat = cv2.applyColorMap(
+                np.clip(event.error_map / scale * 255, 0, 255).astype(np.uint8),
+                cv2.COLORMAP_INFERNO)[..., ::-1]
+            write_png(folder / names["error_map"], heat)
+            if event.active_overlay is not None:
+                names["active_tiles"] = f"{stem}_active.png"
+                write_png(folder / names["active_tiles"], event.active_overlay)
+            passes.append({"level": event.level, "tiles": event.n_tiles,
+                           "refined": event.n_active, "next_active": event.next_active,
+                           "psnr_y": event.metrics["psnr_y"], "files": names})
+        elif event.type == "done":
+            write_png(out, event.result)
+            write_png(folder / "uncorrected.png", event.uncorrected)
+            write_png(folder / "labels.png", event.labels.astype(np.uint16))
+            with (folder / "correction.npy").open("wb") as handle:
+                np.save(handle, event.correction.astype(np.float16))
+            plan = dict(event.plan)
+            plan.update({
+                "seed": args.seed,
+                "preset": args.preset,
+                "target": str(args.target.resolve()),
+                "library": str(Path(args.library_root).resolve()),
+                "passes": passes,
+                "files": {"result": str(out.resolve()), "labels": "labels.png",
+                          "correction": "correction.npy", "uncorrected": "uncorrected.png"},
+            })
+            atomic_write_bytes(folder / "collage.json",
+                               json.dumps(plan, indent=1, default=float).encode())
+            return plan
+    msg = "the pipeline ended without a result"
+    raise RuntimeError(msg)
+
+
+@subcommand("make", help="make a collage of TARGET from a photo library",
+            arguments=_make_arguments)
+def _make(args: argparse.Namespace) -> int:
+    from worker.engine.io import ImageDecodeError, read_image
+    from worker.engine.parallel import process_pool
+    from worker.engine.params import make_params
+    from worker.engine.pipeline import executor_runner
+
+    overrides = dict(args.settings)
+    for name, value in (("size", args.size), ("levels", args.levels),
+                        ("initial_tiles", args.tiles)):
+        if value is not None:
+            overrides[name] = value
+    try:
+        params = make_params(overrides, preset=args.preset)
+        target = read_image(args.target)
+        library = _open_library(args.library, args)
+    except (ValueError, ImageDecodeError, StoreError, OSError) as exc:
+        print(f"photocollage make: {exc}", file=sys.stderr)
+        return EXIT_USAGE if isinstance(exc, ValueError) else EXIT_FAILED
+    args.library_root = library.root
+    pool = process_pool(args.workers, preload=["worker.engine.pipeline"]) if args.workers > 1 \
+        else None
+    try:
+        runner = executor_runner(pool, str(library.root)) if pool else None
+        events = _collage_events(args, target, library, params, runner)
+        plan = _write_outputs(args.output, events, args, params)
+    except ValueError as exc:
+        print(f"photocollage make: {exc}", file=sys.stderr)
+        return EXIT_FAILED
+    finally:
+        if pool is not None:
+            pool.shutdown(cancel_futures=True)
+    m = plan["metrics"]
+    print(f"{args.output} ({plan['size'][1]}x{plan['size'][0]}, {len(plan['tiles'])} tiles, "
+          f"{m['tiles']['distinct_photos']} distinct photos): PSNR-Y at 2% "
+          f"{m['accuracy']['psnr_y']['0.02']:.1f} dB (uncorrected "
+          f"{m['uncorrected']['psnr_y']['0.02']:.1f} dB); passes and plan in "
+          f"{args.output.with_suffix('')}/")
+    return EXIT_OK
+
+
 if __name__ == "__main__":  # pragma: no cover
     sys.exit(main())

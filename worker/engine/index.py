@@ -20,9 +20,7 @@ prints.
 from __future__ import annotations
 
 import hashlib
-import multiprocessing
 import os
-import signal
 import time
 from collections import deque
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
@@ -45,6 +43,7 @@ from worker.engine.io import (
     is_image_name,
     to_uint8,
 )
+from worker.engine.parallel import process_pool
 from worker.engine.store import (
     TAU_GAIN,
     PhotoRecord,
@@ -419,21 +418,8 @@ def _describe_task(path: str, sha256: str, store: str, max_pixels: int) -> _Desc
     return _Described(sha256, record, None)
 
 
-def _init_worker() -> None:
-    # The parent handles Ctrl-C and shuts the pool down; one OpenCV thread per process.
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    cv2.setNumThreads(1)
-
-
 def _make_pool(workers: int) -> ProcessPoolExecutor:
-    # forkserver: workers fork from a clean single-threaded server (no inherited locks or
-    # OpenCV/BLAS thread pools) that imported the engine once, so starting them is cheap.
-    methods = multiprocessing.get_all_start_methods()
-    method = "forkserver" if "forkserver" in methods else "spawn"
-    context = multiprocessing.get_context(method)
-    if method == "forkserver":
-        context.set_forkserver_preload([__name__])
-    return ProcessPoolExecutor(workers, mp_context=context, initializer=_init_worker)
+    return process_pool(workers, preload=[__name__])
 
 
 def _ordered_map(

@@ -45,6 +45,7 @@ __all__ = [
     "match_tile",
     "match_tiles",
     "photo_size",
+    "select_placements",
 ]
 
 #: Pixels per side of the two matching resolutions relative to the working image.
@@ -100,9 +101,29 @@ def photo_size(
     return max(th, math.ceil(ph * scale - 1e-6)), max(tw, math.ceil(pw * scale - 1e-6))
 
 
+#: Tile sizes are snapped to this geometric step so that tiles of a level share
+#: photo sizes and a photo is resized once per size, not once per tile.
+SIZE_STEP = 1.08
+
+
+def _snap(length: int) -> int:
+    return max(1, round(SIZE_STEP ** round(math.log(max(length, 1)) / math.log(SIZE_STEP))))
+
+
+def _fine_size(photo_shape: tuple[int, int], bbox_shape: tuple[int, int], s_roi: float,
+               fine_window: tuple[int, int]) -> tuple[int, int]:
+    """Photo size at the fine (1/2 per side) resolution: eq 4.6 with the tile's long
+    side snapped to :data:`SIZE_STEP`, aspect kept, covering the fine window."""
+    ph, pw = photo_shape
+    scale = max(s_roi * _snap(max(bbox_shape)) / (FINE_FACTOR * max(ph, pw)),
+                fine_window[0] / ph, fine_window[1] / pw)
+    return (max(fine_window[0], round(ph * scale)), max(fine_window[1], round(pw * scale)))
+
+
 def _channel_weights(params: Params) -> np.ndarray:
-    return np.array([params.w_luminance, params.w_chroma, params.w_chroma, params.w_texture],
-                    dtype=np.float32)
+    weights = np.array([params.w_luminance, params.w_chroma, params.w_chroma, params.w_texture],
+                       dtype=np.float32)
+    return weights if weights.any() else np.array([1, 0, 0, 0], dtype=np.float32)
 
 
 def library_reduction(library, tile_mean: np.ndarray, params: Params, *, keep: int) -> np.ndarray:
@@ -121,27 +142,45 @@ def library_reduction(library, tile_mean: np.ndarray, params: Params, *, keep: i
     position = (tile_mean - ranges[:, 0]) / (ranges[:, 1] - ranges[:, 0])
     bins = np.clip((position * HIST_BINS).astype(np.int64), 0, HIST_BINS - 1)
     heights = library.hist[:, window, np.arange(4), bins]  # (N, 4)
-    weights = _channel_weights(params).astype(np.float64)
-    if weights[[0, 1, 2]].sum() == 0 and weights[3] == 0:
-        weights = np.ones(4)
-    score = heights @ weights
+    score = heights @ _channel_weights(params).astype(np.float64)
     order = np.lexsort((np.arange(n), -score))
     return np.sort(order[:keep])
 
 
-def _photo_features(library, photo: int, size: tuple[int, int]) -> np.ndarray:
-    """Dequantised (h, w, 4) features of ``photo`` resized to ``size`` from the
-    smallest pyramid level at least that large (INTER_LINEAR: microseconds)."""
-    shapes = library.pyramid_shapes[photo]
-    level = 0
-    for lv in range(len(shapes) - 1, -1, -1):
-        if shapes[lv][0] >= size[0] and shapes[lv][1] >= size[1]:
-            level = lv
-            break
-    raw = library.features_u8(photo, level)
-    resized = cv2.resize(np.ascontiguousarray(raw), (size[1], size[0]),
-                         interpolation=cv2.INTER_LINEAR)
-    return dequantise(resized)
+class FeatureCache:
+    """Photo features resized to a given size, shared by the tiles of a pass.
+
+    Holds the weighted channels (Y, I, Q, tau times nothing: raw values) of
+    each (photo, size) once; ``max_bytes`` bounds the memory (oldest evicted).
+    """
+
+    def __init__(self, library, *, max_bytes: int = 256 << 20) -> None:
+        self.library = library
+        self.max_bytes = max_bytes
+        self.bytes = 0
+        self.items: dict[tuple[int, int, int], np.ndarray] = {}
+
+    def get(self, photo: int, size: tuple[int, int]) -> np.ndarray:
+        key = (photo, size[0], size[1])
+        found = self.items.get(key)
+        if found is not None:
+            return found
+        shapes = self.library.pyramid_shapes[photo]
+        level = 0
+        for lv in range(len(shapes) - 1, -1, -1):
+            if shapes[lv][0] >= size[0] and shapes[lv][1] >= size[1]:
+                level = lv
+                break
+        raw = self.library.features_u8(photo, level)
+        resized = cv2.resize(np.ascontiguousarray(raw), (size[1], size[0]),
+                             interpolation=cv2.INTER_LINEAR)
+        features = dequantise(resized.reshape(size[0], size[1], 4))
+        while self.items and self.bytes + features.nbytes > self.max_bytes:
+            evicted = self.items.pop(next(iter(self.items)))
+            self.bytes -= evicted.nbytes
+        self.items[key] = features
+        self.bytes += features.nbytes
+        return features
 
 
 def _pass_window(bbox: tuple[int, int, int, int], factor: int, limit: tuple[int, int]):
@@ -152,79 +191,92 @@ def _pass_window(bbox: tuple[int, int, int, int], factor: int, limit: tuple[int,
     return a0, b0, a1, b1
 
 
+def _centre_factor(valid: np.ndarray, shape: tuple[int, int], bias: float) -> np.ndarray:
+    """``1 + bias * d^2`` per candidate, with ``d`` the offset's distance from the
+    centred offset normalised to 1 at the farthest valid corner (central regions
+    of each photo favoured, as in the thesis). ``valid`` (B, 2): offset counts."""
+    rows = np.arange(shape[0], dtype=np.float32)[None, :, None]
+    cols = np.arange(shape[1], dtype=np.float32)[None, None, :]
+    half = (valid.astype(np.float32) - 1.0) / 2.0
+    norm = np.maximum(1.0, (half ** 2).sum(axis=1))[:, None, None]
+    dist = (rows - half[:, 0, None, None]) ** 2 + (cols - half[:, 1, None, None]) ** 2
+    return 1.0 + bias * dist / norm
+
+
 def _score_pass(
-    library,
-    photos: Sequence[int],
-    sizes_work: Sequence[tuple[int, int]],
+    cache: FeatureCache,
+    photos: np.ndarray,
+    sizes: Sequence[tuple[int, int]],
     target: np.ndarray,
     weight: np.ndarray,
     channel_weights: np.ndarray,
     centre_bias: float,
-    factor: int,
-    batch: int = 16,
+    *,
+    batch: int = 32,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Best energy and offset (at this pass's resolution) of each photo.
+    """Best energy and offset (window position inside the photo) of each photo.
 
-    ``target`` (th, tw, 4) and ``weight`` (th, tw) are the tile window at this
-    resolution. Photos are batched into canvases of a common FFT size.
+    ``target`` (th, tw, 4) and ``weight`` (th, tw) ``= F M`` are the tile window at
+    this pass's resolution, ``sizes`` the photos' sizes there (each at least the
+    window). Photos of one orientation share a zero-padded canvas: one batched
+    real FFT of their channels and of ``sum_n w_n I_n^2`` gives the energy of
+    every translation; offsets where the window leaves a photo are excluded.
     """
     th, tw = weight.shape
     active = np.flatnonzero(channel_weights > 0)
+    cw = channel_weights[active]
     wsum = float(weight.sum())
     if wsum <= 0:
         weight = np.ones_like(weight)
         wsum = float(weight.size)
-    const = float(sum(channel_weights[n] * (weight * target[..., n] ** 2).sum() for n in active))
-    sizes = [(max(th, round(h / factor)), max(tw, round(w / factor))) for h, w in sizes_work]
-    order = sorted(range(len(photos)), key=lambda i: (sizes[i][0] > sizes[i][1], sizes[i]))
+    window = target[..., active]
+    const = float((weight[..., None] * window ** 2 * cw).sum())
     best_energy = np.full(len(photos), np.inf)
     best_offset = np.zeros((len(photos), 2), dtype=np.int64)
-    for start in range(0, len(order), batch):
-        members = order[start:start + batch]
-        hc = max(sizes[i][0] for i in members)
-        wc = max(sizes[i][1] for i in members)
-        fh, fw = fft.next_fast_len(hc, real=True), fft.next_fast_len(wc, real=True)
-        stack = np.zeros((len(members), len(active) + 1, fh, fw), dtype=np.float32)
-        for j, i in enumerate(members):
-            feats = _photo_features(library, photos[i], sizes[i])
-            h, w = sizes[i]
-            sub = feats[..., active]
-            stack[j, :-1, :h, :w] = np.moveaxis(sub, -1, 0)
-            stack[j, -1, :h, :w] = (sub ** 2) @ channel_weights[active]
-        kernels = np.zeros((len(active) + 1, fh, fw), dtype=np.float32)
-        for k, n in enumerate(active):
-            kernels[k, :th, :tw] = -2.0 * channel_weights[n] * weight * target[..., n]
-        kernels[-1, :th, :tw] = weight
-        spectrum = fft.rfft2(stack, axes=(-2, -1))
-        kernel_spectrum = np.conj(fft.rfft2(kernels, axes=(-2, -1)))
-        corr = fft.irfft2((spectrum * kernel_spectrum).sum(axis=1), s=(fh, fw), axes=(-2, -1))
-        for j, i in enumerate(members):
-            h, w = sizes[i]
-            energy = (corr[j, : h - th + 1, : w - tw + 1] + const) / wsum
-            if centre_bias > 0:
-                energy = energy * _centre_factor(energy.shape, centre_bias)
-            flat = int(np.argmin(energy))
-            best_energy[i] = float(energy.flat[flat])
-            best_offset[i] = np.unravel_index(flat, energy.shape)
+    size_array = np.asarray(sizes, dtype=np.int64).reshape(len(sizes), 2)
+    portrait = size_array[:, 0] > size_array[:, 1]
+    for orientation in (False, True):
+        members = np.flatnonzero(portrait == orientation)
+        for start in range(0, len(members), batch):
+            chunk = members[start:start + batch]
+            hc, wc = size_array[chunk].max(axis=0)
+            fh, fw = fft.next_fast_len(int(hc), real=True), fft.next_fast_len(int(wc), real=True)
+            stack = np.zeros((len(chunk), len(active) + 1, fh, fw), dtype=np.float32)
+            for j, i in enumerate(chunk):
+                h, w = size_array[i]
+                feats = cache.get(int(photos[i]), (int(h), int(w)))[..., active]
+                stack[j, :-1, :h, :w] = np.moveaxis(feats, -1, 0)
+                stack[j, -1, :h, :w] = (feats ** 2) @ cw
+            kernels = np.zeros((len(active) + 1, fh, fw), dtype=np.float32)
+            kernels[:-1, :th, :tw] = np.moveaxis(-2.0 * cw * weight[..., None] * window, -1, 0)
+            kernels[-1, :th, :tw] = weight
+            kernel_spectrum = np.conj(fft.rfft2(kernels, axes=(-2, -1)))
+            spectrum = fft.rfft2(stack, axes=(-2, -1))
+            corr = fft.irfft2(np.einsum("bcij,cij->bij", spectrum, kernel_spectrum),
+                              s=(fh, fw), axes=(-2, -1))
+            out_shape = (int(hc) - th + 1, int(wc) - tw + 1)
+            energy = (corr[:, : out_shape[0], : out_shape[1]] + const) / wsum
+            valid = size_array[chunk] - (th - 1, tw - 1)
+            if centre_bias:
+                energy = energy * _centre_factor(valid, out_shape, centre_bias)
+            outside = ((np.arange(out_shape[0])[None, :, None] >= valid[:, 0, None, None])
+                       | (np.arange(out_shape[1])[None, None, :] >= valid[:, 1, None, None]))
+            energy[outside] = np.inf
+            flat = energy.reshape(len(chunk), -1)
+            arg = np.argmin(flat, axis=1)
+            best_energy[chunk] = flat[np.arange(len(chunk)), arg]
+            rows, cols = np.unravel_index(arg, out_shape)
+            best_offset[chunk, 0] = rows
+            best_offset[chunk, 1] = cols
     return best_energy, best_offset
-
-
-def _centre_factor(shape: tuple[int, int], bias: float) -> np.ndarray:
-    """``1 + bias * d^2`` with ``d`` the offset's distance from the centred
-    position, normalised to 1 at the farthest corner (central regions favoured)."""
-    rows = np.arange(shape[0], dtype=np.float32) - (shape[0] - 1) / 2.0
-    cols = np.arange(shape[1], dtype=np.float32) - (shape[1] - 1) / 2.0
-    norm = max(1.0, ((shape[0] - 1) / 2.0) ** 2 + ((shape[1] - 1) / 2.0) ** 2)
-    return 1.0 + bias * (rows[:, None] ** 2 + cols[None, :] ** 2) / norm
 
 
 def _window(
     features: np.ndarray, edge: np.ndarray, mask: np.ndarray, box
-) -> tuple[np.ndarray, np.ndarray]:
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     a0, b0, a1, b1 = box
-    target = features[a0:a1, b0:b1]
     m = cv2.resize(mask, (b1 - b0, a1 - a0), interpolation=cv2.INTER_AREA)
-    return target, edge[a0:a1, b0:b1] * m
+    return features[a0:a1, b0:b1], edge[a0:a1, b0:b1] * m, m
 
 
 def match_tile(
@@ -234,56 +286,56 @@ def match_tile(
     params: Params,
     *,
     keep: int = 8,
+    cache: FeatureCache | None = None,
 ) -> list[Candidate]:
     """Best ``keep`` placements for one tile, lowest energy first.
 
-    Offsets and sizes are in working pixels; the final translation is found at
-    1/2 per side, so it is accurate to about one working pixel... two.
+    Sizes and offsets are in working pixels; the translation is chosen at 1/2
+    per side, so it is exact to two working pixels.
     """
+    cache = cache or FeatureCache(library)
     n = len(library)
     r0, c0, r1, c1 = job.bbox
     bbox_shape = (r1 - r0, c1 - c0)
     channel_weights = _channel_weights(params)
-    if not channel_weights.any():
-        channel_weights = np.array([1, 0, 0, 0], dtype=np.float32)
 
     coarse_box = _pass_window(job.bbox, COARSE_FACTOR, target.coarse.shape[:2])
-    t_coarse, w_coarse = _window(target.coarse, target.edge_coarse[job.level], job.mask,
-                                 coarse_box)
-    m_coarse = cv2.resize(job.mask, (t_coarse.shape[1], t_coarse.shape[0]),
-                          interpolation=cv2.INTER_AREA)
-    msum = max(float(m_coarse.sum()), 1e-6)
-    tile_mean = (t_coarse * m_coarse[..., None]).sum(axis=(0, 1)) / msum
-
+    t_coarse, w_coarse, m_coarse = _window(target.coarse, target.edge_coarse[job.level],
+                                           job.mask, coarse_box)
+    tile_mean = (t_coarse * m_coarse[..., None]).sum(axis=(0, 1)) / max(float(m_coarse.sum()),
+                                                                        1e-6)
     keep_coarse = min(n, params.max_candidates_coarse,
                       max(1, math.ceil(params.reduction_coarse * n)))
     keep_fine = min(keep_coarse, params.max_candidates_fine,
                     max(1, math.ceil(params.reduction_fine * n)))
     photos = library_reduction(library, tile_mean, params, keep=keep_coarse)
-    shapes = library.pyramid_shapes[photos, 0]
-    sizes = [photo_size((int(h), int(w)), bbox_shape, params.s_roi) for h, w in shapes]
-
-    if keep_fine < len(photos):
-        energy, _ = _score_pass(library, photos, sizes, t_coarse, w_coarse, channel_weights,
-                                params.centre_bias, COARSE_FACTOR)
-        chosen = np.lexsort((np.arange(len(photos)), energy))[:keep_fine]
-        photos = photos[chosen]
-        sizes = [sizes[i] for i in chosen]
 
     fine_box = _pass_window(job.bbox, FINE_FACTOR, target.fine.shape[:2])
-    t_fine, w_fine = _window(target.fine, target.edge_fine[job.level], job.mask, fine_box)
-    energy, offsets = _score_pass(library, photos, sizes, t_fine, w_fine, channel_weights,
-                                  params.centre_bias, FINE_FACTOR)
+    fine_window = (fine_box[2] - fine_box[0], fine_box[3] - fine_box[1])
+    coarse_window = t_coarse.shape[:2]
+    shapes = library.pyramid_shapes[photos, 0]
+    fine_sizes = [_fine_size((int(h), int(w)), bbox_shape, params.s_roi, fine_window)
+                  for h, w in shapes]
+
+    if keep_fine < len(photos):
+        coarse_sizes = [(max(coarse_window[0], round(h / 2)), max(coarse_window[1], round(w / 2)))
+                        for h, w in fine_sizes]
+        energy, _ = _score_pass(cache, photos, coarse_sizes, t_coarse, w_coarse, channel_weights,
+                                params.centre_bias)
+        chosen = np.sort(np.lexsort((np.arange(len(photos)), energy))[:keep_fine])
+        photos = photos[chosen]
+        fine_sizes = [fine_sizes[i] for i in chosen]
+
+    t_fine, w_fine, _ = _window(target.fine, target.edge_fine[job.level], job.mask, fine_box)
+    energy, offsets = _score_pass(cache, photos, fine_sizes, t_fine, w_fine, channel_weights,
+                                  params.centre_bias)
     order = np.lexsort((np.arange(len(photos)), energy))[:keep]
     result = []
     for i in order:
-        # The window's top-left at fine resolution, back in working pixels.
-        row = fine_box[0] * FINE_FACTOR - int(offsets[i][0]) * FINE_FACTOR
-        col = fine_box[1] * FINE_FACTOR - int(offsets[i][1]) * FINE_FACTOR
-        h, w = sizes[i]
-        # keep the tile's bounding box inside the photo despite rounding
-        row = int(np.clip(row, r1 - h, r0))
-        col = int(np.clip(col, c1 - w, c0))
+        h, w = (v * FINE_FACTOR for v in fine_sizes[i])
+        # the photo's top-left: the window's top-left minus its position in the photo
+        row = (fine_box[0] - int(offsets[i][0])) * FINE_FACTOR
+        col = (fine_box[1] - int(offsets[i][1])) * FINE_FACTOR
         result.append(Candidate(int(photos[i]), (h, w), (row, col), float(energy[i])))
     return result
 
@@ -295,9 +347,11 @@ def match_tiles(
     params: Params,
     *,
     keep: int = 8,
+    cache: FeatureCache | None = None,
 ) -> list[list[Candidate]]:
-    """:func:`match_tile` for each job (one process; see ``pipeline`` for two)."""
-    return [match_tile(job, target, library, params, keep=keep) for job in jobs]
+    """:func:`match_tile` for each job, sharing one :class:`FeatureCache`."""
+    cache = cache or FeatureCache(library)
+    return [match_tile(job, target, library, params, keep=keep, cache=cache) for job in jobs]
 
 
 def select_placements(

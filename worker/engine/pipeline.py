@@ -27,6 +27,7 @@ from .matching import (
     COARSE_FACTOR,
     FINE_FACTOR,
     Candidate,
+    FeatureCache,
     MatchTarget,
     TileJob,
     match_tiles,
@@ -41,8 +42,10 @@ __all__ = [
     "PassDone",
     "Progress",
     "StageStarted",
+    "TargetFeatures",
     "iter_events",
     "run",
+    "target_features",
 ]
 
 #: A collage needs at least this many indexed photos.
@@ -157,8 +160,9 @@ def _tile_radii(shape: tuple[int, int], counts: Sequence[int]) -> list[float]:
 
 def _local_runner(library) -> MatchRunner:
     def run(jobs, target, params):
+        cache = FeatureCache(library)
         for job in jobs:
-            yield match_tiles([job], target, library, params)
+            yield match_tiles([job], target, library, params, cache=cache)
 
     return run
 
@@ -314,24 +318,11 @@ def iter_events(
     yield StageStarted("features")
     image = resize_target(target, params.size)
     shape = image.shape[:2]
-    yiq = rgb_to_yiq(image)
     counts = tiling.tile_counts(shape, initial_tiles=params.initial_tiles,
                                 growth=params.tile_growth, levels=params.levels)
-    radii = _tile_radii(shape, counts)
-    half = _shrink(yiq[..., 0], 2)
-    edge_radii = [float(np.clip(r / 12.0, 1.0, 24.0)) for r in radii]
-    edge_half = edge_maps(half, edge_radii, floor=params.edge_floor)
-    edge_full = np.stack([cv2.resize(e, (shape[1], shape[0]), interpolation=cv2.INTER_LINEAR)
-                          for e in edge_half])
-    sal_radius = max(2, round(radii[-1] / 16))
-    salience = cv2.resize(salience_map(half, sal_radius, floor=params.salience_floor),
-                          (shape[1], shape[0]), interpolation=cv2.INTER_LINEAR)
-    match_target = MatchTarget(
-        coarse=_pass_features(yiq, COARSE_FACTOR),
-        fine=_pass_features(yiq, FINE_FACTOR),
-        edge_coarse=np.stack([_shrink(e, COARSE_FACTOR) for e in edge_full]),
-        edge_fine=np.stack([_shrink(e, FINE_FACTOR) for e in edge_full]),
-    )
+    features = target_features(image, counts, params)
+    yiq, edge_full, salience, match_target = (features.yiq, features.edge, features.salience,
+                                              features.match)
     lap("features")
 
     photos = _Photos(library)
@@ -403,6 +394,44 @@ def iter_events(
     yield Finished(result, uncorrected, labels, (result - uncorrected).astype(np.float32), plan)
 
 
+@dataclass(frozen=True)
+class TargetFeatures:
+    """Everything computed once from the target: YIQ (H, W, 3), the edge map F of
+    every level (L, H, W), the salience S (H, W) and the matching features."""
+
+    yiq: np.ndarray
+    edge: np.ndarray
+    salience: np.ndarray
+    match: MatchTarget
+
+
+def target_features(image: np.ndarray, counts: Sequence[int], params: Params) -> TargetFeatures:
+    """Feature maps of the target (section 1) at the scale of each level's tiles.
+
+    ``F`` is computed at half resolution (edge scale ``r / 12`` for a level whose
+    tiles have equivalent radius ``r``) and resized; ``S`` uses the finest
+    level's scale. Matching features are Y, I, Q and tau at 1/4 and 1/2 per side.
+    """
+    shape = image.shape[:2]
+    yiq = rgb_to_yiq(image)
+    radii = _tile_radii(shape, counts)
+    half = _shrink(yiq[..., 0], 2)
+    edge_radii = [float(np.clip(r / 12.0, 1.0, 24.0)) for r in radii]
+    edge_half = edge_maps(half, edge_radii, floor=params.edge_floor)
+    edge_full = np.stack([cv2.resize(e, (shape[1], shape[0]), interpolation=cv2.INTER_LINEAR)
+                          for e in edge_half])
+    sal_radius = max(2, round(radii[-1] / 16))
+    salience = cv2.resize(salience_map(half, sal_radius, floor=params.salience_floor),
+                          (shape[1], shape[0]), interpolation=cv2.INTER_LINEAR)
+    match = MatchTarget(
+        coarse=_pass_features(yiq, COARSE_FACTOR),
+        fine=_pass_features(yiq, FINE_FACTOR),
+        edge_coarse=np.stack([_shrink(e, COARSE_FACTOR) for e in edge_full]),
+        edge_fine=np.stack([_shrink(e, FINE_FACTOR) for e in edge_full]),
+    )
+    return TargetFeatures(yiq, edge_full, salience, match)
+
+
 def _tiling(edge: np.ndarray, n: int, params: Params, rng: np.random.Generator) -> tiling.Tiling:
     """Centroidal Voronoi tiling with the edge map as mass: denser where there is
     structure (low F), at most 3x denser, so tiles stay roughly equal (section 3)."""
@@ -429,7 +458,10 @@ def _composite(state: _State, tiles: tiling.Tiling, active: np.ndarray,
     labels = compositing.path_cost_labels(sites, cost, allowed=allowed, fallback_labels=fallback,
                                           mask=region if level > 0 else None)
     strength = np.clip(cost / max(float(cost.max()), 1e-6), 0.0, 1.0)
-    radii = (1.0, max(1.0, params.feather / 3.0), max(1.0, params.feather))
+    # feathering scales with the tiles: wide seams between large tiles, narrow ones
+    # between the small tiles of refinement levels (else they smear into each other)
+    widest = max(1.0, min(params.feather, 2.0 * radius))
+    radii = (1.0, max(1.0, widest / 3.0), widest)
     state.canvas = compositing.composite(state.canvas, images, offsets, labels, strength,
                                          radii=radii, mask=region if level > 0 else None)
     base = len(state.placed)
