@@ -341,7 +341,7 @@ def _write_outputs(out: Path, events, args, params) -> dict:
     import cv2
     import numpy as np
 
-    from worker.engine.io import atomic_write_bytes, write_png
+    from worker.engine.io import atomic_open, atomic_write_bytes, write_png
 
     folder = out.with_suffix("")
     folder.mkdir(parents=True, exist_ok=True)
@@ -366,8 +366,9 @@ def _write_outputs(out: Path, events, args, params) -> dict:
             write_png(out, event.result)
             write_png(folder / "uncorrected.png", event.uncorrected)
             write_png(folder / "labels.png", event.labels.astype(np.uint16))
-            with (folder / "correction.npy").open("wb") as handle:
-                np.save(handle, event.correction.astype(np.float16))
+            for name, array in (("correction", event.correction), ("strength", event.strength)):
+                with atomic_open(folder / f"{name}.npy", "wb") as handle:
+                    np.save(handle, array.astype(np.float16))
             plan = dict(event.plan)
             plan.update({
                 "seed": args.seed,
@@ -376,7 +377,8 @@ def _write_outputs(out: Path, events, args, params) -> dict:
                 "library": str(Path(args.library_root).resolve()),
                 "passes": passes,
                 "files": {"result": str(out.resolve()), "labels": "labels.png",
-                          "correction": "correction.npy", "uncorrected": "uncorrected.png"},
+                          "correction": "correction.npy", "strength": "strength.npy",
+                          "uncorrected": "uncorrected.png"},
             })
             atomic_write_bytes(folder / "collage.json",
                                json.dumps(plan, indent=1, default=float).encode())
@@ -424,6 +426,62 @@ def _make(args: argparse.Namespace) -> int:
           f"{m['accuracy']['psnr_y']['0.02']:.1f} dB (uncorrected "
           f"{m['uncorrected']['psnr_y']['0.02']:.1f} dB); passes and plan in "
           f"{args.output.with_suffix('')}/")
+    return EXIT_OK
+
+
+# --------------------------------------------------------------------------- render
+
+
+def _render_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("plan", type=Path, metavar="collage.json",
+                        help="the plan written by `photocollage make`")
+    parser.add_argument("--size", type=_positive_int, required=True,
+                        help="long side of the print in pixels")
+    parser.add_argument("-o", "--output", type=Path, required=True, metavar="BIG.png")
+
+
+@subcommand("render", help="render a saved collage at print size from the original photos",
+            arguments=_render_arguments)
+def _render(args: argparse.Namespace) -> int:
+    import json
+
+    import numpy as np
+    from PIL import Image
+
+    from worker.engine.io import ImageDecodeError, read_image, write_png
+    from worker.engine.render import render
+    from worker.engine.store import Library
+
+    try:
+        plan = json.loads(args.plan.read_text())
+        folder = args.plan.parent
+        files = plan["files"]
+        labels = np.asarray(Image.open(folder / files["labels"])).astype(np.int32)
+        correction = np.load(folder / files["correction"]).astype(np.float32)
+        strength = np.load(folder / files["strength"]).astype(np.float32)
+        library = Library.open(plan["library"])
+    except (OSError, KeyError, ValueError, StoreError) as exc:
+        print(f"photocollage render: cannot read the plan {args.plan}: {exc}", file=sys.stderr)
+        return EXIT_FAILED
+    fallbacks: list[str] = []
+
+    def load_photo(tile, shape):
+        index = library.index_of(tile["photo"]["sha256"])
+        source = library.source_path(index)
+        if source is not None:
+            try:
+                return read_image(source, min_long_side=max(shape))
+            except ImageDecodeError:
+                pass
+        fallbacks.append(tile["photo"]["name"])
+        return library.preview(index)
+
+    image = render(plan, labels, correction, strength, load_photo, size=args.size)
+    write_png(args.output, image)
+    if fallbacks:
+        print(f"{len(set(fallbacks))} original(s) missing, their previews were used: "
+              + ", ".join(sorted(set(fallbacks))[:10]), file=sys.stderr)
+    print(f"{args.output} ({image.shape[1]}x{image.shape[0]})")
     return EXIT_OK
 
 

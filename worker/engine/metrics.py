@@ -20,7 +20,7 @@ capped, see :func:`accuracy_at_distance`).
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, NamedTuple
 
 import cv2
 import numpy as np
@@ -44,6 +44,18 @@ _MSE_FLOOR = 1e-10
 _CELL_AREA = 32 * 32
 # Variance below which a tile's high-pass detail counts as flat.
 _FLAT_VARIANCE = 1e-10
+# Fast path of the accuracy measures: blur sigma kept on the coarse grid, in samples.
+_LOW_SIGMA = 3.0
+# skimage's SSIM defaults (win_size 7, K1 0.01, K2 0.03, data_range 1, sample covariance):
+# variance of the window offsets per axis ((7^2 - 1) / 12), covariance normalisation,
+# stabilising constants and the border left out of the mean ((7 - 1) / 2).
+_SSIM_WINDOW_VARIANCE = 4.0
+_SSIM_COVARIANCE_NORM = 49.0 / 48.0
+_SSIM_C1 = 0.01**2
+_SSIM_C2 = 0.03**2
+_SSIM_CROP = 3
+# Viewing fraction of the colour difference reported by accuracy_at_distance.
+_CIEDE_FRACTION = 0.02
 
 
 def _check_rgb(image: np.ndarray, name: str) -> None:
@@ -87,13 +99,152 @@ def _check_fraction(fraction: float) -> None:
         raise ValueError(msg)
 
 
+def _sigma(shape: tuple[int, ...], fraction: float) -> float:
+    return float(fraction) * float(np.hypot(shape[0], shape[1]))
+
+
 def _blur(image: np.ndarray, fraction: float) -> np.ndarray:
-    sigma = float(fraction) * float(np.hypot(image.shape[0], image.shape[1]))
+    """Full-resolution reference blur of :func:`viewing_blur` (no validation)."""
+    sigma = _sigma(image.shape, fraction)
     image = np.ascontiguousarray(image, dtype=np.float32)
     if sigma == 0:
         return image.copy()
     return cv2.GaussianBlur(image, (0, 0), sigmaX=sigma, sigmaY=sigma,
                             borderType=cv2.BORDER_REFLECT)
+
+
+class _Samples(NamedTuple):
+    """A blurred image sampled every ``step`` pixels (the fast path of the accuracy measures).
+
+    Sample ``(i, j)`` is the blurred image at pixel ``(i step + (step - 1) / 2,
+    j step + (step - 1) / 2)``: the centre of the ``step x step`` block it stands for.
+    ``values`` holds ``rows x cols`` samples covering the image (the last block may stick
+    out of it) and, below and right of them, more samples of the reflected image, so that
+    finite differences need no border rule there.
+    """
+
+    values: np.ndarray
+    step: int
+    shape: tuple[int, int]
+
+    @property
+    def inside(self) -> np.ndarray:
+        """The ``rows x cols`` samples of blocks overlapping the image."""
+        rows = -(-self.shape[0] // self.step)
+        cols = -(-self.shape[1] // self.step)
+        return self.values[:rows, :cols]
+
+
+def _reduction(sigma: float) -> int:
+    """Sampling step of the fast path: ``floor(sigma / 3)``, or 1 (full resolution) below 2."""
+    step = int(sigma // _LOW_SIGMA)
+    return step if step >= 2 else 1
+
+
+def _blur_samples(image: np.ndarray, fraction: float) -> _Samples:
+    """``G_sigma * image`` (reflected borders, as :func:`viewing_blur`) on a coarser grid.
+
+    For ``sigma >= 6`` the image is averaged over ``f x f`` blocks (``cv2.INTER_AREA``
+    with the integer factor ``f = floor(sigma / 3)``) and blurred with
+    ``sigma_f = sqrt(sigma^2 - (f^2 - 1) / 12) / f``: the block average is a box filter of
+    variance ``(f^2 - 1) / 12`` pixels^2, so the two filters together have the variance of
+    ``G_sigma`` (their sum is within a fraction of a percent of the Gaussian: the box is
+    narrow next to ``sigma``), sampled at the block centres. The result is band-limited
+    (``sigma_f`` is about 3 samples, the Gaussian's response at the sampling Nyquist
+    frequency is ``exp(-sigma_f^2 pi^2 / 2) < 1e-19``), so sampling loses nothing and the
+    box's zeros at multiples of ``2 pi / f`` remove what aliasing could fold back. The
+    image is first extended by reflection below and to the right (top and left edges are
+    block boundaries, where reflecting block averages is exact) far enough that the coarse
+    blur never sees its own border inside the image. ``f^2`` times fewer pixels to blur,
+    with a kernel ``f`` times shorter: 100-1000x less work at ``sigma`` 15-60 px.
+    """
+    height, width = image.shape[:2]
+    sigma = _sigma(image.shape, fraction)
+    step = _reduction(sigma)
+    if step == 1:
+        return _Samples(_blur(image, fraction), 1, (height, width))
+    image = np.ascontiguousarray(image, dtype=np.float32)
+    low_sigma = float(np.sqrt(sigma * sigma - (step * step - 1) / 12.0)) / step
+    extra = int(np.ceil(4.0 * low_sigma)) + 3
+    rows = -(-height // step) + extra
+    cols = -(-width // step) + extra
+    padded = cv2.copyMakeBorder(image, 0, rows * step - height, 0, cols * step - width,
+                                cv2.BORDER_REFLECT)
+    low = cv2.resize(padded, (cols, rows), interpolation=cv2.INTER_AREA)
+    low = cv2.GaussianBlur(low, (0, 0), sigmaX=low_sigma, sigmaY=low_sigma,
+                           borderType=cv2.BORDER_REFLECT)
+    return _Samples(low, step, (height, width))
+
+
+def _block_weights(length: int, step: int, start: int, stop: int) -> np.ndarray:
+    """Share of each ``step``-pixel block's pixels lying in ``[start, stop)`` (1-D)."""
+    first = np.arange(-(-length // step), dtype=np.float64) * step
+    overlap = np.minimum(first + step, stop) - np.maximum(first, start)
+    return np.clip(overlap, 0.0, None) / step
+
+
+def _mean(samples: _Samples, values: np.ndarray, crop: int = 0) -> float:
+    """Mean over the image pixels ``[crop, M - crop) x [crop, N - crop)`` of a smooth map
+    given at the samples (``values``: ``rows x cols``, a function of ``samples.inside``).
+
+    Each sample stands for its block, weighted by the share of the block inside the
+    region (midpoint rule; exact up to the map's curvature over one block).
+    """
+    height, width = samples.shape
+    row_w = _block_weights(height, samples.step, crop, height - crop)
+    col_w = _block_weights(width, samples.step, crop, width - crop)
+    total = row_w.sum() * col_w.sum()
+    return float(row_w @ values.astype(np.float64) @ col_w / total)
+
+
+def _psnr_samples(first: _Samples, second: _Samples) -> float:
+    difference = first.inside.astype(np.float64) - second.inside
+    mse = _mean(first, difference * difference)
+    return float(10.0 * np.log10(1.0 / max(mse, _MSE_FLOOR)))
+
+
+def _gradient(values: np.ndarray, step: int) -> tuple[np.ndarray, np.ndarray]:
+    """Row and column derivatives per pixel of a band-limited map given every ``step`` px.
+
+    Fourth-order central differences ``(x[i-2] - 8 x[i-1] + 8 x[i+1] - x[i+2]) / 12``
+    (relative error ``w^4 / 30`` at ``w`` radians per sample, below 0.1% where a
+    ``sigma_f = 3`` Gaussian leaves energy), reflected borders: the blurred image is
+    symmetric about the top and left edges.
+    """
+    kernel = np.array([1.0, -8.0, 0.0, 8.0, -1.0]) / (12.0 * step)
+    one = np.ones(1)
+    d_row = cv2.sepFilter2D(values, cv2.CV_64F, one, kernel, borderType=cv2.BORDER_REFLECT)
+    d_col = cv2.sepFilter2D(values, cv2.CV_64F, kernel, one, borderType=cv2.BORDER_REFLECT)
+    return d_row, d_col
+
+
+def _ssim_samples(first: _Samples, second: _Samples) -> float:
+    """``structural_similarity(x, y, data_range=1)`` of two blurred images from samples.
+
+    skimage's SSIM takes means, variances and the covariance over a 7 x 7 window
+    (``use_sample_covariance``: times 49/48) and averages the SSIM map away from a
+    3-pixel border. Over 7 pixels a blurred image (``sigma >= 6``) is linear to within
+    ``(3 / sigma)^2``: the window mean is the value at the centre and the window variance
+    is ``4 |grad x|^2`` (each offset in -3..3 has variance 4), the covariance
+    ``4 grad x . grad y``. So the SSIM map is evaluated at the samples with the gradients
+    of :func:`_gradient` and averaged with :func:`_mean`; at full resolution the SSIM of
+    the two samplings agree to ~1e-4 (see :func:`accuracy_at_distance`).
+    """
+    step = first.step
+    x = first.values.astype(np.float64)
+    y = second.values.astype(np.float64)
+    xr, xc = _gradient(x, step)
+    yr, yc = _gradient(y, step)
+    rows, cols = first.inside.shape
+    x, y = x[:rows, :cols], y[:rows, :cols]
+    xr, xc, yr, yc = (d[:rows, :cols] for d in (xr, xc, yr, yc))
+    spread = _SSIM_WINDOW_VARIANCE * _SSIM_COVARIANCE_NORM
+    var_x = spread * (xr * xr + xc * xc)
+    var_y = spread * (yr * yr + yc * yc)
+    cov = spread * (xr * yr + xc * yc)
+    c1, c2 = _SSIM_C1, _SSIM_C2
+    ssim = ((2.0 * x * y + c1) * (2.0 * cov + c2)) / ((x * x + y * y + c1) * (var_x + var_y + c2))
+    return _mean(first, ssim, crop=_SSIM_CROP)
 
 
 def viewing_blur(image: np.ndarray, fraction: float) -> np.ndarray:
@@ -126,6 +277,29 @@ def _psnr(first: np.ndarray, second: np.ndarray) -> float:
 
 def _fraction_key(fraction: float) -> str:
     return f"{fraction:g}"
+
+
+def _luminance(samples: _Samples) -> _Samples:
+    return samples._replace(values=luminance(samples.values))
+
+
+def _luminance_scores(collage: _Samples, target: _Samples) -> tuple[float, float]:
+    """PSNR and SSIM of the luminance of two blurred images (either sampling)."""
+    collage, target = _luminance(collage), _luminance(target)
+    if collage.step == 1:
+        return (_psnr(collage.values, target.values),
+                float(structural_similarity(collage.values, target.values, data_range=1.0)))
+    return _psnr_samples(collage, target), _ssim_samples(collage, target)
+
+
+def _ciede2000_mean(collage: _Samples, target: _Samples) -> float:
+    """Mean CIEDE2000 difference of two blurred RGB images (either sampling)."""
+    lab_c = rgb2lab(np.clip(collage.inside, 0.0, 1.0))
+    lab_t = rgb2lab(np.clip(target.inside, 0.0, 1.0))
+    difference = deltaE_ciede2000(lab_c, lab_t)
+    if collage.step == 1:
+        return float(np.mean(difference))
+    return _mean(collage, difference)
 
 
 def accuracy_at_distance(
@@ -165,20 +339,16 @@ def accuracy_at_distance(
     for fraction in fractions:
         _check_fraction(fraction)
 
-    collage_y = luminance(collage)
-    target_y = luminance(target)
     psnr: dict[str, float] = {}
     ssim: dict[str, float] = {}
+    blurred: dict[float, tuple[_Samples, _Samples]] = {}
+    for fraction in (*fractions, _CIEDE_FRACTION):
+        if fraction not in blurred:
+            blurred[fraction] = (_blur_samples(collage, fraction), _blur_samples(target, fraction))
     for fraction in fractions:
-        blurred_c = _blur(collage_y, fraction)
-        blurred_t = _blur(target_y, fraction)
         key = _fraction_key(fraction)
-        psnr[key] = _psnr(blurred_c, blurred_t)
-        ssim[key] = float(structural_similarity(blurred_c, blurred_t, data_range=1.0))
-
-    lab_c = rgb2lab(np.clip(_blur(collage, 0.02), 0.0, 1.0))
-    lab_t = rgb2lab(np.clip(_blur(target, 0.02), 0.0, 1.0))
-    ciede = float(np.mean(deltaE_ciede2000(lab_c, lab_t)))
+        psnr[key], ssim[key] = _luminance_scores(*blurred[fraction])
+    ciede = _ciede2000_mean(*blurred[_CIEDE_FRACTION])
     return {"psnr_y": psnr, "ssim_y": ssim, "ciede2000_2pct": ciede}
 
 

@@ -97,6 +97,7 @@ class Finished:
     uncorrected: np.ndarray
     labels: np.ndarray
     correction: np.ndarray
+    strength: np.ndarray
     plan: dict[str, Any]
     type: Literal["done"] = "done"
 
@@ -122,6 +123,7 @@ class _Placed:
 class _State:
     canvas: np.ndarray
     owner: np.ndarray  # (H, W) int32 index into placed, -1 = not yet covered
+    strength: np.ndarray  # (H, W) edge strength that steered the feathering
     placed: list[_Placed] = field(default_factory=list)
     use_counts: dict[int, int] = field(default_factory=dict)
 
@@ -327,7 +329,8 @@ def iter_events(
 
     photos = _Photos(library)
     state = _State(canvas=np.zeros((*shape, 3), np.float32),
-                   owner=np.full(shape, -1, dtype=np.int32))
+                   owner=np.full(shape, -1, dtype=np.int32),
+                   strength=np.zeros(shape, np.float32))
 
     yield StageStarted("tiling", 0)
     tiles = _tiling(edge_full[0], counts[0], params, rng)
@@ -391,7 +394,8 @@ def iter_events(
     report["uncorrected"] = metrics.accuracy_at_distance(uncorrected, image)
     lap("metrics")
     plan = _plan(state, visible, labels, library, params, shape, timings, report)
-    yield Finished(result, uncorrected, labels, (result - uncorrected).astype(np.float32), plan)
+    yield Finished(result, uncorrected, labels, (result - uncorrected).astype(np.float32),
+                   state.strength, plan)
 
 
 @dataclass(frozen=True)
@@ -460,7 +464,7 @@ def _composite(state: _State, tiles: tiling.Tiling, active: np.ndarray,
     strength = np.clip(cost / max(float(cost.max()), 1e-6), 0.0, 1.0)
     # feathering scales with the tiles: wide seams between large tiles, narrow ones
     # between the small tiles of refinement levels (else they smear into each other)
-    widest = max(1.0, min(params.feather, 2.0 * radius))
+    widest = max(1.0, min(params.feather, radius))
     radii = (1.0, max(1.0, widest / 3.0), widest)
     state.canvas = compositing.composite(state.canvas, images, offsets, labels, strength,
                                          radii=radii, mask=region if level > 0 else None)
@@ -469,6 +473,7 @@ def _composite(state: _State, tiles: tiling.Tiling, active: np.ndarray,
         state.placed.append(_Placed(c.photo, level, c.size, c.offset, c.energy))
     inside = labels >= 0
     state.owner[inside] = labels[inside] + base
+    state.strength[inside] = strength[inside]
 
 
 def _visible_labels(owner: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
