@@ -233,7 +233,9 @@ def _index(args: argparse.Namespace) -> int:
 
 def _demo_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--data-dir", type=Path, default=Path("data"), metavar="DIR",
-                        help="where the demo store goes (default ./data)")
+                        help="where the demo photos, store and collage go (default ./data)")
+    parser.add_argument("--size", type=_positive_int, default=768,
+                        help="long side of the demo collage (default %(default)s)")
     _add_index_options(parser)
 
 
@@ -245,18 +247,66 @@ def demo_sources() -> dict[str, Path]:
     return {name: folder / name for name in DEMO_PHOTOS if (folder / name).is_file()}
 
 
-@subcommand("demo", help="index scikit-image's sample photos into DATA_DIR/demo-store",
-            arguments=_demo_arguments)
+#: The demo's target; the library is the other sample photos.
+DEMO_TARGET = "chelsea.png"
+
+
+def demo_library(folder: Path) -> dict[str, Path]:
+    """Write the demo library into ``folder``: each sample photo but the target, its
+    mirror image and five crops (quadrants and centre), as JPEGs; return them by name.
+
+    Nine photos make a poor library; crops and mirrors give the matcher ~50 images
+    with real photographic content (no files are written twice).
+    """
+    import numpy as np
+
+    from worker.engine.io import atomic_write_bytes, encode_jpeg, read_image
+
+    written: dict[str, Path] = {}
+    folder.mkdir(parents=True, exist_ok=True)
+    for name, path in demo_sources().items():
+        if name == DEMO_TARGET:
+            continue
+        image = read_image(path)
+        h, w = image.shape[:2]
+        stem = name.rsplit(".", 1)[0]
+        variants = {
+            "": image,
+            "-mirror": image[:, ::-1],
+            "-top-left": image[: h * 2 // 3, : w * 2 // 3],
+            "-top-right": image[: h * 2 // 3, w // 3 :],
+            "-bottom-left": image[h // 3 :, : w * 2 // 3],
+            "-bottom-right": image[h // 3 :, w // 3 :],
+            "-centre": image[h // 6 : h * 5 // 6, w // 6 : w * 5 // 6],
+        }
+        for suffix, pixels in variants.items():
+            target = folder / f"{stem}{suffix}.jpg"
+            if not target.exists():
+                atomic_write_bytes(target, encode_jpeg(np.ascontiguousarray(pixels), quality=92))
+            written[target.name] = target
+    return written
+
+
+@subcommand("demo", help="build a demo collage from scikit-image's sample photos "
+            "(the `make run` of a fresh checkout)", arguments=_demo_arguments)
 def _demo(args: argparse.Namespace) -> int:
-    sources = demo_sources()
-    if not sources:
+    if not demo_sources():
         print("photocollage demo: scikit-image's sample photos are not installed",
               file=sys.stderr)
         return EXIT_FAILED
+    photos = args.data_dir / "demo-photos"
+    sources = demo_library(photos)
     store = args.data_dir / "demo-store"
     code = _run_index(sources, store, args)
+    if code != EXIT_OK:
+        return code
+    print(f"demo photo store: {store.resolve()}")
+    out = args.data_dir / "demo" / "collage.png"
+    target = demo_sources()[DEMO_TARGET]
+    code = main(["make", str(target), "--library", str(store), "-o", str(out),
+                 "--size", str(args.size), "--workers", str(args.workers)])
     if code == EXIT_OK:
-        print(f"demo photo store: {store.resolve()}")
+        print(f"demo collage: {out.resolve()} (target: {target})")
     return code
 
 

@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 import argparse
+import json
 from collections.abc import Callable
 from pathlib import Path
 
+import numpy as np
 import pytest
+from PIL import Image
 
 from worker.engine import cli
 from worker.engine.store import Library
@@ -75,18 +78,26 @@ def test_version(capsys: pytest.CaptureFixture[str]) -> None:
     assert capsys.readouterr().out.startswith("photocollage ")
 
 
-def test_demo_indexes_the_scikit_image_sample_photos(
+def test_demo_builds_a_collage_from_the_sample_photos(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     sources = cli.demo_sources()
     assert {"astronaut.png", "coffee.png", "chelsea.png"} <= set(sources)
-    code = cli.main(["demo", "--data-dir", str(tmp_path / "data"), "--workers", "1"])
+    data = tmp_path / "data"
+    code = cli.main(["demo", "--data-dir", str(data), "--workers", "1", "--size", "192"])
     out = capsys.readouterr().out
     assert code == 0
-    store = tmp_path / "data" / "demo-store"
+    store = data / "demo-store"
     assert f"demo photo store: {store.resolve()}" in out
     library = Library.open(store)
-    assert sorted(library.names) == sorted(sources)
+    # every sample photo but the target, each with a mirror and five crops
+    assert len(library) == 7 * (len(sources) - 1)
+    assert not any(name.startswith("chelsea") for name in library.names)
+    collage = data / "demo" / "collage.png"
+    assert f"demo collage: {collage.resolve()}" in out
+    assert Image.open(collage).size == (192, 128)
+    plan = json.loads((data / "demo" / "collage" / "collage.json").read_text())
+    assert {t["photo"]["name"] for t in plan["tiles"]} <= set(library.names)
 
 
 def test_subcommands_are_a_registry() -> None:
@@ -106,3 +117,69 @@ def test_subcommands_are_a_registry() -> None:
         assert ran[0].flag is True
     finally:
         del cli.SUBCOMMANDS["extra-test"]
+
+
+def _target(tmp_path: Path) -> Path:
+    import skimage.data
+
+    path = tmp_path / "target.png"
+    Image.fromarray(skimage.data.astronaut()[::2, ::2]).save(path)
+    return path
+
+
+def test_make_writes_the_collage_its_passes_and_plan(
+    tmp_path: Path, sample_store: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "one" / "out.png"
+    args = ["make", str(_target(tmp_path)), "--library", str(sample_store), "-o", str(out),
+            "--size", "200", "--levels", "2", "--seed", "3", "--set", "initial_tiles=6"]
+    assert cli.main([*args, "--workers", "1"]) == 0
+    folder = out.with_suffix("")
+    plan = json.loads((folder / "collage.json").read_text())
+    assert plan["seed"] == 3 and plan["params"]["initial_tiles"] == 6.0
+    assert plan["size"] == [200, 200]
+    for entry in plan["passes"]:
+        for name in entry["files"].values():
+            assert (folder / name).is_file()
+    labels = np.asarray(Image.open(folder / "labels.png"))
+    assert labels.shape == (200, 200) and labels.max() == len(plan["tiles"]) - 1
+    assert set(plan["timings"]) >= {"features", "tiling", "matching", "compositing"}
+    # two matching processes give the same collage, bit for bit
+    out2 = tmp_path / "two" / "out.png"
+    assert cli.main([*args[:5], str(out2), *args[6:], "--workers", "2"]) == 0
+    np.testing.assert_array_equal(np.asarray(Image.open(out)), np.asarray(Image.open(out2)))
+    assert "PSNR-Y at 2%" in capsys.readouterr().out
+
+
+def test_make_refuses_bad_parameters_before_work(
+    tmp_path: Path, sample_store: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    code = cli.main(["make", str(_target(tmp_path)), "--library", str(sample_store),
+                     "-o", str(tmp_path / "x.png"), "--set", "s_roi=7"])
+    assert code == 2
+    assert "'s_roi' = 7.0 is out of range [1.0, 3.0]" in capsys.readouterr().err
+    assert not (tmp_path / "x.png").exists()
+
+
+def test_render_makes_a_print_from_the_originals(
+    tmp_path: Path, sample_store: Path
+) -> None:
+    out = tmp_path / "out.png"
+    assert cli.main(["make", str(_target(tmp_path)), "--library", str(sample_store),
+                     "-o", str(out), "--size", "160", "--levels", "1", "--workers", "1"]) == 0
+    big = tmp_path / "big.png"
+    assert cli.main(["render", str(out.with_suffix("") / "collage.json"), "--size", "640",
+                     "-o", str(big)]) == 0
+    print_image = np.asarray(Image.open(big)).astype(np.float32) / 255
+    small = np.asarray(Image.open(out)).astype(np.float32) / 255
+    assert print_image.shape == (640, 640, 3)
+    # the print shrunk back is the working-size collage (up to resampling)
+    import cv2
+
+    shrunk = cv2.resize(print_image, (160, 160), interpolation=cv2.INTER_AREA)
+    assert np.abs(shrunk - small).mean() < 0.03
+    # and it has more detail than an enlargement of the working size
+    enlarged = cv2.resize(small, (640, 640), interpolation=cv2.INTER_CUBIC)
+    def sharpness(image):
+        return float(np.abs(cv2.Laplacian(image.mean(axis=2), cv2.CV_32F)).mean())
+    assert sharpness(print_image) > 1.3 * sharpness(enlarged)
