@@ -191,15 +191,17 @@ def _pass_window(bbox: tuple[int, int, int, int], factor: int, limit: tuple[int,
     return a0, b0, a1, b1
 
 
-def _centre_factor(valid: np.ndarray, shape: tuple[int, int], bias: float) -> np.ndarray:
+def _centre_factor(valid: np.ndarray, origin: np.ndarray, shape: tuple[int, int],
+                   bias: float) -> np.ndarray:
     """``1 + bias * d^2`` per candidate, with ``d`` the offset's distance from the
     centred offset normalised to 1 at the farthest valid corner (central regions
-    of each photo favoured, as in the thesis). ``valid`` (B, 2): offset counts."""
+    of each photo favoured, as in the thesis). ``valid`` (B, 2): the photo's
+    number of valid offsets; ``origin`` (B, 2): offset of this search's (0, 0)."""
     rows = np.arange(shape[0], dtype=np.float32)[None, :, None]
     cols = np.arange(shape[1], dtype=np.float32)[None, None, :]
-    half = (valid.astype(np.float32) - 1.0) / 2.0
-    norm = np.maximum(1.0, (half ** 2).sum(axis=1))[:, None, None]
-    dist = (rows - half[:, 0, None, None]) ** 2 + (cols - half[:, 1, None, None]) ** 2
+    centre = (valid.astype(np.float32) - 1.0) / 2.0 - origin.astype(np.float32)
+    norm = np.maximum(1.0, (((valid - 1.0) / 2.0) ** 2).sum(axis=1))[:, None, None]
+    dist = (rows - centre[:, 0, None, None]) ** 2 + (cols - centre[:, 1, None, None]) ** 2
     return 1.0 + bias * dist / norm
 
 
@@ -212,15 +214,18 @@ def _score_pass(
     channel_weights: np.ndarray,
     centre_bias: float,
     *,
+    regions: np.ndarray | None = None,
     batch: int = 32,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Best energy and offset (window position inside the photo) of each photo.
 
     ``target`` (th, tw, 4) and ``weight`` (th, tw) ``= F M`` are the tile window at
     this pass's resolution, ``sizes`` the photos' sizes there (each at least the
-    window). Photos of one orientation share a zero-padded canvas: one batched
-    real FFT of their channels and of ``sum_n w_n I_n^2`` gives the energy of
-    every translation; offsets where the window leaves a photo are excluded.
+    window). ``regions`` (B, 4) optionally limits the search to the part
+    ``(r0, c0, r1, c1)`` of each photo. Photos of one orientation share a
+    zero-padded canvas: one batched real FFT of their channels and of
+    ``sum_n w_n I_n^2`` gives the energy of every translation; offsets where the
+    window leaves a photo (or its region) are excluded.
     """
     th, tw = weight.shape
     active = np.flatnonzero(channel_weights > 0)
@@ -233,7 +238,11 @@ def _score_pass(
     const = float((weight[..., None] * window ** 2 * cw).sum())
     best_energy = np.full(len(photos), np.inf)
     best_offset = np.zeros((len(photos), 2), dtype=np.int64)
-    size_array = np.asarray(sizes, dtype=np.int64).reshape(len(sizes), 2)
+    full = np.asarray(sizes, dtype=np.int64).reshape(len(sizes), 2)
+    if regions is None:
+        regions = np.concatenate([np.zeros_like(full), full], axis=1)
+    origin = regions[:, :2]
+    size_array = regions[:, 2:] - regions[:, :2]
     portrait = size_array[:, 0] > size_array[:, 1]
     for orientation in (False, True):
         members = np.flatnonzero(portrait == orientation)
@@ -243,10 +252,11 @@ def _score_pass(
             fh, fw = fft.next_fast_len(int(hc), real=True), fft.next_fast_len(int(wc), real=True)
             stack = np.zeros((len(chunk), len(active) + 1, fh, fw), dtype=np.float32)
             for j, i in enumerate(chunk):
-                h, w = size_array[i]
-                feats = cache.get(int(photos[i]), (int(h), int(w)))[..., active]
-                stack[j, :-1, :h, :w] = np.moveaxis(feats, -1, 0)
-                stack[j, -1, :h, :w] = (feats ** 2) @ cw
+                r0, c0, r1, c1 = regions[i]
+                feats = cache.get(int(photos[i]), (int(full[i, 0]), int(full[i, 1])))
+                feats = feats[r0:r1, c0:c1][..., active]
+                stack[j, :-1, :r1 - r0, :c1 - c0] = np.moveaxis(feats, -1, 0)
+                stack[j, -1, :r1 - r0, :c1 - c0] = (feats ** 2) @ cw
             kernels = np.zeros((len(active) + 1, fh, fw), dtype=np.float32)
             kernels[:-1, :th, :tw] = np.moveaxis(-2.0 * cw * weight[..., None] * window, -1, 0)
             kernels[-1, :th, :tw] = weight
@@ -256,9 +266,10 @@ def _score_pass(
                               s=(fh, fw), axes=(-2, -1))
             out_shape = (int(hc) - th + 1, int(wc) - tw + 1)
             energy = (corr[:, : out_shape[0], : out_shape[1]] + const) / wsum
-            valid = size_array[chunk] - (th - 1, tw - 1)
             if centre_bias:
-                energy = energy * _centre_factor(valid, out_shape, centre_bias)
+                energy = energy * _centre_factor(full[chunk] - (th - 1, tw - 1), origin[chunk],
+                                                 out_shape, centre_bias)
+            valid = size_array[chunk] - (th - 1, tw - 1)
             outside = ((np.arange(out_shape[0])[None, :, None] >= valid[:, 0, None, None])
                        | (np.arange(out_shape[1])[None, None, :] >= valid[:, 1, None, None]))
             energy[outside] = np.inf
@@ -266,8 +277,8 @@ def _score_pass(
             arg = np.argmin(flat, axis=1)
             best_energy[chunk] = flat[np.arange(len(chunk)), arg]
             rows, cols = np.unravel_index(arg, out_shape)
-            best_offset[chunk, 0] = rows
-            best_offset[chunk, 1] = cols
+            best_offset[chunk, 0] = rows + origin[chunk, 0]
+            best_offset[chunk, 1] = cols + origin[chunk, 1]
     return best_energy, best_offset
 
 
@@ -277,6 +288,22 @@ def _window(
     a0, b0, a1, b1 = box
     m = cv2.resize(mask, (b1 - b0, a1 - a0), interpolation=cv2.INTER_AREA)
     return features[a0:a1, b0:b1], edge[a0:a1, b0:b1] * m, m
+
+
+def _fine_regions(coarse_offsets: np.ndarray, coarse_box, fine_box,
+                  fine_sizes: Sequence[tuple[int, int]], fine_window: tuple[int, int],
+                  radius: int) -> np.ndarray:
+    """Per photo, the part of it searched at 1/2 per side: the window's position
+    predicted from the coarse pass, plus and minus ``radius`` fine pixels."""
+    scale = COARSE_FACTOR // FINE_FACTOR
+    sizes = np.asarray(fine_sizes, dtype=np.int64).reshape(-1, 2)
+    # the photo's top-left in fine pixels, from the coarse match
+    top_left = np.array(coarse_box[:2]) * scale - coarse_offsets * scale
+    predicted = np.array(fine_box[:2]) - top_left
+    window = np.array(fine_window)
+    lo = np.clip(predicted - radius, 0, sizes - window)
+    hi = np.clip(predicted + radius, 0, sizes - window) + window
+    return np.concatenate([lo, hi], axis=1)
 
 
 def match_tile(
@@ -320,15 +347,22 @@ def match_tile(
     if keep_fine < len(photos):
         coarse_sizes = [(max(coarse_window[0], round(h / 2)), max(coarse_window[1], round(w / 2)))
                         for h, w in fine_sizes]
-        energy, _ = _score_pass(cache, photos, coarse_sizes, t_coarse, w_coarse, channel_weights,
-                                params.centre_bias)
+        energy, coarse_offsets = _score_pass(cache, photos, coarse_sizes, t_coarse, w_coarse,
+                                             channel_weights, params.centre_bias)
         chosen = np.sort(np.lexsort((np.arange(len(photos)), energy))[:keep_fine])
         photos = photos[chosen]
         fine_sizes = [fine_sizes[i] for i in chosen]
+        coarse_offsets = coarse_offsets[chosen]
+    else:
+        coarse_offsets = None
 
     t_fine, w_fine, _ = _window(target.fine, target.edge_fine[job.level], job.mask, fine_box)
+    regions = None
+    if coarse_offsets is not None and params.fine_radius > 0:
+        regions = _fine_regions(coarse_offsets, coarse_box, fine_box, fine_sizes, fine_window,
+                                params.fine_radius)
     energy, offsets = _score_pass(cache, photos, fine_sizes, t_fine, w_fine, channel_weights,
-                                  params.centre_bias)
+                                  params.centre_bias, regions=regions)
     order = np.lexsort((np.arange(len(photos)), energy))[:keep]
     result = []
     for i in order:

@@ -58,6 +58,9 @@ class Params:
     max_candidates_fine: int = _p(40, 2, 1000,
                                   "Cap on photos searched at 1/4 resolution per tile.",
                                   "matching")
+    fine_radius: int = _p(3, 0, 64,
+                          "Translations searched at 1/4 resolution around the 1/16 match, in "
+                          "pixels there (0: all translations, as in the thesis).", "matching")
     tile_margin: float = _p(0.15, 0.0, 0.5,
                             "Tiles are matched this much beyond their bounding box so seams "
                             "can move.", "matching")
