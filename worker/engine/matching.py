@@ -35,7 +35,7 @@ from scipy import fft
 
 from .index import HIST_BINS, HIST_RANGES
 from .params import Params
-from .store import dequantise
+from .store import QUANT_OFFSET, QUANT_STEP
 
 __all__ = [
     "Candidate",
@@ -150,8 +150,10 @@ def library_reduction(library, tile_mean: np.ndarray, params: Params, *, keep: i
 class FeatureCache:
     """Photo features resized to a given size, shared by the tiles of a pass.
 
-    Holds the weighted channels (Y, I, Q, tau times nothing: raw values) of
-    each (photo, size) once; ``max_bytes`` bounds the memory (oldest evicted).
+    Holds each (photo, size) once, as the QUANTISED values in float32 (the
+    affine dequantisation is folded into the target and the weights by
+    :func:`_score_pass`, which saves a pass over every array); ``max_bytes``
+    bounds the memory (oldest evicted). :meth:`values` dequantises.
     """
 
     def __init__(self, library, *, max_bytes: int = 256 << 20) -> None:
@@ -174,13 +176,17 @@ class FeatureCache:
         raw = self.library.features_u8(photo, level)
         resized = cv2.resize(np.ascontiguousarray(raw), (size[1], size[0]),
                              interpolation=cv2.INTER_LINEAR)
-        features = dequantise(resized.reshape(size[0], size[1], 4))
+        features = resized.reshape(size[0], size[1], 4).astype(np.float32)
         while self.items and self.bytes + features.nbytes > self.max_bytes:
             evicted = self.items.pop(next(iter(self.items)))
             self.bytes -= evicted.nbytes
         self.items[key] = features
         self.bytes += features.nbytes
         return features
+
+    def values(self, photo: int, size: tuple[int, int]) -> np.ndarray:
+        """Dequantised (h, w, 4) Y, I, Q, tau of ``photo`` at ``size``."""
+        return self.get(photo, size) * QUANT_STEP - QUANT_OFFSET
 
 
 def _pass_window(bbox: tuple[int, int, int, int], factor: int, limit: tuple[int, int]):
@@ -229,12 +235,13 @@ def _score_pass(
     """
     th, tw = weight.shape
     active = np.flatnonzero(channel_weights > 0)
-    cw = channel_weights[active]
+    # (step q + offset' - t)^2 = step^2 (q - (t - offset') / step)^2: work on quantised q
+    cw = channel_weights[active] * QUANT_STEP[active] ** 2
     wsum = float(weight.sum())
     if wsum <= 0:
         weight = np.ones_like(weight)
         wsum = float(weight.size)
-    window = target[..., active]
+    window = (target[..., active] + QUANT_OFFSET[active]) / QUANT_STEP[active]
     const = float((weight[..., None] * window ** 2 * cw).sum())
     best_energy = np.full(len(photos), np.inf)
     best_offset = np.zeros((len(photos), 2), dtype=np.int64)

@@ -109,6 +109,11 @@ def quantise(features: np.ndarray) -> np.ndarray:
     return cv2.convertScaleAbs(scaled)
 
 
+#: ``dequantise(q) = q * QUANT_STEP - QUANT_OFFSET`` per channel (Y, I, Q, tau).
+QUANT_STEP = _INV_SCALE
+QUANT_OFFSET = _OFFSET
+
+
 def dequantise(quantised: np.ndarray) -> np.ndarray:
     """Inverse of :func:`quantise`: uint8 ``(h, w, 4)`` -> float32 Y, I, Q, tau."""
     if quantised.ndim != 3 or quantised.shape[2] != len(CHANNELS):

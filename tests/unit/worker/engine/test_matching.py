@@ -48,7 +48,7 @@ def test_score_pass_equals_brute_force_weighted_squared_error(sample_store) -> N
     cache = FeatureCache(library)
     energy, offsets = _score_pass(cache, photos, sizes, target, weight, cw, 0.0)
     for i, (photo, size) in enumerate(zip(photos, sizes, strict=True)):
-        feats = cache.get(int(photo), size)
+        feats = cache.values(int(photo), size)
         rows, cols = size[0] - 9 + 1, size[1] - 11 + 1
         brute = np.array([[(weight[..., None] * cw * (feats[r:r + 9, c:c + 11] - target) ** 2).sum()
                            for c in range(cols)] for r in range(rows)]) / weight.sum()
