@@ -47,9 +47,10 @@ _FLAT_VARIANCE = 1e-10
 # Fast path of the accuracy measures: blur sigma kept on the coarse grid, in samples.
 _LOW_SIGMA = 3.0
 # skimage's SSIM defaults (win_size 7, K1 0.01, K2 0.03, data_range 1, sample covariance):
-# variance of the window offsets per axis ((7^2 - 1) / 12), covariance normalisation,
+# second and fourth moments of the window offsets -3..3 per axis, covariance normalisation,
 # stabilising constants and the border left out of the mean ((7 - 1) / 2).
-_SSIM_WINDOW_VARIANCE = 4.0
+_SSIM_M2 = 4.0
+_SSIM_M4 = 28.0
 _SSIM_COVARIANCE_NORM = 49.0 / 48.0
 _SSIM_C1 = 0.01**2
 _SSIM_C2 = 0.03**2
@@ -136,27 +137,32 @@ class _Samples(NamedTuple):
 
 
 def _reduction(sigma: float) -> int:
-    """Sampling step of the fast path: ``floor(sigma / 3)``, or 1 (full resolution) below 2."""
+    """Sampling step of the fast path: the largest odd ``f <= sigma / 3``, or 1 (full
+    resolution) when that is below 3."""
     step = int(sigma // _LOW_SIGMA)
-    return step if step >= 2 else 1
+    step -= 1 - step % 2
+    return step if step >= 3 else 1
 
 
 def _blur_samples(image: np.ndarray, fraction: float) -> _Samples:
     """``G_sigma * image`` (reflected borders, as :func:`viewing_blur`) on a coarser grid.
 
-    For ``sigma >= 6`` the image is averaged over ``f x f`` blocks (``cv2.INTER_AREA``
-    with the integer factor ``f = floor(sigma / 3)``) and blurred with
-    ``sigma_f = sqrt(sigma^2 - (f^2 - 1) / 12) / f``: the block average is a box filter of
-    variance ``(f^2 - 1) / 12`` pixels^2, so the two filters together have the variance of
-    ``G_sigma`` (their sum is within a fraction of a percent of the Gaussian: the box is
-    narrow next to ``sigma``), sampled at the block centres. The result is band-limited
-    (``sigma_f`` is about 3 samples, the Gaussian's response at the sampling Nyquist
-    frequency is ``exp(-sigma_f^2 pi^2 / 2) < 1e-19``), so sampling loses nothing and the
-    box's zeros at multiples of ``2 pi / f`` remove what aliasing could fold back. The
+    For ``sigma >= 9`` the image is filtered by a ``f x f`` box (``cv2.blur``, odd ``f``
+    so that it is centred), averaged over ``f x f`` blocks (``cv2.INTER_AREA`` with the
+    integer factor ``f``, the largest odd integer ``<= sigma / 3``) and blurred with
+    ``sigma_f = sqrt(sigma^2 - 2 (f^2 - 1) / 12) / f`` samples: each box has a variance of
+    ``(f^2 - 1) / 12`` pixels^2, so the three filters together have the variance of
+    ``G_sigma`` (the boxes are narrow next to ``sigma``: the kernel is a Gaussian to a
+    few 1e-6 relative), evaluated at the block centres. The result is band-limited
+    (``sigma_f >= 3`` samples, its response at the sampling Nyquist frequency is below
+    ``exp(-9 pi^2 / 2) = 5e-20``), so sampling loses nothing; what the decimation folds
+    back comes from around multiples of ``2 pi / f``, where the two boxes have double
+    zeros. (One box only, simple zeros, let aliasing reach -2 dB on a pair whose
+    difference is pure high-pass detail, at 77 dB; with two it is below 0.01 dB.) The
     image is first extended by reflection below and to the right (top and left edges are
     block boundaries, where reflecting block averages is exact) far enough that the coarse
-    blur never sees its own border inside the image. ``f^2`` times fewer pixels to blur,
-    with a kernel ``f`` times shorter: 100-1000x less work at ``sigma`` 15-60 px.
+    blur never sees its own border inside the image. About ``f^2 / 2`` times less work
+    than the full-resolution blur at ``sigma`` 15-60 px.
     """
     height, width = image.shape[:2]
     sigma = _sigma(image.shape, fraction)
@@ -164,12 +170,13 @@ def _blur_samples(image: np.ndarray, fraction: float) -> _Samples:
     if step == 1:
         return _Samples(_blur(image, fraction), 1, (height, width))
     image = np.ascontiguousarray(image, dtype=np.float32)
-    low_sigma = float(np.sqrt(sigma * sigma - (step * step - 1) / 12.0)) / step
+    low_sigma = float(np.sqrt(sigma * sigma - (step * step - 1) / 6.0)) / step
     extra = int(np.ceil(4.0 * low_sigma)) + 3
     rows = -(-height // step) + extra
     cols = -(-width // step) + extra
     padded = cv2.copyMakeBorder(image, 0, rows * step - height, 0, cols * step - width,
                                 cv2.BORDER_REFLECT)
+    padded = cv2.blur(padded, (step, step), borderType=cv2.BORDER_REFLECT)
     low = cv2.resize(padded, (cols, rows), interpolation=cv2.INTER_AREA)
     low = cv2.GaussianBlur(low, (0, 0), sigmaX=low_sigma, sigmaY=low_sigma,
                            borderType=cv2.BORDER_REFLECT)
@@ -203,47 +210,75 @@ def _psnr_samples(first: _Samples, second: _Samples) -> float:
     return float(10.0 * np.log10(1.0 / max(mse, _MSE_FLOOR)))
 
 
-def _gradient(values: np.ndarray, step: int) -> tuple[np.ndarray, np.ndarray]:
-    """Row and column derivatives per pixel of a band-limited map given every ``step`` px.
+def _derivatives(values: np.ndarray, step: int) -> dict[str, np.ndarray]:
+    """Partial derivatives per pixel, up to the third, of a smooth map sampled every ``step``.
 
-    Fourth-order central differences ``(x[i-2] - 8 x[i-1] + 8 x[i+1] - x[i+2]) / 12``
-    (relative error ``w^4 / 30`` at ``w`` radians per sample, below 0.1% where a
-    ``sigma_f = 3`` Gaussian leaves energy), reflected borders: the blurred image is
-    symmetric about the top and left edges.
+    Keys name the axes differentiated (``"r"`` row, ``"c"`` column; ``""`` the map
+    itself). Fourth-order central differences ``(x[i-2] - 8 x[i-1] + 8 x[i+1] - x[i+2])
+    / 12``, composed for the higher orders (relative error ``w^4 / 30`` at ``w`` radians
+    per sample: below 0.1% where a ``sigma_f >= 3`` Gaussian leaves energy), reflected
+    borders (the blurred image is symmetric about its top and left edges; the samples
+    extend past the others).
     """
     kernel = np.array([1.0, -8.0, 0.0, 8.0, -1.0]) / (12.0 * step)
     one = np.ones(1)
-    d_row = cv2.sepFilter2D(values, cv2.CV_64F, one, kernel, borderType=cv2.BORDER_REFLECT)
-    d_col = cv2.sepFilter2D(values, cv2.CV_64F, kernel, one, borderType=cv2.BORDER_REFLECT)
-    return d_row, d_col
+
+    def along(image: np.ndarray, axis: str) -> np.ndarray:
+        kx, ky = (one, kernel) if axis == "r" else (kernel, one)
+        return cv2.sepFilter2D(image, cv2.CV_64F, kx, ky, borderType=cv2.BORDER_REFLECT)
+
+    out = {"": values.astype(np.float64)}
+    for name in ("r", "c", "rr", "rc", "cc", "rrr", "rrc", "rcc", "ccc"):
+        out[name] = along(out[name[:-1]], name[-1])
+    return out
+
+
+def _window_covariance(a: dict[str, np.ndarray], b: dict[str, np.ndarray]) -> np.ndarray:
+    """Covariance of two smooth maps over the SSIM window, from their derivatives.
+
+    With ``x(p + d) = x + g.d + d'Hd / 2 + T(d, d, d) / 6`` over offsets ``d`` uniform on
+    ``{-3..3}^2`` (per axis ``E d^2 = m2 = 4``, ``E d^4 = m4 = 28``, odd moments 0):
+    ``cov = m2 ga.gb + (m4 - m2^2) / 4 (Ha_rr Hb_rr + Ha_cc Hb_cc) + m2^2 Ha_rc Hb_rc
+    + m4 / 6 (ga_r Tb_rrr + ga_c Tb_ccc + ...) + m2^2 / 2 (ga_r Tb_rcc + ga_c Tb_rrc + ...)``
+    (the last two symmetrised in ``a, b``), times the sample-covariance factor 49/48;
+    the neglected terms are ``O((3 / sigma)^4)`` relative.
+    """
+    m2, m4 = _SSIM_M2, _SSIM_M4
+    cov = m2 * (a["r"] * b["r"] + a["c"] * b["c"])
+    cov += 0.25 * (m4 - m2 * m2) * (a["rr"] * b["rr"] + a["cc"] * b["cc"])
+    cov += m2 * m2 * a["rc"] * b["rc"]
+    for first, second in ((a, b), (b, a)):
+        cov += m4 / 6.0 * (first["r"] * second["rrr"] + first["c"] * second["ccc"])
+        cov += m2 * m2 / 2.0 * (first["r"] * second["rcc"] + first["c"] * second["rrc"])
+    return cov * _SSIM_COVARIANCE_NORM
 
 
 def _ssim_samples(first: _Samples, second: _Samples) -> float:
     """``structural_similarity(x, y, data_range=1)`` of two blurred images from samples.
 
-    skimage's SSIM takes means, variances and the covariance over a 7 x 7 window
-    (``use_sample_covariance``: times 49/48) and averages the SSIM map away from a
-    3-pixel border. Over 7 pixels a blurred image (``sigma >= 6``) is linear to within
-    ``(3 / sigma)^2``: the window mean is the value at the centre and the window variance
-    is ``4 |grad x|^2`` (each offset in -3..3 has variance 4), the covariance
-    ``4 grad x . grad y``. So the SSIM map is evaluated at the samples with the gradients
-    of :func:`_gradient` and averaged with :func:`_mean`; at full resolution the SSIM of
-    the two samplings agree to ~1e-4 (see :func:`accuracy_at_distance`).
+    skimage's SSIM takes the means, variances and covariance over a 7 x 7 window
+    (``use_sample_covariance``) and averages the SSIM map away from a 3-pixel border. A
+    blurred image (``sigma >= 9``) is smooth over 7 pixels, so these window moments follow
+    from its derivatives at the window centre (mean ``x + m2 (x_rr + x_cc) / 2``,
+    :func:`_window_covariance`): the SSIM map is evaluated at the samples and averaged
+    with :func:`_mean`. Against skimage at full resolution it is within 5e-5 (see
+    :func:`accuracy_at_distance`); the first-order terms alone were 9e-4 off at
+    ``sigma = 14.5``.
     """
-    step = first.step
-    x = first.values.astype(np.float64)
-    y = second.values.astype(np.float64)
-    xr, xc = _gradient(x, step)
-    yr, yc = _gradient(y, step)
+    a = _derivatives(first.values, first.step)
+    b = _derivatives(second.values, second.step)
     rows, cols = first.inside.shape
-    x, y = x[:rows, :cols], y[:rows, :cols]
-    xr, xc, yr, yc = (d[:rows, :cols] for d in (xr, xc, yr, yc))
-    spread = _SSIM_WINDOW_VARIANCE * _SSIM_COVARIANCE_NORM
-    var_x = spread * (xr * xr + xc * xc)
-    var_y = spread * (yr * yr + yc * yc)
-    cov = spread * (xr * yr + xc * yc)
+    a = {name: value[:rows, :cols] for name, value in a.items()}
+    b = {name: value[:rows, :cols] for name, value in b.items()}
+    mean_x = a[""] + 0.5 * _SSIM_M2 * (a["rr"] + a["cc"])
+    mean_y = b[""] + 0.5 * _SSIM_M2 * (b["rr"] + b["cc"])
+    var_x = _window_covariance(a, a)
+    var_y = _window_covariance(b, b)
+    cov = _window_covariance(a, b)
     c1, c2 = _SSIM_C1, _SSIM_C2
-    ssim = ((2.0 * x * y + c1) * (2.0 * cov + c2)) / ((x * x + y * y + c1) * (var_x + var_y + c2))
+    ssim = ((2.0 * mean_x * mean_y + c1) * (2.0 * cov + c2)) / (
+        (mean_x * mean_x + mean_y * mean_y + c1) * (var_x + var_y + c2)
+    )
     return _mean(first, ssim, crop=_SSIM_CROP)
 
 
@@ -284,8 +319,7 @@ def _luminance(samples: _Samples) -> _Samples:
 
 
 def _luminance_scores(collage: _Samples, target: _Samples) -> tuple[float, float]:
-    """PSNR and SSIM of the luminance of two blurred images (either sampling)."""
-    collage, target = _luminance(collage), _luminance(target)
+    """PSNR and SSIM of two blurred luminance images (either sampling)."""
     if collage.step == 1:
         return (_psnr(collage.values, target.values),
                 float(structural_similarity(collage.values, target.values, data_range=1.0)))
@@ -317,6 +351,20 @@ def accuracy_at_distance(
     CIEDE2000 difference (``skimage.color.deltaE_ciede2000`` on ``rgb2lab``) is
     taken after the 2% blur, whatever ``fractions`` holds.
 
+    Blurs with ``sigma >= 9`` px (all three default fractions from about 640 x 640 px
+    up) are computed on samples every ``f ~ sigma / 3`` pixels (:func:`_blur_samples`):
+    the blurred images are band-limited, so their means over the image (PSNR, the mean
+    colour difference) are those of the samples weighted by the share of each block in
+    the image, and SSIM follows from the samples' derivatives (:func:`_ssim_samples`).
+    Against the full-resolution computation (``viewing_blur`` then skimage) at
+    1024 x 1024 (astronaut against copies with noise, a gain, an 8-pixel shift and a
+    3-pixel blur; chelsea against astronaut; a real collage, before and after
+    post-processing, against its target), 400 x 600, 1021 x 683 and 150 x 200: PSNR
+    within 0.006 dB (the collages: 0.0004 dB), except 0.06 dB for the blurred copy at
+    77 dB, whose difference is pure fine detail (what aliasing would fold back); SSIM
+    within 6e-5; CIEDE2000 within 0.0005. The blurred samples are within 1.2e-4 of the
+    full-resolution blur. On 1024 x 1024 it takes about 0.04 s instead of 1.9 s.
+
     Parameters
     ----------
     collage, target : (M, N, 3) ndarray
@@ -339,16 +387,20 @@ def accuracy_at_distance(
     for fraction in fractions:
         _check_fraction(fraction)
 
+    # The blur is linear, so the luminance of the blurred colour image (needed anyway for
+    # the colour difference) is the blurred luminance; other fractions blur Y only.
+    colour = (_blur_samples(collage, _CIEDE_FRACTION), _blur_samples(target, _CIEDE_FRACTION))
+    collage_y, target_y = luminance(collage), luminance(target)
     psnr: dict[str, float] = {}
     ssim: dict[str, float] = {}
-    blurred: dict[float, tuple[_Samples, _Samples]] = {}
-    for fraction in (*fractions, _CIEDE_FRACTION):
-        if fraction not in blurred:
-            blurred[fraction] = (_blur_samples(collage, fraction), _blur_samples(target, fraction))
     for fraction in fractions:
+        if fraction == _CIEDE_FRACTION:
+            pair = (_luminance(colour[0]), _luminance(colour[1]))
+        else:
+            pair = (_blur_samples(collage_y, fraction), _blur_samples(target_y, fraction))
         key = _fraction_key(fraction)
-        psnr[key], ssim[key] = _luminance_scores(*blurred[fraction])
-    ciede = _ciede2000_mean(*blurred[_CIEDE_FRACTION])
+        psnr[key], ssim[key] = _luminance_scores(*pair)
+    ciede = _ciede2000_mean(*colour)
     return {"psnr_y": psnr, "ssim_y": ssim, "ciede2000_2pct": ciede}
 
 

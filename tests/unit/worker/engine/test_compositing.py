@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 import pytest
 from scipy.spatial import cKDTree
+from skimage import data
 
 from worker.engine.compositing import (
     boundary_proximity,
@@ -15,6 +17,7 @@ from worker.engine.compositing import (
     path_cost_labels,
     photo_bboxes,
 )
+from worker.engine.features import corner_map, gradient_magnitude
 
 H, W = 60, 100
 TWO_SITES = np.array([[30.0, 30.0], [30.0, 70.0]])
@@ -113,6 +116,95 @@ def test_combined_edge_weight_clips_photos_outside_the_canvas():
     assert 38 <= int(np.argmax(e[30])) <= 41
     far = combined_edge_weight([photo], np.array([[500, 500]]), (H, W), None)
     assert np.all(far == 0)
+
+
+def _full_resolution_edge_weight(luma: np.ndarray, iterations: int) -> np.ndarray:
+    """Reference: eq 5.1 with every scale's corner map at full resolution."""
+    total = np.zeros(luma.shape, dtype=np.float32)
+    for i in range(3):
+        xi = gradient_magnitude(luma, 2.0**i)
+        total += np.clip(corner_map(xi, 3 * 2**i, max_iterations=iterations), 0.0, 1.0)
+    return total / 3.0
+
+
+@pytest.mark.parametrize("column", [60, 61, 62, 63])
+def test_coarse_scales_match_the_full_resolution_operator_on_a_step(column):
+    # Every phase of the edge against the 2 x 2 and 4 x 4 blocks of the coarse scales.
+    luma = np.full((96, 128), 0.2, dtype=np.float32)
+    luma[:, column:] = 0.8
+    luma = cv2.GaussianBlur(luma, (0, 0), 0.7)
+    fast = edge_weight(luma)
+    reference = _full_resolution_edge_weight(luma, iterations=8)
+    profile, expected = fast[48, 30:100], reference[48, 30:100]
+    assert abs(int(np.argmax(profile)) - int(np.argmax(expected))) <= 1
+    assert profile.max() == pytest.approx(expected.max(), rel=0.1)
+    # The weight across the edge (what a path pays to cross it): the coarse scales lose
+    # part of the ridge's flanks when the edge lies on a block boundary (columns 60, 62).
+    assert profile.sum() == pytest.approx(expected.sum(), rel=0.2)
+
+
+def test_edge_weight_on_a_photo_correlates_with_the_full_resolution_operator():
+    luma = cv2.resize(data.astronaut(), (200, 200), interpolation=cv2.INTER_AREA)
+    luma = (luma @ np.array([0.299, 0.587, 0.114]) / 255.0).astype(np.float32)
+    fast = edge_weight(luma, corner_iterations=3)
+    reference = _full_resolution_edge_weight(luma, iterations=3)
+    assert np.corrcoef(fast.ravel(), reference.ravel())[0, 1] > 0.95
+    assert fast.mean() == pytest.approx(reference.mean(), rel=0.15)
+
+
+def test_more_corner_iterations_fold_more_texture_away():
+    rng = np.random.default_rng(0)
+    luma = np.zeros((80, 160), dtype=np.float32)
+    luma[:, 120:] = 1.0
+    luma[10:70, 10:80] = 0.3 + 0.4 * (rng.random((60, 70)) > 0.5)
+    residue = []
+    for iterations in (1, 2, 3, 4):
+        e = edge_weight(luma, corner_iterations=iterations)
+        assert e[20:60, 115:125].max(axis=1).min() > 0.5  # the object edge stays
+        residue.append(float(e[20:60, 20:70].mean()))
+    assert residue == sorted(residue, reverse=True)
+    assert residue[-1] < 0.5 * residue[0]
+
+
+def test_edge_weight_of_tiny_images():
+    for shape in [(1, 1), (2, 3), (5, 4), (7, 9)]:
+        e = edge_weight(np.random.default_rng(1).random(shape))
+        assert e.shape == shape
+        assert e.dtype == np.float32
+        assert np.all(np.isfinite(e))
+        assert e.min() >= 0.0
+        assert e.max() <= 1.0
+
+
+def test_regions_covering_the_photos_change_nothing():
+    rng = np.random.default_rng(6)
+    photos = [_step_photo(shape=(50, 70), column=30), rng.random((40, 60, 3))]
+    offsets = np.array([[-5, 0], [20, 45]])
+    plain = combined_edge_weight(photos, offsets, (H, W), None)
+    everywhere = np.array([[-100, -100, 200, 200], [-100, -100, 200, 200]])
+    np.testing.assert_allclose(
+        combined_edge_weight(photos, offsets, (H, W), None, regions=everywhere), plain,
+        atol=1e-6,
+    )
+
+
+def test_regions_keep_each_photo_to_its_box():
+    photo = _step_photo(shape=(H, W), column=70)  # edge at canvas column 70
+    flat = np.full((H, W, 3), 0.5, dtype=np.float32)
+    offsets = np.zeros((2, 2), dtype=np.int64)
+    plain = combined_edge_weight([photo, flat], offsets, (H, W), None)
+    assert plain[:, 68:72].max() > 0.5
+    # The step photo restricted to the left half: its edge is no longer in the map.
+    left = np.array([[0, 0, H, 50], [0, 0, H, W]])
+    cut = combined_edge_weight([photo, flat], offsets, (H, W), None, regions=left)
+    assert np.all(cut[:, 50:] == 0)
+    # Restricted to a box around its edge: the same values there (the coarse scales keep
+    # the photo's block grid), nothing elsewhere.
+    around = np.array([[10, 55, 50, 85], [0, 0, 0, 0]])  # the flat photo gets an empty box
+    box = combined_edge_weight([photo, flat], offsets, (H, W), None, regions=around)
+    np.testing.assert_allclose(box[10:50, 55:85], plain[10:50, 55:85], atol=1e-3)
+    assert np.all(box[:10] == 0)
+    assert np.all(box[:, :55] == 0)
 
 
 # --------------------------------------------------------------------------- path cost
@@ -396,6 +488,10 @@ def test_other_functions_reject_invalid_input():
         edge_weight(np.zeros((4, 4, 3)))
     with pytest.raises(ValueError, match="scales"):
         edge_weight(np.zeros((4, 4)), scales=0)
+    with pytest.raises(ValueError, match="corner_iterations"):
+        edge_weight(np.zeros((4, 4)), corner_iterations=0)
+    with pytest.raises(ValueError, match="corner_radius"):
+        edge_weight(np.zeros((4, 4)), corner_radius=1.5)
     with pytest.raises(ValueError, match="radius"):
         boundary_proximity(labels, radius=-1.0)
     with pytest.raises(ValueError, match="labels"):
@@ -408,6 +504,15 @@ def test_other_functions_reject_invalid_input():
         combined_edge_weight([np.zeros((4, 4, 3))], np.zeros((2, 2)), (H, W), None)
     with pytest.raises(ValueError, match="proximity"):
         combined_edge_weight([np.zeros((4, 4, 3))], np.zeros((1, 2)), (H, W), np.zeros((4, 4)))
+    with pytest.raises(ValueError, match="regions"):
+        combined_edge_weight([np.zeros((4, 4, 3))], np.zeros((1, 2)), (H, W), None,
+                             regions=np.zeros((2, 4), dtype=int))
+    with pytest.raises(ValueError, match="regions"):
+        combined_edge_weight([np.zeros((4, 4, 3))], np.zeros((1, 2)), (H, W), None,
+                             regions=[[0.5, 0, 4, 4]])
+    with pytest.raises(ValueError, match="corner_iterations"):
+        combined_edge_weight([np.zeros((4, 4, 3))], np.zeros((1, 2)), (H, W), None,
+                             corner_iterations=0)
     with pytest.raises(ValueError, match="photos"):
         composite(np.zeros((H, W, 3)), [np.zeros((4, 4))], np.zeros((1, 2)), labels, labels)
     with pytest.raises(ValueError, match="labels"):

@@ -8,9 +8,12 @@ import cv2
 import numpy as np
 import pytest
 from skimage import data
+from skimage.color import deltaE_ciede2000, rgb2lab
+from skimage.metrics import structural_similarity
 
 from worker.engine.color import luminance
 from worker.engine.metrics import (
+    _blur_samples,
     accuracy_at_distance,
     collage_metrics,
     detail_correlation,
@@ -102,6 +105,87 @@ def test_accuracy_does_not_mutate_and_validates(photo) -> None:
         accuracy_at_distance(photo, photo, fractions=(0.01, -1.0))
     with pytest.raises(ValueError, match="fractions"):
         accuracy_at_distance(photo, photo, fractions=())
+
+
+# --- fast path of the accuracy measures (blurred samples every f pixels) -----------------
+
+
+@pytest.fixture(scope="module")
+def astronaut() -> np.ndarray:
+    image = data.astronaut().astype(np.float32) / 255.0
+    return cv2.resize(image, (512, 384), interpolation=cv2.INTER_AREA)
+
+
+def reference_accuracy(collage, target, fractions) -> dict:
+    """accuracy_at_distance computed at full resolution (viewing_blur + skimage)."""
+    psnr, ssim = {}, {}
+    for fraction in fractions:
+        blurred_c = viewing_blur(luminance(collage), fraction)
+        blurred_t = viewing_blur(luminance(target), fraction)
+        mse = np.mean((blurred_c.astype(np.float64) - blurred_t) ** 2)
+        psnr[f"{fraction:g}"] = 10.0 * np.log10(1.0 / max(mse, 1e-10))
+        ssim[f"{fraction:g}"] = structural_similarity(blurred_c, blurred_t, data_range=1.0)
+    lab_c = rgb2lab(np.clip(viewing_blur(collage, 0.02), 0.0, 1.0))
+    lab_t = rgb2lab(np.clip(viewing_blur(target, 0.02), 0.0, 1.0))
+    ciede = float(np.mean(deltaE_ciede2000(lab_c, lab_t)))
+    return {"psnr_y": psnr, "ssim_y": ssim, "ciede2000_2pct": ciede}
+
+
+def perturbed(image: np.ndarray, seed: int = 0) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    shifted = np.roll(0.9 * image + 0.04, (5, -3), axis=(0, 1))
+    return np.clip(shifted + rng.normal(0.0, 0.05, image.shape), 0.0, 1.0).astype(np.float32)
+
+
+@pytest.mark.parametrize("fraction", [0.02, 0.04, 0.1])
+def test_blur_samples_are_the_full_resolution_blur_at_the_block_centres(astronaut, fraction):
+    image = astronaut[:301, :457]  # odd sizes: the last blocks stick out of the image
+    samples = _blur_samples(image, fraction)
+    step = samples.step
+    assert step >= 3 and step % 2 == 1
+    reference = viewing_blur(image, fraction)
+    centres_r = np.arange(samples.inside.shape[0]) * step + (step - 1) // 2
+    centres_c = np.arange(samples.inside.shape[1]) * step + (step - 1) // 2
+    keep_r, keep_c = centres_r < image.shape[0], centres_c < image.shape[1]
+    got = samples.inside[keep_r][:, keep_c]
+    expected = reference[centres_r[keep_r]][:, centres_c[keep_c]]
+    np.testing.assert_allclose(got, expected, atol=2e-4)  # borders included
+
+
+def test_fast_accuracy_matches_the_full_resolution_reference(astronaut):
+    fractions = (0.02, 0.04, 0.08)  # sigma 12.8, 25.6 and 51 px: steps 3, 7 and 17
+    collage = perturbed(astronaut)
+    fast = accuracy_at_distance(collage, astronaut, fractions=fractions)
+    reference = reference_accuracy(collage, astronaut, fractions)
+    for key in fast["psnr_y"]:
+        assert fast["psnr_y"][key] == pytest.approx(reference["psnr_y"][key], abs=0.02)
+        assert fast["ssim_y"][key] == pytest.approx(reference["ssim_y"][key], abs=2e-4)
+    assert fast["ciede2000_2pct"] == pytest.approx(reference["ciede2000_2pct"], abs=0.01)
+
+
+def test_fast_psnr_holds_for_a_difference_of_pure_detail(astronaut):
+    # A blurred copy differs only by high frequencies, which the decimation could alias
+    # onto the little that survives the viewing blur: the hardest case (here 60-70 dB).
+    blurred = cv2.GaussianBlur(astronaut, (0, 0), 2.0)
+    fractions = (0.02, 0.04)
+    fast = accuracy_at_distance(blurred, astronaut, fractions=fractions)
+    reference = reference_accuracy(blurred, astronaut, fractions)
+    for key in fast["psnr_y"]:
+        assert fast["psnr_y"][key] == pytest.approx(reference["psnr_y"][key], abs=0.1)
+
+
+def test_small_blurs_stay_at_full_resolution(photo):
+    # sigma = 0.01 * 250 = 2.5 px (and 5 px): below the fast path's 9 px, so computed as
+    # before, up to float32 rounding (the 2% luminance is taken from the blurred colours).
+    fractions = (0.01, 0.02)
+    collage = perturbed(photo, seed=1)
+    scores = accuracy_at_distance(collage, photo, fractions=fractions)
+    reference = reference_accuracy(collage, photo, fractions)
+    for key in scores["psnr_y"]:
+        assert scores["psnr_y"][key] == pytest.approx(reference["psnr_y"][key], abs=1e-5)
+        assert scores["ssim_y"][key] == pytest.approx(reference["ssim_y"][key], abs=1e-6)
+    assert scores["ciede2000_2pct"] == pytest.approx(reference["ciede2000_2pct"], abs=1e-9)
+    assert _blur_samples(photo, 0.02).step == 1
 
 
 # --- tile_statistics -------------------------------------------------------------------
