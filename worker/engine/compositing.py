@@ -1,18 +1,13 @@
-"""Compositing a collage from placed photos (thesis chapter 5, ALGORITHM.md section 5).
+"""Feathering and blending of the placed photos into a collage (thesis chapter 5).
 
 After matching, tile ``k`` of a level has a *placed photo*: an RGB float image
 ``photos[k]`` of shape ``(h_k, w_k, 3)`` whose top-left pixel lands on the collage
 pixel ``offsets[k] = (row, col)`` (integers; the photo may stick out of the canvas on
-any side, it is clipped). Compositing then
-
-1. builds an edge-weight map from the placed photos (eq 5.1-5.3 / 7.8-7.10):
-   :func:`edge_weight` per photo, :func:`boundary_proximity` around the original
-   Voronoi boundaries, :func:`combined_edge_weight` for their maximum;
-2. re-partitions the collage from the tile sites with path cost instead of
-   Euclidean distance (:func:`path_cost_labels`), so that region boundaries run
-   along the photos' object edges;
-3. feathers each region's mask with a radius that shrinks where the edge weight is
-   strong (:func:`feather_weights`) and blends the photos (:func:`composite`).
+any side, it is clipped). Once :mod:`worker.engine.seams` has built the edge-weight map
+``e_final`` (eq 5.1-5.3 / 7.8-7.10) and the path-cost regions, this module feathers
+each region's mask with a radius that shrinks where the edge weight is strong
+(:func:`feather_weights`, the adaptive Gaussian blur of thesis 5.2.1) and blends the
+photos (:func:`composite`; ALGORITHM.md section 5).
 
 Coordinates are ``(row, col)``; boxes are ``(r0, c0, r1, c1)`` with exclusive ends.
 """
@@ -26,27 +21,24 @@ from typing import NamedTuple
 import cv2
 import numpy as np
 from scipy import ndimage
-from scipy.sparse import csr_array
-from scipy.sparse.csgraph import dijkstra
 
-from worker.engine.color import luminance
-from worker.engine.features import corner_map, gaussian_blur, gradient_magnitude
+from worker.engine._checks import (
+    check_finite_real,
+    check_image_2d,
+    check_labels,
+    check_placements,
+    clip_box,
+)
+from worker.engine.features import gaussian_blur
 
 __all__ = [
     "TileWeight",
-    "boundary_proximity",
-    "combined_edge_weight",
     "composite",
-    "edge_weight",
     "feather_weights",
-    "path_cost_labels",
-    "photo_bboxes",
 ]
 
 # Default feather radii (pixels), smallest used on strong edges, largest in smooth areas.
 DEFAULT_RADII: tuple[float, ...] = (1.0, 4.0, 12.0)
-# Most folds of the corner map per scale in the edge weights (see edge_weight).
-DEFAULT_CORNER_ITERATIONS = 3
 
 
 class TileWeight(NamedTuple):
@@ -68,52 +60,6 @@ class TileWeight(NamedTuple):
 # --------------------------------------------------------------------------- validation
 
 
-def _check_image_2d(image: np.ndarray, name: str) -> np.ndarray:
-    image = np.asarray(image)
-    if image.ndim != 2:
-        msg = f"{name} must be a 2-D (H, W) array, got shape {image.shape}"
-        raise ValueError(msg)
-    if image.size == 0:
-        msg = f"{name} is empty"
-        raise ValueError(msg)
-    return image
-
-
-def _check_finite_real(image: np.ndarray, name: str) -> None:
-    if image.dtype.kind not in "biuf":
-        msg = f"{name} must be a real array, got dtype {image.dtype}"
-        raise ValueError(msg)
-    if not np.all(np.isfinite(image)):
-        msg = f"{name} must be finite"
-        raise ValueError(msg)
-
-
-def _check_labels(labels: np.ndarray, name: str = "labels") -> np.ndarray:
-    labels = _check_image_2d(labels, name)
-    if labels.dtype.kind not in "iu":
-        msg = f"{name} must be an integer array, got dtype {labels.dtype}"
-        raise ValueError(msg)
-    return labels
-
-
-def _check_placements(
-    photos: Sequence[np.ndarray], offsets: np.ndarray
-) -> tuple[list[np.ndarray], np.ndarray]:
-    photos = list(photos)
-    for k, photo in enumerate(photos):
-        if photo.ndim != 3 or photo.shape[2] != 3 or photo.shape[0] == 0 or photo.shape[1] == 0:
-            msg = f"photos[{k}] must be a non-empty (h, w, 3) RGB image, got shape {photo.shape}"
-            raise ValueError(msg)
-    offsets = np.asarray(offsets)
-    if offsets.shape != (len(photos), 2):
-        msg = f"offsets must have shape ({len(photos)}, 2) (one per photo), got {offsets.shape}"
-        raise ValueError(msg)
-    if offsets.size and not np.array_equal(offsets, np.round(offsets)):
-        msg = "offsets must be integer (row, col) positions"
-        raise ValueError(msg)
-    return photos, offsets.astype(np.int64)
-
-
 def _check_radii(radii: Sequence[float]) -> np.ndarray:
     """Feather radii as a sorted array of distinct finite values > 0."""
     radii_array = np.asarray(radii, dtype=np.float64).ravel()
@@ -121,547 +67,6 @@ def _check_radii(radii: Sequence[float]) -> np.ndarray:
         msg = f"radii must be one or more finite values > 0, got {list(np.ravel(radii))}"
         raise ValueError(msg)
     return np.unique(radii_array)
-
-
-def _clip_box(
-    box: tuple[int, int, int, int], shape: tuple[int, int]
-) -> tuple[int, int, int, int]:
-    r0, c0, r1, c1 = box
-    return max(r0, 0), max(c0, 0), min(r1, shape[0]), min(c1, shape[1])
-
-
-def photo_bboxes(photos: Sequence[np.ndarray], offsets: np.ndarray) -> np.ndarray:
-    """The rectangle each placed photo covers, ``(K, 4)`` int64 ``(r0, c0, r1, c1)``.
-
-    Not clipped to any canvas; usable as ``allowed`` in :func:`path_cost_labels`.
-
-    Parameters
-    ----------
-    photos : sequence of (h_k, w_k, 3) ndarray
-        The placed photos.
-    offsets : (K, 2) int ndarray
-        Collage ``(row, col)`` of each photo's top-left pixel.
-    """
-    photos, offsets = _check_placements(photos, offsets)
-    sizes = np.array([p.shape[:2] for p in photos], dtype=np.int64).reshape(-1, 2)
-    return np.concatenate([offsets, offsets + sizes], axis=1)
-
-
-# --------------------------------------------------------------------------- edge weights
-
-
-def _check_count(value: int, name: str) -> int:
-    if isinstance(value, bool) or int(value) != value or value < 1:
-        msg = f"{name} must be an integer >= 1, got {value!r}"
-        raise ValueError(msg)
-    return int(value)
-
-
-def _scale_context(level: int, corner_radius: int) -> int:
-    """Pixels of context scale ``level`` of :func:`edge_weight` reads around a pixel.
-
-    The blur (``2 sigma = 2^level``), the gradient and one median window
-    (``corner_radius 2^level``), plus two; further iterations of the corner map reach
-    farther in principle, but what they add there is far below the quantisation step.
-    """
-    size = 2**level
-    return (2 + corner_radius) * size + 2
-
-
-def _shrink(image: np.ndarray, factor: int) -> np.ndarray:
-    """Means over ``factor x factor`` blocks (``cv2.INTER_AREA``, integer factor), the
-    image first extended by reflection below and right to whole blocks."""
-    height, width = image.shape
-    rows, cols = -(-height // factor), -(-width // factor)
-    padded = cv2.copyMakeBorder(image, 0, rows * factor - height, 0, cols * factor - width,
-                                cv2.BORDER_REFLECT)
-    return cv2.resize(padded, (cols, rows), interpolation=cv2.INTER_AREA)
-
-
-def _scale_edges(window: np.ndarray, level: int, corner_radius: int, iterations: int) -> np.ndarray:
-    """``Corner(xi_{2^i}, corner_radius 2^i)`` of one scale ``i`` of eq 5.1, in [0, 1].
-
-    Scale 0 is the corner map of ``xi_1`` at full resolution. For ``i >= 1`` the
-    gradient magnitude ``xi = xi_{2^i}`` is computed at full resolution (a blur and two
-    Sobel filters: cheap, and exact) but the corner map, whose iterated medians are the
-    expensive part, on ``xi`` averaged over ``f x f`` blocks, ``f = 2^i``
-    (:func:`_shrink`), with the finest median radius ``corner_radius``, i.e.
-    ``corner_radius 2^i`` pixels: ``4^i`` times fewer pixels and ``2^i`` times narrower
-    windows. What it yields is transferred as the share of ``xi`` that survives the
-    folding, ``rho = Corner(xi_f) / xi_f`` in [0, 1] (about 1 on an object edge's ridge,
-    about 0 over a texture), enlarged bilinearly and applied to the full-resolution
-    ``xi``: ``rho * xi``. So edges keep their full-resolution position, profile and
-    height, which the coarse grid cannot hold (a 4-pixel block halves the ridge of a
-    scale-2 step edge, 0.88 -> 0.55 at worst), while textures are folded away as at full
-    resolution. Blocks start at multiples of ``f`` in ``window``'s frame. On placed photos
-    this correlates with the full-resolution corner map at 0.9-0.99 per scale (mean 0.95;
-    0.77-0.90 when the coarse corner map itself is enlarged); what the coarse grid loses
-    is part of a ridge's flanks when the edge lies on a block boundary (the flank block
-    is then the local median): there the weight of :func:`edge_weight` across a step edge
-    is 85-95% of the full-resolution one, 99% when the edge lies inside a block.
-    """
-    xi = gradient_magnitude(window, float(2**level))
-    if level == 0:
-        return np.clip(corner_map(xi, corner_radius, max_iterations=iterations), 0.0, 1.0)
-    factor = 2**level
-    coarse = _shrink(xi, factor)
-    folded = np.clip(corner_map(coarse, corner_radius, max_iterations=iterations), 0.0, 1.0)
-    survival = np.clip(folded / np.maximum(coarse, np.float32(1e-6)), 0.0, 1.0)
-    height, width = window.shape
-    size = (survival.shape[1] * factor, survival.shape[0] * factor)
-    survival = cv2.resize(survival, size, interpolation=cv2.INTER_LINEAR)[:height, :width]
-    return xi * survival
-
-
-def _edge_weight_box(
-    luma: np.ndarray,
-    box: tuple[int, int, int, int],
-    scales: int,
-    corner_radius: int,
-    iterations: int,
-) -> np.ndarray:
-    """:func:`edge_weight` of ``luma`` (float32) at the pixels of ``box`` (in ``luma``'s
-    frame), each scale computed only on ``box`` grown by its own context.
-
-    The window of scale ``i`` starts on a multiple of ``2^i``, so its blocks are those of
-    ``luma`` as a whole: cropping ``luma`` at multiples of ``2^(scales - 1)`` changes
-    nothing but the context at the crop's edges.
-    """
-    r0, c0, r1, c1 = box
-    height, width = luma.shape
-    total = np.zeros((r1 - r0, c1 - c0), dtype=np.float32)
-    for level in range(scales):
-        context = _scale_context(level, corner_radius)
-        size = 2**level
-        a0, b0 = max(r0 - context, 0) // size * size, max(c0 - context, 0) // size * size
-        a1, b1 = min(r1 + context, height), min(c1 + context, width)
-        edges = _scale_edges(luma[a0:a1, b0:b1], level, corner_radius, iterations)
-        total += edges[r0 - a0 : r1 - a0, c0 - b0 : c1 - b0]
-    total *= np.float32(1.0 / scales)
-    return total
-
-
-def edge_weight(
-    luma: np.ndarray,
-    *,
-    scales: int = 3,
-    corner_radius: int = 3,
-    corner_iterations: int = DEFAULT_CORNER_ITERATIONS,
-) -> np.ndarray:
-    """Edge contribution ``e(I)`` of one photo to the seam cost (eq 5.1 / 7.8).
-
-    ``e(I) = sum_{i=0..M} |grad(G_{2^i} * I)|`` over ``M + 1 = scales`` scales, with
-    the texture edges removed by the corner map (thesis 5.2.1, chapter 3): each
-    scale-normalised gradient magnitude ``xi_{2^i}`` (as :func:`features.gradient_magnitude`)
-    is replaced by ``Corner(xi_{2^i}, corner_radius * 2^i)``. The corner map folds
-    away stationary textures (where the gradient magnitude is a texture itself) and keeps
-    the thin ridges of object edges; its median window grows with the scale so that the
-    ridge of a coarse edge, about ``2^i`` pixels wide, stays thinner than the window.
-    The sum is divided by ``scales``, so a unit step edge scores about 0.7 and the map
-    lies in [0, 1].
-
-    The corner map of scale ``i`` is computed on the gradient magnitude averaged over
-    ``2^i x 2^i`` blocks, with the finest median window, and brought back to full
-    resolution as the share of the gradient magnitude it keeps (:func:`_scale_edges`): the
-    same operator up to resampling, ``4^i`` times cheaper. The corner map is folded at most
-    ``corner_iterations`` times. Eq 3.6 iterates until the local median is ~0, but on
-    placed photos the 1%-of-pixels stopping rule is almost never met within 8 folds (7.95
-    on average), and the folds after the third change little: they lower the texture
-    residue further (about 1% of a step edge's peak after 3 folds, 0.4-0.9% after 8),
-    not the edges; seams computed with 3 or 8 folds run along edges of the same strength.
-    Together this is about 5x cheaper than eight folds of every scale at full resolution
-    (0.83 s instead of 4.3 s for the 288 photos of a 1024 x 1024 collage).
-
-    Parameters
-    ----------
-    luma : (h, w) ndarray
-        Luminance of the photo in [0, 1], in the photo's own frame.
-    scales : int
-        Number of scales ``M + 1 >= 1``; Gaussian radii 1, 2, 4, ... (``sigma = r / 2``).
-        Three scales catch both prominent details and large object outlines.
-    corner_radius : int
-        Median radius of the corner map at the finest scale, ``>= 1``.
-    corner_iterations : int
-        Most folds of the corner map per scale, ``>= 1`` (it stops earlier once the
-        local median is below 1/255 of the range on 99% of the pixels).
-
-    Returns
-    -------
-    (h, w) float32 ndarray
-        Edge strength in [0, 1], high on object edges, ~0 in flat and textured regions.
-    """
-    luma = _check_image_2d(luma, "luma")
-    _check_finite_real(luma, "luma")
-    scales = _check_count(scales, "scales")
-    corner_radius = _check_count(corner_radius, "corner_radius")
-    corner_iterations = _check_count(corner_iterations, "corner_iterations")
-    image = np.ascontiguousarray(luma, dtype=np.float32)
-    box = (0, 0, image.shape[0], image.shape[1])
-    return _edge_weight_box(image, box, scales, corner_radius, corner_iterations)
-
-
-def _line_peak(radius: float) -> float:
-    """Value of ``G_R`` applied to an infinite two-pixel-wide boundary line, on the line."""
-    half = int(math.ceil(2.0 * radius)) + 4
-    stripe = np.zeros((3, 2 * half + 2), dtype=np.float32)
-    stripe[:, half : half + 2] = 1.0
-    blurred = gaussian_blur(stripe, radius)
-    return float(blurred[1, half])
-
-
-def boundary_proximity(labels: np.ndarray, *, radius: float) -> np.ndarray:
-    """Proximity ``v = G_R(TileBoundary)`` to the original Voronoi boundaries (eq 5.3 / 7.10).
-
-    ``TileBoundary`` marks every pixel with a 4-neighbour of another label (so a boundary
-    is two pixels wide, one on each side). It is blurred with ``G_R`` (``sigma = R / 2``)
-    and divided by the blurred value on a straight boundary, then clipped, so that
-    ``v = 1`` on the boundaries (also at junctions) and falls off like a Gaussian of the
-    distance to them. Multiplying the photos' edges by ``v`` keeps the new path-cost
-    boundaries near the old ones, which guided the matching (thesis 5.2.1).
-
-    Parameters
-    ----------
-    labels : (H, W) int ndarray
-        Labels of the ORIGINAL (Euclidean) Voronoi tiling.
-    radius : float
-        ``R >= 0``, on the order of the distance across which tiles are blended
-        (about the largest feather radius); 0 returns the binary boundary map.
-
-    Returns
-    -------
-    (H, W) float32 ndarray
-        ``v`` in [0, 1], 1 on tile boundaries (all zeros for a single tile).
-    """
-    labels = _check_labels(labels)
-    if not radius >= 0:
-        msg = f"radius must be >= 0, got {radius}"
-        raise ValueError(msg)
-    boundary = np.zeros(labels.shape, dtype=bool)
-    vertical = labels[1:, :] != labels[:-1, :]
-    horizontal = labels[:, 1:] != labels[:, :-1]
-    boundary[1:, :] |= vertical
-    boundary[:-1, :] |= vertical
-    boundary[:, 1:] |= horizontal
-    boundary[:, :-1] |= horizontal
-    marks = boundary.astype(np.float32)
-    if radius == 0 or not boundary.any():
-        return marks
-    blurred = gaussian_blur(marks, radius) * np.float32(1.0 / _line_peak(radius))
-    return np.clip(blurred, 0.0, 1.0)
-
-
-def _check_regions(regions: Sequence[Sequence[int]] | np.ndarray, count: int) -> np.ndarray:
-    boxes = np.asarray(regions)
-    if count == 0 and boxes.size == 0:
-        return np.zeros((0, 4), dtype=np.int64)
-    if boxes.shape != (count, 4):
-        msg = f"regions must have shape ({count}, 4) (one box per photo), got {boxes.shape}"
-        raise ValueError(msg)
-    if boxes.dtype.kind not in "biuf" or (
-        boxes.size and not (np.all(np.isfinite(boxes)) and np.array_equal(boxes, np.round(boxes)))
-    ):
-        msg = "regions must be integer (r0, c0, r1, c1) boxes"
-        raise ValueError(msg)
-    return boxes.astype(np.int64)
-
-
-def combined_edge_weight(
-    photos: Sequence[np.ndarray],
-    offsets: np.ndarray,
-    labels_shape: tuple[int, int],
-    proximity: np.ndarray | None,
-    *,
-    scales: int = 3,
-    corner_radius: int = 3,
-    corner_iterations: int = DEFAULT_CORNER_ITERATIONS,
-    regions: Sequence[Sequence[int]] | np.ndarray | None = None,
-) -> np.ndarray:
-    """Edge-weight map ``e_final = max_k e(I_k) * v`` of a set of placed photos (eq 5.2 / 7.9).
-
-    Each ``e(I_k)`` (:func:`edge_weight`) is computed on the photo's luminance in its own
-    frame (only on the part within reach of the collage, or of its region), pasted at its
-    offset, and the maximum is taken over the photos overlapping each collage pixel; the
-    maximum is then weighted by the boundary proximity ``v`` (:func:`boundary_proximity`).
-    Pixels covered by no photo get 0.
-
-    ``regions`` restricts each photo to where it can matter: photo ``k`` takes part in
-    the maximum only inside ``regions[k]``, and its edges are computed only there, plus
-    the context each scale needs, on the photo's own block grid, so the values inside are
-    those of the unrestricted computation (up to the corner map's per-window
-    quantisation). A photo shows only where path-cost partitioning gives its tile pixels;
-    its edges elsewhere would only steer seams between other tiles, which do not show it.
-    A tile's path-cost region stays close to its Voronoi tile: an edge at distance ``d``
-    from the old boundary pulls the seam only while its crossing cost ``X v(d)``
-    (``X`` about 2.5-2.8 for a unit step, ``v`` the proximity of radius ``R``) exceeds the
-    ``2 d base_cost`` the move costs, so seams move less than about ``R`` (measured on a
-    1024 x 1024 collage: at most 8 px beyond the Voronoi tile, with ``R`` = 25, 11 and
-    5 px on its three levels). The feathering then reads the strength within its spread
-    (half the largest feather radius) of the seam. So a tile's bounding box grown by
-    ``R`` plus the feather spread is a safe region: on that collage the mean edge
-    weight of the shown photo along the seams is the same as without regions (within
-    1e-4), for 30% less work (0.58 s instead of 0.83 s for 288 photos; bounding boxes
-    grown by ``2 R``: 0.63 s).
-
-    Parameters
-    ----------
-    photos : sequence of (h_k, w_k, 3) ndarray
-        Placed RGB photos in [0, 1].
-    offsets : (K, 2) int ndarray
-        Collage ``(row, col)`` of each photo's top-left pixel (may be negative).
-    labels_shape : tuple of int
-        ``(H, W)`` of the collage.
-    proximity : (H, W) ndarray or None
-        ``v`` in [0, 1]; None means 1 everywhere (no preference for the old boundaries).
-    scales, corner_radius, corner_iterations : int
-        Passed to :func:`edge_weight`.
-    regions : (K, 4) int array-like, optional
-        Per photo the collage box ``(r0, c0, r1, c1)`` (exclusive ends, may stick out of
-        the canvas, may be empty) where it can win pixels, e.g. its tile's bounding box
-        grown by ``ceil(R + feather / 2)``. None: everywhere it covers.
-
-    Returns
-    -------
-    (H, W) float32 ndarray
-        ``e_final`` in [0, 1].
-    """
-    photos, offsets = _check_placements(photos, offsets)
-    if len(labels_shape) != 2 or any(int(s) != s or s < 1 for s in labels_shape):
-        msg = f"labels_shape must be two positive integers (H, W), got {tuple(labels_shape)}"
-        raise ValueError(msg)
-    shape = (int(labels_shape[0]), int(labels_shape[1]))
-    if proximity is not None:
-        proximity = _check_image_2d(proximity, "proximity")
-        if proximity.shape != shape:
-            msg = f"proximity must have shape {shape} (labels_shape), got {proximity.shape}"
-            raise ValueError(msg)
-    scales = _check_count(scales, "scales")
-    corner_radius = _check_count(corner_radius, "corner_radius")
-    corner_iterations = _check_count(corner_iterations, "corner_iterations")
-    boxes = None if regions is None else _check_regions(regions, len(photos))
-    # Context kept around the wanted part so that blurs and medians see real content.
-    margin = _scale_context(scales - 1, corner_radius)
-    coarsest = 2 ** (scales - 1)
-    out = np.zeros(shape, dtype=np.float32)
-    for k, (photo, (off_r, off_c)) in enumerate(zip(photos, offsets, strict=True)):
-        height, width = photo.shape[:2]
-        r0, c0, r1, c1 = _clip_box((off_r, off_c, off_r + height, off_c + width), shape)
-        if boxes is not None:
-            g0, h0, g1, h1 = boxes[k]
-            r0, c0, r1, c1 = max(r0, g0), max(c0, h0), min(r1, g1), min(c1, h1)
-        if r0 >= r1 or c0 >= c1:
-            continue
-        # Window of the photo (own frame) = wanted part grown by the margin, starting on
-        # the coarsest block grid of the whole photo (so regions do not move the blocks).
-        p0 = max(r0 - off_r - margin, 0) // coarsest * coarsest
-        q0 = max(c0 - off_c - margin, 0) // coarsest * coarsest
-        p1 = min(r1 - off_r + margin, height)
-        q1 = min(c1 - off_c + margin, width)
-        inner = (r0 - off_r - p0, c0 - off_c - q0, r1 - off_r - p0, c1 - off_c - q0)
-        edges = _edge_weight_box(luminance(photo[p0:p1, q0:q1]), inner, scales, corner_radius,
-                                 corner_iterations)
-        np.maximum(out[r0:r1, c0:c1], edges, out=out[r0:r1, c0:c1])
-    if proximity is not None:
-        out *= proximity.astype(np.float32)
-    return out
-
-
-# --------------------------------------------------------------------------- path cost
-
-
-def _grid_graph(
-    cost: np.ndarray, mask: np.ndarray | None, base: float, connectivity: int
-) -> tuple[csr_array, np.ndarray]:
-    """Symmetric directed CSR graph of the pixel grid with seam-cost edge weights.
-
-    The nodes are the pixels of ``mask`` (all pixels without one), numbered in raster
-    order; the second result gives each pixel's node, -1 off the mask. Every node has
-    exactly ``connectivity`` out-edges; a neighbour outside the image or the mask is
-    replaced by a self-loop, which Dijkstra ignores, so the CSR arrays are built by plain
-    reshapes (no sorting). With a mask only its pixels are gathered, so a refinement pass
-    over a quarter of the collage builds and searches a graph a quarter of the size.
-    """
-    height, width = cost.shape
-    steps = [(0, 1), (1, 0), (0, -1), (-1, 0)]
-    if connectivity == 8:
-        steps += [(1, 1), (1, -1), (-1, 1), (-1, -1)]
-    n = height * width if mask is None else int(np.count_nonzero(mask))
-    index_type = np.int32 if (height + 2) * (width + 2) * len(steps) < np.iinfo(np.int32).max \
-        else np.int64
-    node = np.full((height + 2, width + 2), -1, dtype=index_type)
-    inner = node[1:-1, 1:-1]
-    if mask is None:
-        inner[...] = np.arange(n, dtype=index_type).reshape(height, width)
-    else:
-        inner[mask] = np.arange(n, dtype=index_type)
-    node_of = node.ravel()
-    stride = width + 2
-    position = np.flatnonzero(node_of >= 0).astype(index_type)  # node order = raster order
-    padded = np.pad(cost.astype(np.float64), 1, mode="edge").ravel()
-    own = padded[position]
-    itself = np.arange(n, dtype=index_type)
-    neighbours = np.empty((n, len(steps)), dtype=index_type)
-    weights = np.empty((n, len(steps)), dtype=np.float64)
-    for k, (dr, dc) in enumerate(steps):
-        other = position + index_type(dr * stride + dc)
-        found = node_of[other]
-        neighbours[:, k] = np.where(found >= 0, found, itself)
-        if dr == 0 or dc == 0:
-            weights[:, k] = base + 0.5 * (own + padded[other])
-        else:
-            # A diagonal step pays the dearer of the two diagonals of its 2x2 block, so it
-            # cannot slip between two edge pixels that touch only at a corner.
-            beside = padded[position + index_type(dr * stride)]
-            across = padded[position + index_type(dc)]
-            dearer = np.maximum(0.5 * (own + padded[other]), 0.5 * (beside + across))
-            weights[:, k] = math.sqrt(2.0) * (base + dearer)
-    indptr = np.arange(0, n * len(steps) + 1, len(steps), dtype=index_type)
-    graph = csr_array((weights.reshape(-1), neighbours.reshape(-1), indptr), shape=(n, n))
-    return graph, inner
-
-
-def path_cost_labels(
-    sites: np.ndarray,
-    cost: np.ndarray,
-    *,
-    allowed: np.ndarray | None = None,
-    fallback_labels: np.ndarray | None = None,
-    mask: np.ndarray | None = None,
-    base_cost: float = 0.05,
-    connectivity: int = 8,
-) -> np.ndarray:
-    """Path-cost Voronoi partition: each pixel joins the site of least path cost (thesis 5.2.1).
-
-    The distance from a pixel to a site is the cost of the cheapest path between them
-    through the pixel grid, found for all sites at once by a multi-source Dijkstra
-    (``O(N log N)`` in pixels, thesis 5.2.1 after Mould). Stepping between neighbours
-    ``p, q`` costs ``base_cost + (cost[p] + cost[q]) / 2`` (times ``sqrt 2`` diagonally).
-
-    Direction of the cost: ``cost`` is the edge weight ``e_final`` (:func:`combined_edge_weight`),
-    HIGH on strong photo edges. Crossing an edge is then expensive, so a region's growth
-    stops at the edge ("the least cost path will not pass through the edge, but go around
-    it", thesis 5.2.1) and the region of the site on the other side, which need not cross
-    it, fills up to the edge: the two regions meet ON the edge, and objects are carved
-    out whole. With a uniform ``cost`` this is the plain Voronoi diagram, up to the
-    octagonal approximation of Euclidean distance by 8-connected paths (exact for sites on
-    an axis-aligned grid; about 98% of pixels agree for random sites).
-
-    Parameters
-    ----------
-    sites : (K, 2) ndarray
-        ``(row, col)`` of each site, rounded to the nearest pixel (clipped into the image).
-        Sites outside ``mask``, and all but one of several sites on the same pixel, grow no
-        region.
-    cost : (H, W) ndarray
-        Non-negative, finite edge weight per pixel, about [0, 1].
-    allowed : (K, 4) int ndarray, optional
-        Per site the rectangle ``(r0, c0, r1, c1)`` (exclusive ends) its photo covers
-        (:func:`photo_bboxes`). A pixel won by a site outside its rectangle takes
-        ``fallback_labels`` at that pixel instead. Requires ``fallback_labels``.
-    fallback_labels : (H, W) int ndarray, optional
-        Label used where the winner's photo does not reach (and for mask pixels no site
-        can reach); the plain Voronoi labels, whose photos always cover their tiles.
-    mask : (H, W) bool ndarray, optional
-        Only mask pixels take part (paths stay inside it); the others get -1. For
-        refinement passes that re-partition only the active region.
-    base_cost : float
-        Cost of one step on a pixel without edges, ``> 0``. It sets how far a boundary
-        may move to reach an edge: moving a boundary by ``d`` pixels lengthens one
-        region's paths by ``2 d`` steps, so an edge whose crossing costs ``X`` (the sum
-        of ``cost`` across it) attracts a boundary from up to ``X / (2 base_cost)``
-        pixels. A unit step edge sums to about 2.5-2.8 in :func:`edge_weight`, so at the
-        default 0.05 it pulls a boundary from up to ~25-28 pixels times its proximity
-        weight ``v``; weaker or farther edges pull less.
-    connectivity : {4, 8}
-        Pixel neighbourhood; 8 gives more isotropic (octagonal) distances.
-
-    Returns
-    -------
-    (H, W) int32 ndarray
-        Site index per pixel in ``[0, K)``, -1 outside ``mask`` (and where no site and
-        no fallback reaches).
-    """
-    sites = np.asarray(sites, dtype=np.float64)
-    if sites.ndim != 2 or sites.shape[1] != 2 or sites.shape[0] == 0:
-        msg = f"sites must have shape (K, 2) with K >= 1, got {sites.shape}"
-        raise ValueError(msg)
-    if not np.all(np.isfinite(sites)):
-        msg = "sites must be finite"
-        raise ValueError(msg)
-    cost = _check_image_2d(cost, "cost")
-    _check_finite_real(cost, "cost")
-    if np.any(cost < 0):
-        msg = "cost must be non-negative"
-        raise ValueError(msg)
-    shape = cost.shape
-    n_sites = sites.shape[0]
-    if allowed is not None:
-        allowed = np.asarray(allowed)
-        if allowed.shape != (n_sites, 4):
-            msg = f"allowed must have shape ({n_sites}, 4) (one box per site), got {allowed.shape}"
-            raise ValueError(msg)
-        if fallback_labels is None:
-            msg = "allowed requires fallback_labels (the label used outside a photo's box)"
-            raise ValueError(msg)
-    if fallback_labels is not None:
-        fallback_labels = _check_labels(fallback_labels, "fallback_labels")
-        if fallback_labels.shape != shape:
-            msg = f"fallback_labels must have shape {shape} (cost), got {fallback_labels.shape}"
-            raise ValueError(msg)
-    if mask is not None:
-        mask = _check_image_2d(mask, "mask")
-        if mask.shape != shape:
-            msg = f"mask must have shape {shape} (cost), got {mask.shape}"
-            raise ValueError(msg)
-        mask = mask.astype(bool)
-    if not base_cost > 0:
-        msg = f"base_cost must be > 0, got {base_cost}"
-        raise ValueError(msg)
-    if connectivity not in (4, 8):
-        msg = f"connectivity must be 4 or 8, got {connectivity}"
-        raise ValueError(msg)
-
-    height, width = shape
-    pixel_r = np.clip(np.rint(sites[:, 0]), 0, height - 1).astype(np.int64)
-    pixel_c = np.clip(np.rint(sites[:, 1]), 0, width - 1).astype(np.int64)
-    nodes = pixel_r * width + pixel_c
-    active = np.ones(n_sites, dtype=bool) if mask is None else mask[pixel_r, pixel_c]
-    # One site per pixel: the first one wins a shared pixel.
-    _, first = np.unique(nodes, return_index=True)
-    unique_site = np.zeros(n_sites, dtype=bool)
-    unique_site[first] = True
-    seeds = np.flatnonzero(active & unique_site)
-
-    out = np.full(shape, -1, dtype=np.int32)
-    if seeds.size:
-        graph, node = _grid_graph(cost, mask, float(base_cost), connectivity)
-        seed_nodes = node[pixel_r[seeds], pixel_c[seeds]]
-        _, _, sources = dijkstra(
-            graph, directed=True, indices=seed_nodes, min_only=True, return_predecessors=True
-        )
-        site_of_node = np.full(graph.shape[0], -1, dtype=np.int32)
-        site_of_node[seed_nodes] = seeds.astype(np.int32)
-        winners = np.where(sources >= 0, site_of_node[np.maximum(sources, 0)], -1)
-        if mask is None:
-            out = winners.astype(np.int32).reshape(shape)
-        else:
-            out[mask] = winners
-
-    if fallback_labels is not None:
-        replace = out < 0 if mask is None else mask & (out < 0)
-        if allowed is not None:
-            # Per pixel the winner's box, gathered column by column (rows and columns
-            # broadcast), instead of an (H, W, 4) array of boxes.
-            winner = np.maximum(out, 0)
-            boxes = np.asarray(allowed, dtype=np.int64)
-            rows = np.arange(height)[:, None]
-            cols = np.arange(width)[None, :]
-            outside_box = (
-                (rows < boxes[:, 0][winner]) | (cols < boxes[:, 1][winner])
-                | (rows >= boxes[:, 2][winner]) | (cols >= boxes[:, 3][winner])
-            )
-            replace |= (out >= 0) & outside_box
-        out[replace] = fallback_labels[replace]
-    return out
 
 
 # --------------------------------------------------------------------------- feathering
@@ -728,9 +133,9 @@ def feather_weights(
         ``K`` entries, entry ``k`` the weight of tile ``k`` in its window (empty window for
         a tile without pixels).
     """
-    labels = _check_labels(labels)
-    strength = _check_image_2d(strength, "strength")
-    _check_finite_real(strength, "strength")
+    labels = check_labels(labels)
+    strength = check_image_2d(strength, "strength")
+    check_finite_real(strength, "strength")
     if strength.shape != labels.shape:
         msg = f"strength must have shape {labels.shape} (labels), got {strength.shape}"
         raise ValueError(msg)
@@ -764,7 +169,7 @@ def feather_weights(
         if box is None:
             raw.append(TileWeight((0, 0, 0, 0), np.zeros((0, 0), dtype=np.float32)))
             continue
-        r0, c0, r1, c1 = _clip_box(
+        r0, c0, r1, c1 = clip_box(
             (box[0] - reach, box[1] - reach, box[2] + reach, box[3] + reach), shape
         )
         tile = (labels[r0:r1, c0:c1] == k).astype(np.float32)
@@ -834,7 +239,7 @@ def composite(
     offsets : (K, 2) int ndarray
         Collage ``(row, col)`` of each photo's top-left pixel; may be negative.
     labels : (H, W) int ndarray
-        Tile per pixel in ``[-1, K)`` (:func:`path_cost_labels`).
+        Tile per pixel in ``[-1, K)`` (:func:`~worker.engine.seams.path_cost_labels`).
     strength : (H, W) ndarray
         Edge strength in [0, 1] driving the feather radius (``e_final``).
     radii : sequence of float
@@ -853,8 +258,8 @@ def composite(
     if canvas.ndim != 3 or canvas.shape[2] != 3 or canvas.shape[0] == 0 or canvas.shape[1] == 0:
         msg = f"canvas must be a non-empty (H, W, 3) RGB image, got shape {canvas.shape}"
         raise ValueError(msg)
-    photos, offsets = _check_placements(photos, offsets)
-    labels = _check_labels(labels)
+    photos, offsets = check_placements(photos, offsets)
+    labels = check_labels(labels)
     shape = (int(canvas.shape[0]), int(canvas.shape[1]))
     if labels.shape != shape:
         msg = f"labels must have shape {shape} (canvas), got {labels.shape}"
@@ -862,8 +267,8 @@ def composite(
     if int(labels.max()) >= len(photos):
         msg = f"labels must be < the number of photos ({len(photos)}), got {int(labels.max())}"
         raise ValueError(msg)
-    strength = _check_image_2d(strength, "strength")
-    _check_finite_real(strength, "strength")
+    strength = check_image_2d(strength, "strength")
+    check_finite_real(strength, "strength")
     if strength.shape != shape:
         msg = f"strength must have shape {shape} (canvas), got {strength.shape}"
         raise ValueError(msg)
@@ -872,7 +277,7 @@ def composite(
         msg = f"spread must be >= 0, got {spread}"
         raise ValueError(msg)
     if mask is not None:
-        mask = _check_image_2d(mask, "mask")
+        mask = check_image_2d(mask, "mask")
         if mask.shape != shape:
             msg = f"mask must have shape {shape} (canvas), got {mask.shape}"
             raise ValueError(msg)
@@ -901,7 +306,7 @@ def composite(
         off_r, off_c = offsets[k]
         height, width = photos[k].shape[:2]
         r0, c0, r1, c1 = bbox
-        i0, j0, i1, j1 = _clip_box((off_r, off_c, off_r + height, off_c + width), shape)
+        i0, j0, i1, j1 = clip_box((off_r, off_c, off_r + height, off_c + width), shape)
         i0, j0, i1, j1 = max(i0, r0), max(j0, c0), min(i1, r1), min(j1, c1)
         if i0 >= i1 or j0 >= j1:
             continue

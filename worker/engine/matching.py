@@ -33,7 +33,7 @@ import cv2
 import numpy as np
 from scipy import fft
 
-from .index import HIST_BINS, HIST_RANGES
+from .descriptors import HIST_BINS, HIST_RANGES
 from .params import Params
 from .store import QUANT_OFFSET, QUANT_STEP
 

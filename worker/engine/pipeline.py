@@ -20,7 +20,7 @@ from typing import Any, Literal
 import cv2
 import numpy as np
 
-from . import compositing, metrics, postprocess, refine, tiling
+from . import compositing, metrics, postprocess, refine, seams, tiling
 from .color import rgb_to_yiq
 from .features import edge_maps, salience_map, texture_contrast
 from .matching import (
@@ -459,15 +459,15 @@ def _composite(state: _State, tiles: tiling.Tiling, active: np.ndarray,
     # between the small tiles of refinement levels (else they smear into each other)
     widest = max(1.0, min(params.feather, radius))
     radii = (1.0, max(1.0, widest / 3.0), widest)
-    proximity = compositing.boundary_proximity(tiles.labels, radius=radius)
+    proximity = seams.boundary_proximity(tiles.labels, radius=radius)
     # a photo can only win pixels near its own tile: its edge weights count there only
     grow = math.ceil(radius + widest / 2)
     regions = tiles.bboxes()[active] + np.array([-grow, -grow, grow, grow])
-    cost = compositing.combined_edge_weight(images, offsets, shape, proximity, regions=regions)
+    cost = seams.combined_edge_weight(images, offsets, shape, proximity, regions=regions)
     allowed = np.array([(r, c, r + s[0], c + s[1]) for (r, c), s in
                         zip(offsets, (c.size for c in chosen), strict=True)], dtype=np.int64)
-    labels = compositing.path_cost_labels(sites, cost, allowed=allowed, fallback_labels=fallback,
-                                          mask=region if level > 0 else None)
+    labels = seams.path_cost_labels(sites, cost, allowed=allowed, fallback_labels=fallback,
+                                    mask=region if level > 0 else None)
     strength = np.clip(cost / max(float(cost.max()), 1e-6), 0.0, 1.0)
     state.canvas = compositing.composite(state.canvas, images, offsets, labels, strength,
                                          radii=radii, mask=region if level > 0 else None)
