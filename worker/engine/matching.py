@@ -7,7 +7,9 @@ For one tile the search runs in three stages, each on fewer photos:
    tile's mean Y, I, Q and tau; the best ``reduction_coarse`` share is kept;
 2. a **pixel-wise pass at 1/16 resolution** (1/4 per side) over every
    translation of the photo against the tile; the best ``reduction_fine``
-   share of the library is kept;
+   share of the library is kept (for large candidate sets a pass at 1/64,
+   1/8 per side, first keeps a third of them, so time grows far less than
+   linearly with the library);
 3. the same pass at **1/4 resolution** (1/2 per side); the best
    (photo, translation) pairs are returned, best first.
 
@@ -15,9 +17,9 @@ The energy (eq 4.1, 4.3-4.5) is a weighted squared error
 ``E = sum_n w_n sum_A F M (I_n - T_n)^2`` over Y, I, Q and tau rather than the
 thesis's absolute difference: squared errors expand into
 ``corr(sum_n w_n I_n^2, W) - 2 sum_n w_n corr(I_n, W T_n) + const`` with
-``W = F M``, so FFTs score every translation of a batch of photos at once
-(measured: 6-140x faster than brute-force absolute differences, and faster
-than masked ``cv2.matchTemplate``; see README). Each photo is scaled so its
+``W = F M``, so FFTs score every translation of a batch of photos at once (a prototype on
+this machine measured brute-force absolute differences 6-140x slower and
+masked ``cv2.matchTemplate`` 1.4-2x slower). Each photo is scaled so its
 long side is ``s_roi`` times the (margin-grown) tile's long side (eq 4.6) and
 at least covers the tile; translations keep the tile inside the photo, and a
 mild centre bias favours central regions of the photo, as the thesis does.
@@ -39,6 +41,8 @@ from .store import QUANT_OFFSET, QUANT_STEP
 
 __all__ = [
     "Candidate",
+    "FeatureCache",
+    "channel_weights",
     "MatchTarget",
     "TileJob",
     "library_reduction",
@@ -51,6 +55,10 @@ __all__ = [
 #: Pixels per side of the two matching resolutions relative to the working image.
 COARSE_FACTOR = 4
 FINE_FACTOR = 2
+#: A first pixel-wise pass at 1/64 of the pixels (1/8 per side) narrows large
+#: candidate sets before the 1/16 pass, where the tile is still this big there.
+COARSEST_FACTOR = 8
+COARSEST_MIN_WINDOW = 6
 
 
 @dataclass(frozen=True)
@@ -58,13 +66,16 @@ class MatchTarget:
     """Target features at the two matching resolutions.
 
     ``coarse``/``fine``: (h, w, 4) float32 Y, I, Q, tau at 1/4 and 1/2 per side;
-    ``edge_coarse``/``edge_fine``: (L, h, w) the edge map F of every level.
+    ``edge_coarse``/``edge_fine``: (L, h, w) the edge map F of every level;
+    ``coarsest``/``edge_coarsest`` the same at 1/8 per side (optional).
     """
 
     coarse: np.ndarray
     fine: np.ndarray
     edge_coarse: np.ndarray
     edge_fine: np.ndarray
+    coarsest: np.ndarray | None = None
+    edge_coarsest: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -120,7 +131,7 @@ def _fine_size(photo_shape: tuple[int, int], bbox_shape: tuple[int, int], s_roi:
     return (max(fine_window[0], round(ph * scale)), max(fine_window[1], round(pw * scale)))
 
 
-def _channel_weights(params: Params) -> np.ndarray:
+def channel_weights(params: Params) -> np.ndarray:
     weights = np.array([params.w_luminance, params.w_chroma, params.w_chroma, params.w_texture],
                        dtype=np.float32)
     return weights if weights.any() else np.array([1, 0, 0, 0], dtype=np.float32)
@@ -142,7 +153,7 @@ def library_reduction(library, tile_mean: np.ndarray, params: Params, *, keep: i
     position = (tile_mean - ranges[:, 0]) / (ranges[:, 1] - ranges[:, 0])
     bins = np.clip((position * HIST_BINS).astype(np.int64), 0, HIST_BINS - 1)
     heights = library.hist[:, window, np.arange(4), bins]  # (N, 4)
-    score = heights @ _channel_weights(params).astype(np.float64)
+    score = heights @ channel_weights(params).astype(np.float64)
     order = np.lexsort((np.arange(n), -score))
     return np.sort(order[:keep])
 
@@ -150,23 +161,27 @@ def library_reduction(library, tile_mean: np.ndarray, params: Params, *, keep: i
 class FeatureCache:
     """Photo features resized to a given size, shared by the tiles of a pass.
 
-    Holds each (photo, size) once, as the QUANTISED values in float32 (the
-    affine dequantisation is folded into the target and the weights by
-    :func:`_score_pass`, which saves a pass over every array); ``max_bytes``
-    bounds the memory (oldest evicted). :meth:`values` dequantises.
+    :meth:`planes` holds each (photo, size) once, ready for the FFT: the
+    channels with a non-zero weight as QUANTISED values in float32 (the affine
+    dequantisation is folded into the target and the weights by
+    :func:`_score_pass`, which saves a pass over every array), plus their
+    weighted sum of squares. ``max_bytes`` bounds the memory (oldest evicted).
     """
 
-    def __init__(self, library, *, max_bytes: int = 256 << 20) -> None:
+    def __init__(self, library, channel_weights: np.ndarray | None = None, *,
+                 max_bytes: int = 256 << 20) -> None:
         self.library = library
+        weights = np.ones(4, np.float32) if channel_weights is None else channel_weights
+        self.active = np.flatnonzero(weights > 0)
+        #: weights of the quantised values: (step q - offset - t)^2 = step^2 (q - t')^2
+        self.weights = (weights[self.active] * QUANT_STEP[self.active] ** 2).astype(np.float32)
         self.max_bytes = max_bytes
         self.bytes = 0
         self.items: dict[tuple[int, int, int], np.ndarray] = {}
 
-    def get(self, photo: int, size: tuple[int, int]) -> np.ndarray:
-        key = (photo, size[0], size[1])
-        found = self.items.get(key)
-        if found is not None:
-            return found
+    def quantised(self, photo: int, size: tuple[int, int]) -> np.ndarray:
+        """(h, w, 4) uint8 features of ``photo`` resized to ``size`` from the smallest
+        pyramid level at least that large (INTER_LINEAR: microseconds)."""
         shapes = self.library.pyramid_shapes[photo]
         level = 0
         for lv in range(len(shapes) - 1, -1, -1):
@@ -176,17 +191,28 @@ class FeatureCache:
         raw = self.library.features_u8(photo, level)
         resized = cv2.resize(np.ascontiguousarray(raw), (size[1], size[0]),
                              interpolation=cv2.INTER_LINEAR)
-        features = resized.reshape(size[0], size[1], 4).astype(np.float32)
-        while self.items and self.bytes + features.nbytes > self.max_bytes:
-            evicted = self.items.pop(next(iter(self.items)))
-            self.bytes -= evicted.nbytes
-        self.items[key] = features
-        self.bytes += features.nbytes
-        return features
+        return resized.reshape(size[0], size[1], 4)
 
     def values(self, photo: int, size: tuple[int, int]) -> np.ndarray:
         """Dequantised (h, w, 4) Y, I, Q, tau of ``photo`` at ``size``."""
-        return self.get(photo, size) * QUANT_STEP - QUANT_OFFSET
+        return self.quantised(photo, size).astype(np.float32) * QUANT_STEP - QUANT_OFFSET
+
+    def planes(self, photo: int, size: tuple[int, int]) -> np.ndarray:
+        """(C + 1, h, w) float32: the active quantised channels and ``sum_n w_n q_n^2``."""
+        key = (photo, size[0], size[1])
+        found = self.items.get(key)
+        if found is not None:
+            return found
+        channels = self.quantised(photo, size)[..., self.active].astype(np.float32)
+        planes = np.empty((len(self.active) + 1, size[0], size[1]), np.float32)
+        planes[:-1] = channels.transpose(2, 0, 1)
+        planes[-1] = (channels * channels) @ self.weights
+        while self.items and self.bytes + planes.nbytes > self.max_bytes:
+            evicted = self.items.pop(next(iter(self.items)))
+            self.bytes -= evicted.nbytes
+        self.items[key] = planes
+        self.bytes += planes.nbytes
+        return planes
 
 
 def _pass_window(bbox: tuple[int, int, int, int], factor: int, limit: tuple[int, int]):
@@ -217,7 +243,6 @@ def _score_pass(
     sizes: Sequence[tuple[int, int]],
     target: np.ndarray,
     weight: np.ndarray,
-    channel_weights: np.ndarray,
     centre_bias: float,
     *,
     regions: np.ndarray | None = None,
@@ -234,13 +259,12 @@ def _score_pass(
     window leaves a photo (or its region) are excluded.
     """
     th, tw = weight.shape
-    active = np.flatnonzero(channel_weights > 0)
-    # (step q + offset' - t)^2 = step^2 (q - (t - offset') / step)^2: work on quantised q
-    cw = channel_weights[active] * QUANT_STEP[active] ** 2
+    active, cw = cache.active, cache.weights
     wsum = float(weight.sum())
     if wsum <= 0:
         weight = np.ones_like(weight)
         wsum = float(weight.size)
+    # the target in quantised units: (step q - offset - t) = step (q - (t + offset) / step)
     window = (target[..., active] + QUANT_OFFSET[active]) / QUANT_STEP[active]
     const = float((weight[..., None] * window ** 2 * cw).sum())
     best_energy = np.full(len(photos), np.inf)
@@ -260,10 +284,8 @@ def _score_pass(
             stack = np.zeros((len(chunk), len(active) + 1, fh, fw), dtype=np.float32)
             for j, i in enumerate(chunk):
                 r0, c0, r1, c1 = regions[i]
-                feats = cache.get(int(photos[i]), (int(full[i, 0]), int(full[i, 1])))
-                feats = feats[r0:r1, c0:c1][..., active]
-                stack[j, :-1, :r1 - r0, :c1 - c0] = np.moveaxis(feats, -1, 0)
-                stack[j, -1, :r1 - r0, :c1 - c0] = (feats ** 2) @ cw
+                planes = cache.planes(int(photos[i]), (int(full[i, 0]), int(full[i, 1])))
+                stack[j, :, :r1 - r0, :c1 - c0] = planes[:, r0:r1, c0:c1]
             kernels = np.zeros((len(active) + 1, fh, fw), dtype=np.float32)
             kernels[:-1, :th, :tw] = np.moveaxis(-2.0 * cw * weight[..., None] * window, -1, 0)
             kernels[-1, :th, :tw] = weight
@@ -327,11 +349,10 @@ def match_tile(
     Sizes and offsets are in working pixels; the translation is chosen at 1/2
     per side, so it is exact to two working pixels.
     """
-    cache = cache or FeatureCache(library)
+    cache = cache or FeatureCache(library, channel_weights(params))
     n = len(library)
     r0, c0, r1, c1 = job.bbox
     bbox_shape = (r1 - r0, c1 - c0)
-    channel_weights = _channel_weights(params)
 
     coarse_box = _pass_window(job.bbox, COARSE_FACTOR, target.coarse.shape[:2])
     t_coarse, w_coarse, m_coarse = _window(target.coarse, target.edge_coarse[job.level],
@@ -351,11 +372,25 @@ def match_tile(
     fine_sizes = [_fine_size((int(h), int(w)), bbox_shape, params.s_roi, fine_window)
                   for h, w in shapes]
 
+    keep_mid = max(2 * keep_fine, math.ceil(len(photos) / 3))
+    if target.coarsest is not None and keep_mid < len(photos):
+        box = _pass_window(job.bbox, COARSEST_FACTOR, target.coarsest.shape[:2])
+        if min(box[2] - box[0], box[3] - box[1]) >= COARSEST_MIN_WINDOW:
+            t_first, w_first, _ = _window(target.coarsest, target.edge_coarsest[job.level],
+                                          job.mask, box)
+            step = COARSEST_FACTOR // FINE_FACTOR
+            th, tw = t_first.shape[:2]
+            sizes = [(max(th, round(h / step)), max(tw, round(w / step))) for h, w in fine_sizes]
+            energy, _ = _score_pass(cache, photos, sizes, t_first, w_first, params.centre_bias)
+            chosen = np.sort(np.lexsort((np.arange(len(photos)), energy))[:keep_mid])
+            photos = photos[chosen]
+            fine_sizes = [fine_sizes[i] for i in chosen]
+
     if keep_fine < len(photos):
         coarse_sizes = [(max(coarse_window[0], round(h / 2)), max(coarse_window[1], round(w / 2)))
                         for h, w in fine_sizes]
         energy, coarse_offsets = _score_pass(cache, photos, coarse_sizes, t_coarse, w_coarse,
-                                             channel_weights, params.centre_bias)
+                                             params.centre_bias)
         chosen = np.sort(np.lexsort((np.arange(len(photos)), energy))[:keep_fine])
         photos = photos[chosen]
         fine_sizes = [fine_sizes[i] for i in chosen]
@@ -368,8 +403,8 @@ def match_tile(
     if coarse_offsets is not None and params.fine_radius > 0:
         regions = _fine_regions(coarse_offsets, coarse_box, fine_box, fine_sizes, fine_window,
                                 params.fine_radius)
-    energy, offsets = _score_pass(cache, photos, fine_sizes, t_fine, w_fine, channel_weights,
-                                  params.centre_bias, regions=regions)
+    energy, offsets = _score_pass(cache, photos, fine_sizes, t_fine, w_fine, params.centre_bias,
+                                  regions=regions)
     order = np.lexsort((np.arange(len(photos)), energy))[:keep]
     result = []
     for i in order:
@@ -391,7 +426,7 @@ def match_tiles(
     cache: FeatureCache | None = None,
 ) -> list[list[Candidate]]:
     """:func:`match_tile` for each job, sharing one :class:`FeatureCache`."""
-    cache = cache or FeatureCache(library)
+    cache = cache or FeatureCache(library, channel_weights(params))
     return [match_tile(job, target, library, params, keep=keep, cache=cache) for job in jobs]
 
 

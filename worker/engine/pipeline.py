@@ -25,11 +25,13 @@ from .color import rgb_to_yiq
 from .features import edge_maps, salience_map, texture_contrast
 from .matching import (
     COARSE_FACTOR,
+    COARSEST_FACTOR,
     FINE_FACTOR,
     Candidate,
     FeatureCache,
     MatchTarget,
     TileJob,
+    channel_weights,
     match_tiles,
     select_placements,
 )
@@ -162,7 +164,7 @@ def _tile_radii(shape: tuple[int, int], counts: Sequence[int]) -> list[float]:
 
 def _local_runner(library) -> MatchRunner:
     def run(jobs, target, params):
-        cache = FeatureCache(library)
+        cache = FeatureCache(library, channel_weights(params))
         for job in jobs:
             yield match_tiles([job], target, library, params, cache=cache)
 
@@ -186,17 +188,28 @@ def executor_runner(executor: Executor, library_path: str, *, chunks: int = 8) -
 
 
 _WORKER_LIBRARIES: dict[str, Any] = {}
+_WORKER_CACHES: dict[tuple[str, bytes], FeatureCache] = {}
 
 
 def _match_in_worker(library_path: str, jobs, target, params) -> list[list[Candidate]]:
-    """Process-pool entry point: the library is opened once per process."""
-    from .store import Library
+    """Process-pool entry point: the library is opened once per process and its
+    feature cache lives on across tasks (photo sizes recur within a pass)."""
+    from .store import Library, manifest_version
 
-    library = _WORKER_LIBRARIES.get(library_path)
+    # a store re-indexed since (a long-lived worker) is opened afresh
+    version = f"{library_path}@{manifest_version(library_path)}"
+    library = _WORKER_LIBRARIES.get(version)
     if library is None:
         cv2.setNumThreads(1)
-        library = _WORKER_LIBRARIES[library_path] = Library.open(library_path)
-    return match_tiles(jobs, target, library, params)
+        _WORKER_LIBRARIES.clear()
+        library = _WORKER_LIBRARIES[version] = Library.open(library_path)
+    weights = channel_weights(params)
+    key = (version, weights.tobytes())
+    cache = _WORKER_CACHES.get(key)
+    if cache is None:
+        _WORKER_CACHES.clear()
+        cache = _WORKER_CACHES[key] = FeatureCache(library, weights)
+    return match_tiles(jobs, target, library, params, cache=cache)
 
 
 def _tile_jobs(tiles: tiling.Tiling, active: np.ndarray, level: int, margin: float,
@@ -432,6 +445,8 @@ def target_features(image: np.ndarray, counts: Sequence[int], params: Params) ->
         fine=_pass_features(yiq, FINE_FACTOR),
         edge_coarse=np.stack([_shrink(e, COARSE_FACTOR) for e in edge_full]),
         edge_fine=np.stack([_shrink(e, FINE_FACTOR) for e in edge_full]),
+        coarsest=_pass_features(yiq, COARSEST_FACTOR),
+        edge_coarsest=np.stack([_shrink(e, COARSEST_FACTOR) for e in edge_full]),
     )
     return TargetFeatures(yiq, edge_full, salience, match)
 

@@ -142,6 +142,11 @@ def _no_store(store: Path) -> StoreNotFoundError:
     return StoreNotFoundError(f"no photo store at {store}: run `photocollage index`")
 
 
+def manifest_version(store: str | os.PathLike[str]) -> int:
+    """A number that changes whenever the store commits (its manifest's mtime in ns)."""
+    return os.stat(Path(store) / MANIFEST).st_mtime_ns
+
+
 def _read_manifest(store: Path) -> dict[str, Any]:
     path = Path(store) / MANIFEST
     try:

@@ -45,8 +45,8 @@ def test_score_pass_equals_brute_force_weighted_squared_error(sample_store) -> N
     cw = np.array([1.0, 0.5, 0.5, 0.25], np.float32)
     photos = np.array([0, 3, 5])
     sizes = [(14, 19), (21, 13), (9, 11)]
-    cache = FeatureCache(library)
-    energy, offsets = _score_pass(cache, photos, sizes, target, weight, cw, 0.0)
+    cache = FeatureCache(library, cw)
+    energy, offsets = _score_pass(cache, photos, sizes, target, weight, 0.0)
     for i, (photo, size) in enumerate(zip(photos, sizes, strict=True)):
         feats = cache.values(int(photo), size)
         rows, cols = size[0] - 9 + 1, size[1] - 11 + 1
