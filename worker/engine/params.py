@@ -84,6 +84,10 @@ class Params:
     post_strength: float = _p(1.0, 0.0, 1.0,
                               "Colour correction towards the target: 0 none, 1 full.",
                               "postprocess")
+    correction_scale: float = _p(0.5, 0.25, 2.0,
+                                 "Scale of the colour correction relative to the most "
+                                 "prominent tiles: smaller reads better from afar.",
+                                 "postprocess")
     base_blend: float = _p(0.67, 0.0, 1.0,
                            "Weight of the new (target) base against the collage's own base.",
                            "postprocess")

@@ -184,6 +184,8 @@ def executor_runner(executor: Executor, library_path: str, *, chunks: int = 8) -
         for future in futures:
             yield future.result()
 
+    # the pipeline also runs the next level's tiling there while it composites
+    run.executor = executor  # type: ignore[attr-defined]
     return run
 
 
@@ -320,7 +322,10 @@ def iter_events(
                f"{MIN_LIBRARY_PHOTOS}: index more photos first")
         raise ValueError(msg)
     rng = np.random.default_rng(rng)
+    # one generator per level: the tilings are the same whether or not they run elsewhere
+    level_rngs = rng.spawn(params.levels)
     runner = runner or _local_runner(library)
+    executor: Executor | None = getattr(runner, "executor", None)
     timings: dict[str, float] = {}
     clock = time.perf_counter()
 
@@ -346,7 +351,7 @@ def iter_events(
                    strength=np.zeros(shape, np.float32))
 
     yield StageStarted("tiling", 0)
-    tiles = _tiling(edge_full[0], counts[0], params, rng)
+    tiles = _tiling(edge_full[0], counts[0], params, level_rngs[0])
     active = np.arange(tiles.n_tiles)
     lap("tiling")
     for level in range(params.levels):
@@ -366,14 +371,21 @@ def iter_events(
         lap("matching")
 
         yield StageStarted("compositing", level)
+        next_level = level + 1
+        pending = None
+        if next_level < params.levels and executor is not None:
+            # independent of this level's collage: tile on the core compositing leaves idle
+            pending = executor.submit(_tiling, edge_full[next_level], counts[next_level],
+                                      params, level_rngs[next_level])
         _composite(state, tiles, active, chosen, level, photos, params)
         lap("compositing")
 
         collage_yiq = rgb_to_yiq(state.canvas)
-        next_level = level + 1
         if next_level < params.levels:
             yield StageStarted("tiling", next_level)
-            next_tiles = _tiling(edge_full[next_level], counts[next_level], params, rng)
+            next_tiles = (pending.result() if pending is not None else
+                          _tiling(edge_full[next_level], counts[next_level], params,
+                                  level_rngs[next_level]))
             errors = refine.error_map(collage_yiq, yiq, salience, edge_full[next_level],
                                       w_luminance=params.w_luminance, w_chroma=params.w_chroma)
             density = refine.error_density(errors, next_tiles.labels, next_tiles.n_tiles)
@@ -397,7 +409,8 @@ def iter_events(
     uncorrected = state.canvas
     photo_ids = np.array([state.placed[i].photo for i in visible], dtype=np.int64)
     areas = np.bincount(labels.ravel(), minlength=len(visible))
-    scale = _prominent_radius(areas)
+    # the thesis: B_cross on the order of the most prominent tiles, within a factor of 2
+    scale = params.correction_scale * _prominent_radius(areas)
     result = postprocess.postprocess(uncorrected, image, scale=scale,
                                      strength=params.post_strength, base_blend=params.base_blend,
                                      detail_amount=params.detail_amount)
