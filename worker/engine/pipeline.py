@@ -54,6 +54,9 @@ __all__ = [
 MIN_LIBRARY_PHOTOS = 2
 #: Texture contrast radius at the matching resolutions (the index uses the same).
 TAU_RADIUS = 2
+#: Path-cost regions are solved at 1/2 per side: 4x fewer Dijkstra nodes, seams
+#: within 2 px of the full-resolution ones (then feathered over several pixels).
+SEAM_DOWNSAMPLE = 2
 
 
 @dataclass(frozen=True)
@@ -495,6 +498,7 @@ def _composite(state: _State, tiles: tiling.Tiling, active: np.ndarray,
     allowed = np.array([(r, c, r + s[0], c + s[1]) for (r, c), s in
                         zip(offsets, (c.size for c in chosen), strict=True)], dtype=np.int64)
     labels = seams.path_cost_labels(sites, cost, allowed=allowed, fallback_labels=fallback,
+                                    downsample=SEAM_DOWNSAMPLE,
                                     mask=region if level > 0 else None)
     strength = np.clip(cost / max(float(cost.max()), 1e-6), 0.0, 1.0)
     state.canvas = compositing.composite(state.canvas, images, offsets, labels, strength,

@@ -445,6 +445,7 @@ def path_cost_labels(
     mask: np.ndarray | None = None,
     base_cost: float = 0.05,
     connectivity: int = 8,
+    downsample: int = 1,
 ) -> np.ndarray:
     """Path-cost Voronoi partition: each pixel joins the site of least path cost (thesis 5.2.1).
 
@@ -490,6 +491,11 @@ def path_cost_labels(
         weight ``v``; weaker or farther edges pull less.
     connectivity : {4, 8}
         Pixel neighbourhood; 8 gives more isotropic (octagonal) distances.
+    downsample : int
+        Solve on a grid ``downsample`` times coarser per side (cost area-averaged and
+        scaled so path costs stay those of the full grid), then upsample the labels:
+        ``downsample^2`` times fewer nodes for seams accurate to ``downsample`` pixels.
+        ``allowed`` and ``fallback_labels`` are applied at full resolution.
 
     Returns
     -------
@@ -536,8 +542,27 @@ def path_cost_labels(
     if connectivity not in (4, 8):
         msg = f"connectivity must be 4 or 8, got {connectivity}"
         raise ValueError(msg)
+    if not (isinstance(downsample, int | np.integer) and downsample >= 1):
+        msg = f"downsample must be an integer >= 1, got {downsample!r}"
+        raise ValueError(msg)
 
     height, width = shape
+    if downsample > 1:
+        f = int(downsample)
+        small = (-(-height // f), -(-width // f))
+        small_cost = cv2.resize(cost.astype(np.float32), (small[1], small[0]),
+                                interpolation=cv2.INTER_AREA) * f
+        small_mask = None
+        if mask is not None:
+            small_mask = cv2.resize(mask.astype(np.float32), (small[1], small[0]),
+                                    interpolation=cv2.INTER_AREA) > 0.5
+        coarse = path_cost_labels(sites / f, small_cost, mask=small_mask,
+                                  base_cost=base_cost * f, connectivity=connectivity)
+        out = np.repeat(np.repeat(coarse, f, axis=0), f, axis=1)[:height, :width]
+        out = np.ascontiguousarray(out, dtype=np.int32)
+        if mask is not None:
+            out[~mask] = -1
+        return _apply_fallback(out, mask, allowed, fallback_labels)
     pixel_r = np.clip(np.rint(sites[:, 0]), 0, height - 1).astype(np.int64)
     pixel_c = np.clip(np.rint(sites[:, 1]), 0, width - 1).astype(np.int64)
     nodes = pixel_r * width + pixel_c
@@ -563,19 +588,28 @@ def path_cost_labels(
         else:
             out[mask] = winners
 
-    if fallback_labels is not None:
-        replace = out < 0 if mask is None else mask & (out < 0)
-        if allowed is not None:
-            # Per pixel the winner's box, gathered column by column (rows and columns
-            # broadcast), instead of an (H, W, 4) array of boxes.
-            winner = np.maximum(out, 0)
-            boxes = np.asarray(allowed, dtype=np.int64)
-            rows = np.arange(height)[:, None]
-            cols = np.arange(width)[None, :]
-            outside_box = (
-                (rows < boxes[:, 0][winner]) | (cols < boxes[:, 1][winner])
-                | (rows >= boxes[:, 2][winner]) | (cols >= boxes[:, 3][winner])
-            )
-            replace |= (out >= 0) & outside_box
-        out[replace] = fallback_labels[replace]
+    return _apply_fallback(out, mask, allowed, fallback_labels)
+
+
+def _apply_fallback(out: np.ndarray, mask: np.ndarray | None, allowed: np.ndarray | None,
+                    fallback_labels: np.ndarray | None) -> np.ndarray:
+    """Pixels no site reached, or won by a site whose photo does not cover them, take
+    ``fallback_labels`` (in place; returns ``out``)."""
+    if fallback_labels is None:
+        return out
+    height, width = out.shape
+    replace = out < 0 if mask is None else mask & (out < 0)
+    if allowed is not None:
+        # Per pixel the winner's box, gathered column by column (rows and columns
+        # broadcast), instead of an (H, W, 4) array of boxes.
+        winner = np.maximum(out, 0)
+        boxes = np.asarray(allowed, dtype=np.int64)
+        rows = np.arange(height)[:, None]
+        cols = np.arange(width)[None, :]
+        outside_box = (
+            (rows < boxes[:, 0][winner]) | (cols < boxes[:, 1][winner])
+            | (rows >= boxes[:, 2][winner]) | (cols >= boxes[:, 3][winner])
+        )
+        replace |= (out >= 0) & outside_box
+    out[replace] = fallback_labels[replace]
     return out

@@ -211,6 +211,26 @@ def test_path_cost_boundary_follows_a_planted_edge():
     assert np.all(carved[:, 42:] == 1)
 
 
+@pytest.mark.parametrize("factor", [2, 3])
+def test_downsampled_path_cost_follows_the_edge_within_its_factor(factor):
+    cost = np.zeros((H, W))
+    cost[:, 39:42] = 1.0
+    carved = path_cost_labels(TWO_SITES, cost, downsample=factor)
+    assert carved.shape == (H, W) and carved.dtype == np.int32
+    assert _boundary_columns(carved) <= set(range(39 - factor, 42 + factor))
+    plain = path_cost_labels(TWO_SITES, np.zeros((H, W)), downsample=factor)
+    assert _boundary_columns(plain) <= set(range(49 - factor, 51 + factor))
+    # masks and fallbacks still hold at full resolution
+    mask = np.zeros((H, W), bool)
+    mask[:, 20:80] = True
+    fallback = np.zeros((H, W), np.int32)
+    inside = path_cost_labels(TWO_SITES, cost, mask=mask, fallback_labels=fallback,
+                              downsample=factor)
+    assert np.all(inside[~mask] == -1) and np.all(inside[mask] >= 0)
+    with pytest.raises(ValueError, match="downsample"):
+        path_cost_labels(TWO_SITES, cost, downsample=0)
+
+
 def test_cheap_line_does_not_attract_the_boundary():
     # The opposite direction: a low-cost valley must NOT pull the boundary (regions grow
     # fast along it, they do not stop there).
