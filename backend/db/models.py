@@ -1,0 +1,242 @@
+"""SQLAlchemy 2.0 models: libraries, photos, collage jobs, their passes and job events.
+
+Portable across SQLite and PostgreSQL: ids are UUID strings (``String(36)``) except
+the integer ids of passes and events, JSON columns use :class:`sqlalchemy.JSON`,
+states are short strings with a CHECK constraint, and every timestamp is a
+timezone-aware UTC ``datetime`` (see :class:`UTCDateTime`).
+
+JSON columns are not mutation-tracked: assign a new value (``job.params = {...}``)
+instead of changing the stored dict in place.
+"""
+
+from __future__ import annotations
+
+import enum
+import uuid
+from datetime import UTC, datetime
+from typing import Any
+
+import sqlalchemy as sa
+from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
+
+#: Deterministic constraint names, so that migrations (and SQLite batch mode) can refer to them.
+NAMING_CONVENTION = {
+    "ix": "ix_%(column_0_label)s",
+    "uq": "uq_%(table_name)s_%(column_0_N_name)s",
+    "ck": "ck_%(table_name)s_%(constraint_name)s",
+    "fk": "fk_%(table_name)s_%(column_0_name)s_%(referred_table_name)s",
+    "pk": "pk_%(table_name)s",
+}
+
+
+def utcnow() -> datetime:
+    return datetime.now(UTC)
+
+
+def new_id() -> str:
+    return str(uuid.uuid4())
+
+
+class UTCDateTime(sa.TypeDecorator[datetime]):
+    """A timezone-aware datetime stored as UTC; naive datetimes are refused.
+
+    PostgreSQL keeps it in ``timestamp with time zone``; SQLite has no time zones,
+    so the UTC value is stored as is and marked UTC again when read.
+    """
+
+    impl = sa.DateTime(timezone=True)
+    cache_ok = True
+
+    def process_bind_param(self, value: datetime | None, dialect: sa.Dialect) -> datetime | None:
+        if value is None:
+            return None
+        if value.tzinfo is None or value.utcoffset() is None:
+            msg = f"naive datetime {value.isoformat()} given; use a timezone-aware datetime"
+            raise ValueError(msg)
+        value = value.astimezone(UTC)
+        return value.replace(tzinfo=None) if dialect.name == "sqlite" else value
+
+    def process_result_value(self, value: datetime | None, dialect: sa.Dialect) -> datetime | None:
+        if value is None:
+            return None
+        if value.tzinfo is None:
+            return value.replace(tzinfo=UTC)
+        return value.astimezone(UTC)
+
+
+class PhotoState(enum.StrEnum):
+    PENDING = "pending"
+    INDEXED = "indexed"
+    REJECTED = "rejected"
+
+
+class CollageState(enum.StrEnum):
+    QUEUED = "queued"
+    RUNNING = "running"
+    SUCCEEDED = "succeeded"
+    FAILED = "failed"
+    CANCELLED = "cancelled"
+
+    @property
+    def finished(self) -> bool:
+        return self in _FINISHED
+
+
+_FINISHED = frozenset({CollageState.SUCCEEDED, CollageState.FAILED, CollageState.CANCELLED})
+
+
+def _state_type(states: type[enum.StrEnum], name: str) -> sa.Enum:
+    """A VARCHAR(16) holding the enum's values, checked by a named CHECK constraint."""
+    return sa.Enum(
+        states,
+        name=name,
+        native_enum=False,
+        create_constraint=True,
+        length=16,
+        validate_strings=True,
+        values_callable=lambda members: [member.value for member in members],
+    )
+
+
+class Base(DeclarativeBase):
+    metadata = sa.MetaData(naming_convention=NAMING_CONVENTION)
+    type_annotation_map = {
+        datetime: UTCDateTime(),
+        dict[str, Any]: sa.JSON(),
+    }
+
+
+class Library(Base):
+    __tablename__ = "libraries"
+
+    id: Mapped[str] = mapped_column(sa.String(36), primary_key=True, default=new_id)
+    name: Mapped[str] = mapped_column(sa.String(200))
+    photo_count: Mapped[int] = mapped_column(default=0, server_default=sa.text("0"))
+    created_at: Mapped[datetime] = mapped_column(default=utcnow)
+    updated_at: Mapped[datetime] = mapped_column(default=utcnow, onupdate=utcnow)
+
+    photos: Mapped[list[Photo]] = relationship(
+        back_populates="library", cascade="all, delete-orphan", passive_deletes=True
+    )
+    collages: Mapped[list[Collage]] = relationship(
+        back_populates="library", cascade="all, delete-orphan", passive_deletes=True
+    )
+
+    __table_args__ = (sa.Index("ix_libraries_created_at", "created_at"),)
+
+
+class Photo(Base):
+    """One original in a library; ``sha256`` is its content hash, unique per library."""
+
+    __tablename__ = "photos"
+
+    id: Mapped[str] = mapped_column(sa.String(36), primary_key=True, default=new_id)
+    library_id: Mapped[str] = mapped_column(
+        sa.ForeignKey("libraries.id", ondelete="CASCADE")
+    )
+    sha256: Mapped[str] = mapped_column(sa.String(64))
+    #: Storage key of the original bytes (content-addressed, shared by equal uploads).
+    original_key: Mapped[str] = mapped_column(sa.String(255))
+    original_name: Mapped[str] = mapped_column(sa.String(255))
+    size_bytes: Mapped[int] = mapped_column(sa.BigInteger)
+    #: Known once the photo has been decoded (``None`` while pending).
+    width: Mapped[int | None]
+    height: Mapped[int | None]
+    state: Mapped[PhotoState] = mapped_column(
+        _state_type(PhotoState, "state"), default=PhotoState.PENDING
+    )
+    #: Why it was rejected (a message a person can act on).
+    reason: Mapped[str | None] = mapped_column(sa.Text)
+    created_at: Mapped[datetime] = mapped_column(default=utcnow)
+
+    library: Mapped[Library] = relationship(back_populates="photos")
+
+    __table_args__ = (
+        sa.UniqueConstraint("library_id", "sha256"),
+        sa.Index("ix_photos_library_id_created_at", "library_id", "created_at"),
+        sa.Index("ix_photos_library_id_state", "library_id", "state"),
+    )
+
+
+class Collage(Base):
+    """A collage job. This row, not the event stream, is the truth about the job's state."""
+
+    __tablename__ = "collages"
+
+    id: Mapped[str] = mapped_column(sa.String(36), primary_key=True, default=new_id)
+    library_id: Mapped[str] = mapped_column(
+        sa.ForeignKey("libraries.id", ondelete="CASCADE")
+    )
+    state: Mapped[CollageState] = mapped_column(
+        _state_type(CollageState, "state"), default=CollageState.QUEUED
+    )
+    #: Validated engine parameters (``worker.engine.params`` as JSON).
+    params: Mapped[dict[str, Any]]
+    seed: Mapped[int | None] = mapped_column(sa.BigInteger)
+    target_key: Mapped[str] = mapped_column(sa.String(255))
+    result_key: Mapped[str | None] = mapped_column(sa.String(255))
+    #: The collage plan (``collage.json``) once the job succeeded.
+    plan_key: Mapped[str | None] = mapped_column(sa.String(255))
+    error: Mapped[str | None] = mapped_column(sa.Text)
+    #: 0.0 .. 1.0 over the whole job.
+    progress: Mapped[float] = mapped_column(default=0.0, server_default=sa.text("0"))
+    stage: Mapped[str | None] = mapped_column(sa.String(64))
+    created_at: Mapped[datetime] = mapped_column(default=utcnow)
+    started_at: Mapped[datetime | None]
+    finished_at: Mapped[datetime | None]
+
+    library: Mapped[Library] = relationship(back_populates="collages")
+    passes: Mapped[list[CollagePass]] = relationship(
+        back_populates="collage",
+        cascade="all, delete-orphan",
+        passive_deletes=True,
+        order_by="CollagePass.level",
+    )
+
+    __table_args__ = (
+        sa.Index("ix_collages_library_id_created_at", "library_id", "created_at"),
+        sa.Index("ix_collages_state_created_at", "state", "created_at"),
+    )
+
+
+class CollagePass(Base):
+    """One refinement pass of a job: its collage image, error map and active tiles."""
+
+    __tablename__ = "collage_passes"
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    collage_id: Mapped[str] = mapped_column(
+        sa.ForeignKey("collages.id", ondelete="CASCADE")
+    )
+    level: Mapped[int]
+    image_key: Mapped[str] = mapped_column(sa.String(255))
+    error_map_key: Mapped[str] = mapped_column(sa.String(255))
+    active_key: Mapped[str | None] = mapped_column(sa.String(255))
+    metrics: Mapped[dict[str, Any]] = mapped_column(default=dict)
+    created_at: Mapped[datetime] = mapped_column(default=utcnow)
+
+    collage: Mapped[Collage] = relationship(back_populates="passes")
+
+    # The unique constraint's index serves "passes of a job by level".
+    __table_args__ = (sa.UniqueConstraint("collage_id", "level"),)
+
+
+class JobEvent(Base):
+    """A persisted job event; ``id`` is the SSE event id (increasing, never reused)."""
+
+    __tablename__ = "job_events"
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    collage_id: Mapped[str] = mapped_column(
+        sa.ForeignKey("collages.id", ondelete="CASCADE")
+    )
+    type: Mapped[str] = mapped_column(sa.String(32))
+    payload: Mapped[dict[str, Any]] = mapped_column(default=dict)
+    created_at: Mapped[datetime] = mapped_column(default=utcnow)
+
+    # Tailing a stream: WHERE collage_id = ? AND id > ? ORDER BY id.
+    # sqlite_autoincrement: SQLite must not reuse the ids of deleted rows.
+    __table_args__ = (
+        sa.Index("ix_job_events_collage_id_id", "collage_id", "id"),
+        {"sqlite_autoincrement": True},
+    )
