@@ -359,8 +359,10 @@ def match_tile(
                                            job.mask, coarse_box)
     tile_mean = (t_coarse * m_coarse[..., None]).sum(axis=(0, 1)) / max(float(m_coarse.sum()),
                                                                         1e-6)
-    keep_coarse = min(n, params.max_candidates_coarse,
-                      max(1, math.ceil(params.reduction_coarse * n)))
+    # smaller tiles carry less information: each level searches a smaller share
+    cap = max(params.max_candidates_fine,
+              round(params.max_candidates_coarse * params.candidate_decay ** job.level))
+    keep_coarse = min(n, cap, max(1, math.ceil(params.reduction_coarse * n)))
     keep_fine = min(keep_coarse, params.max_candidates_fine,
                     max(1, math.ceil(params.reduction_fine * n)))
     photos = library_reduction(library, tile_mean, params, keep=keep_coarse)

@@ -55,6 +55,9 @@ class Params:
     max_candidates_coarse: int = _p(300, 10, 5000,
                                     "Cap on photos searched at 1/16 resolution per tile.",
                                     "matching")
+    candidate_decay: float = _p(0.5, 0.1, 1.0,
+                                "Each refinement level searches this share of the previous "
+                                "level's candidate cap (its tiles are smaller).", "matching")
     max_candidates_fine: int = _p(40, 2, 1000,
                                   "Cap on photos searched at 1/4 resolution per tile.",
                                   "matching")
