@@ -27,6 +27,7 @@ test: $(STAMP)
 ## make bench: benchmarks on demand (never part of the tests)
 bench: $(STAMP)
 	$(PY) bench/bench_index.py $(BENCH_ARGS)
+	$(PY) bench/bench_collage.py $(BENCH_ARGS)
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .

@@ -25,19 +25,16 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import shutil
-import statistics
 import sys
 import tempfile
 import time
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import cv2
 import numpy as np
-import PIL
+from common import machine, timed
 from PIL import Image
 
 from worker.engine.index import IndexFinished, IndexSummary, find_images, update_index
@@ -46,33 +43,6 @@ from worker.engine.store import Library
 REPO = Path(__file__).resolve().parent.parent
 DEFAULT_PHOTOS = REPO.parent / "shared" / "data" / "dev" / "library"
 TARGETS = {"photos_per_s_2_workers": 120.0, "reindex_1000_s": 1.0, "open_10000_s": 0.5}
-
-
-def machine() -> dict[str, Any]:
-    """What the figures were measured on."""
-    return {
-        "cpu_count": os.cpu_count(),
-        "processor": platform.processor() or platform.machine(),
-        "platform": platform.platform(),
-        "python": platform.python_version(),
-        "numpy": np.__version__,
-        "opencv": cv2.__version__,
-        "pillow": PIL.__version__,
-        "load_average": [round(x, 2) for x in os.getloadavg()],
-    }
-
-
-def timed(function: Callable[[], Any], repeat: int, *, warmup: int = 1) -> dict[str, float]:
-    """Median, min and max wall time of ``function`` over ``repeat`` runs after warm-up."""
-    for _ in range(warmup):
-        function()
-    times = []
-    for _ in range(repeat):
-        start = time.perf_counter()
-        function()
-        times.append(time.perf_counter() - start)
-    return {"median_s": statistics.median(times), "min_s": min(times), "max_s": max(times),
-            "runs": repeat}
 
 
 def synthetic_photos(folder: Path, count: int, seed: int = 0) -> dict[str, Path]:
@@ -137,7 +107,7 @@ def bench_throughput(sources: dict[str, Path], work: Path, repeat: int) -> dict[
     for workers in (2, 1):
         store = work / f"store-w{workers}"
         timing = timed(lambda w=workers, s=store: index_once(sources, s, w), repeat)
-        timing["photos_per_s"] = len(sources) / timing["median_s"]
+        timing["photos_per_s"] = len(sources) / timing["median"]
         result[f"workers_{workers}"] = timing
     result["speed_up_2_vs_1"] = (result["workers_2"]["photos_per_s"]
                                  / result["workers_1"]["photos_per_s"])
@@ -273,7 +243,7 @@ def print_report(report: dict[str, Any]) -> None:
         for workers in (2, 1):
             w = t[f"workers_{workers}"]
             print(f"  workers={workers}: {w['photos_per_s']:6.1f} photos/s  (median "
-                  f"{w['median_s']:.2f} s, min {w['min_s']:.2f}, max {w['max_s']:.2f}, "
+                  f"{w['median']:.2f} s, min {w['min']:.2f}, max {w['max']:.2f}, "
                   f"{w['runs']} runs)")
         print(f"  speed-up 2 vs 1 workers: {t['speed_up_2_vs_1']:.2f}x   "
               f"(target >= {TARGETS['photos_per_s_2_workers']:.0f} photos/s with 2)")
@@ -283,12 +253,12 @@ def print_report(report: dict[str, Any]) -> None:
           f"{b['previews_per_photo'] / 1e3:.0f} kB, thumbnails "
           f"{b['thumbnails_per_photo'] / 1e3:.0f} kB, manifest {b['manifest_per_photo']:.0f} B)")
     r = report["reindex_1000_unchanged"]
-    print(f"re-index of 1,000 unchanged files: {r['median_s'] * 1e3:.1f} ms median "
-          f"(min {r['min_s'] * 1e3:.1f}, max {r['max_s'] * 1e3:.1f}; "
+    print(f"re-index of 1,000 unchanged files: {r['median'] * 1e3:.1f} ms median "
+          f"(min {r['min'] * 1e3:.1f}, max {r['max'] * 1e3:.1f}; "
           f"target < {TARGETS['reindex_1000_s'] * 1e3:.0f} ms)")
     o = report["open_10000"]
-    print(f"Library.open of {o['photos']:,} photos: {o['median_s'] * 1e3:.1f} ms median "
-          f"(min {o['min_s'] * 1e3:.1f}, max {o['max_s'] * 1e3:.1f}; target < "
+    print(f"Library.open of {o['photos']:,} photos: {o['median'] * 1e3:.1f} ms median "
+          f"(min {o['min'] * 1e3:.1f}, max {o['max'] * 1e3:.1f}; target < "
           f"{TARGETS['open_10000_s'] * 1e3:.0f} ms); manifest {o['manifest_bytes'] / 1e6:.1f} MB;"
           f" features(i, 1) {o['features_level1_ms']:.3f} ms")
     print(f"  ({o['how']})")
