@@ -25,6 +25,16 @@ class Settings(BaseSettings):
     host: str = "127.0.0.1"
     port: int = Field(8000, ge=1, le=65535)
     max_pixels: int = Field(100_000_000, ge=1, description="Decompression-bomb guard per photo.")
+    max_upload_bytes: int = Field(2 * 2**30, ge=1, description="One uploaded file or archive.")
+    max_image_bytes: int = Field(200 * 2**20, ge=1, description="One photo, also inside a zip.")
+    max_images_per_library: int = Field(100_000, ge=1)
+    max_target_pixels: int = Field(100_000_000, ge=1, description="Pixels of a target image.")
+    max_concurrent_jobs: int = Field(20, ge=1, description="Queued plus running collage jobs.")
+    max_print_size: int = Field(16_000, ge=256, description="Long side of a print render (px).")
+    worker_concurrency: int = Field(2, ge=1, description="Worker processes of `serve`.")
+    match_chunks: int = Field(12, ge=1, description="Pieces a matching pass is split into.")
+    visibility_timeout: int = Field(6 * 3600, ge=60, description="Seconds before redelivery.")
+    sample_library: bool = Field(True, description="Create 'Sample photos' on first start.")
 
     @property
     def resolved_database_url(self) -> str:
@@ -33,6 +43,20 @@ class Settings(BaseSettings):
     @property
     def resolved_broker_url(self) -> str:
         return self.broker_url or f"sqla+sqlite:///{(self.data_dir / 'broker.db').resolve()}"
+
+    @property
+    def storage_dir(self) -> Path:
+        return self.data_dir / "objects"
+
+    @property
+    def stores_dir(self) -> Path:
+        """One engine index (photo store) per library."""
+        return self.data_dir / "stores"
+
+    @property
+    def work_dir(self) -> Path:
+        """Scratch space of running jobs (matching chunks shared between workers)."""
+        return self.data_dir / "work"
 
 
 @lru_cache

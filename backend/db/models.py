@@ -147,6 +147,8 @@ class Photo(Base):
     )
     #: Why it was rejected (a message a person can act on).
     reason: Mapped[str | None] = mapped_column(sa.Text)
+    #: A 256 px JPEG made by the indexer (``None`` while pending).
+    thumbnail_key: Mapped[str | None] = mapped_column(sa.String(255))
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
 
     library: Mapped[Library] = relationship(back_populates="photos")
@@ -156,6 +158,22 @@ class Photo(Base):
         sa.Index("ix_photos_library_id_created_at", "library_id", "created_at"),
         sa.Index("ix_photos_library_id_state", "library_id", "state"),
     )
+
+
+class Target(Base):
+    """An uploaded target image, kept so that later jobs can reuse it by id."""
+
+    __tablename__ = "targets"
+
+    id: Mapped[str] = mapped_column(sa.String(36), primary_key=True, default=new_id)
+    sha256: Mapped[str] = mapped_column(sa.String(64))
+    key: Mapped[str] = mapped_column(sa.String(255))
+    name: Mapped[str] = mapped_column(sa.String(255))
+    width: Mapped[int]
+    height: Mapped[int]
+    created_at: Mapped[datetime] = mapped_column(default=utcnow)
+
+    __table_args__ = (sa.Index("ix_targets_sha256", "sha256"),)
 
 
 class Collage(Base):
@@ -174,18 +192,40 @@ class Collage(Base):
     params: Mapped[dict[str, Any]]
     seed: Mapped[int | None] = mapped_column(sa.BigInteger)
     target_key: Mapped[str] = mapped_column(sa.String(255))
+    target_id: Mapped[str | None] = mapped_column(
+        sa.ForeignKey("targets.id", ondelete="SET NULL")
+    )
+    #: The job this one was rerun from, if any.
+    parent_id: Mapped[str | None] = mapped_column(sa.String(36))
+    preset: Mapped[str] = mapped_column(
+        sa.String(32), default="balanced", server_default="balanced"
+    )
     result_key: Mapped[str | None] = mapped_column(sa.String(255))
     #: The collage plan (``collage.json``) once the job succeeded.
     plan_key: Mapped[str | None] = mapped_column(sa.String(255))
+    #: What a print render needs: ``.npz`` of labels, correction and strength.
+    layers_key: Mapped[str | None] = mapped_column(sa.String(255))
     error: Mapped[str | None] = mapped_column(sa.Text)
     #: 0.0 .. 1.0 over the whole job.
     progress: Mapped[float] = mapped_column(default=0.0, server_default=sa.text("0"))
     stage: Mapped[str | None] = mapped_column(sa.String(64))
+    #: Refinement passes planned (``params.levels``) and the one running (0-based).
+    levels: Mapped[int] = mapped_column(default=1, server_default=sa.text("1"))
+    level: Mapped[int | None]
+    metrics: Mapped[dict[str, Any] | None] = mapped_column(sa.JSON())
+    timings: Mapped[dict[str, Any] | None] = mapped_column(sa.JSON())
+    #: Set by ``POST /collages/{id}/cancel``; the worker stops at its next progress point.
+    cancel_requested: Mapped[bool] = mapped_column(default=False, server_default=sa.false())
+    #: Deliveries of the job's task (a redelivered job restarts from its seed).
+    attempts: Mapped[int] = mapped_column(default=0, server_default=sa.text("0"))
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
     started_at: Mapped[datetime | None]
     finished_at: Mapped[datetime | None]
 
     library: Mapped[Library] = relationship(back_populates="collages")
+    prints: Mapped[list[PrintJob]] = relationship(
+        back_populates="collage", cascade="all, delete-orphan", passive_deletes=True
+    )
     passes: Mapped[list[CollagePass]] = relationship(
         back_populates="collage",
         cascade="all, delete-orphan",
@@ -219,6 +259,29 @@ class CollagePass(Base):
 
     # The unique constraint's index serves "passes of a job by level".
     __table_args__ = (sa.UniqueConstraint("collage_id", "level"),)
+
+
+class PrintJob(Base):
+    """A print-size render of a finished collage's plan."""
+
+    __tablename__ = "print_jobs"
+
+    id: Mapped[str] = mapped_column(sa.String(36), primary_key=True, default=new_id)
+    collage_id: Mapped[str] = mapped_column(
+        sa.ForeignKey("collages.id", ondelete="CASCADE")
+    )
+    size: Mapped[int]
+    state: Mapped[CollageState] = mapped_column(
+        _state_type(CollageState, "state"), default=CollageState.QUEUED
+    )
+    result_key: Mapped[str | None] = mapped_column(sa.String(255))
+    error: Mapped[str | None] = mapped_column(sa.Text)
+    created_at: Mapped[datetime] = mapped_column(default=utcnow)
+    finished_at: Mapped[datetime | None]
+
+    collage: Mapped[Collage] = relationship(back_populates="prints")
+
+    __table_args__ = (sa.UniqueConstraint("collage_id", "size"),)
 
 
 class JobEvent(Base):

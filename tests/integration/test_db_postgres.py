@@ -20,10 +20,10 @@ from tests.unit.backend.db.roundtrip import (
     check_constraints,
     check_full_round_trip,
 )
+from tests.unit.backend.db.test_migrations import TABLES
 
 pytestmark = pytest.mark.postgres
 
-TABLES = {"libraries", "photos", "collages", "collage_passes", "job_events"}
 
 
 @pytest.fixture(scope="module")

@@ -9,7 +9,8 @@ from backend.db.migrate import alembic_config, downgrade, upgrade
 from backend.db.models import Base
 from backend.db.session import create_engine_for
 
-TABLES = {"libraries", "photos", "collages", "collage_passes", "job_events"}
+TABLES = {"libraries", "photos", "collages", "collage_passes", "job_events", "targets",
+          "print_jobs"}
 
 
 def tables(url: str) -> set[str]:
