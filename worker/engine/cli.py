@@ -388,10 +388,10 @@ def _write_outputs(out: Path, events, args, params) -> dict:
     """OUT.png plus, in the folder beside it, every pass, the label map and collage.json."""
     import json
 
-    import cv2
     import numpy as np
 
     from worker.engine.io import atomic_open, atomic_write_bytes, write_png
+    from worker.engine.visualise import error_heatmap
 
     folder = out.with_suffix("")
     folder.mkdir(parents=True, exist_ok=True)
@@ -401,11 +401,7 @@ def _write_outputs(out: Path, events, args, params) -> dict:
             stem = f"pass{event.level}"
             names = {"collage": f"{stem}.png", "error_map": f"{stem}_error.png"}
             write_png(folder / names["collage"], event.collage)
-            scale = float(np.percentile(event.error_map, 99.5)) or 1.0
-            heat = cv2.applyColorMap(
-                np.clip(event.error_map / scale * 255, 0, 255).astype(np.uint8),
-                cv2.COLORMAP_INFERNO)[..., ::-1]
-            write_png(folder / names["error_map"], heat)
+            write_png(folder / names["error_map"], error_heatmap(event.error_map))
             if event.active_overlay is not None:
                 names["active_tiles"] = f"{stem}_active.png"
                 write_png(folder / names["active_tiles"], event.active_overlay)

@@ -452,8 +452,8 @@ def atomic_write_bytes(
         handle.write(data)
 
 
-def write_png(path: str | os.PathLike[str], image: np.ndarray) -> None:
-    """Write an image as PNG, atomically.
+def encode_png(image: np.ndarray) -> bytes:
+    """PNG bytes of an image.
 
     Accepts float ``(M, N, 3)`` RGB or ``(M, N)`` grey in [0, 1] (stored as
     8 bits), ``uint8`` or ``uint16`` grey/RGB (stored as is: 16-bit label
@@ -469,7 +469,7 @@ def write_png(path: str | os.PathLike[str], image: np.ndarray) -> None:
     elif np.issubdtype(image.dtype, np.floating):
         pixels = to_uint8(image)
     else:
-        msg = f"write_png takes float, bool, uint8 or uint16 images, got dtype {image.dtype}"
+        msg = f"PNG images are float, bool, uint8 or uint16, got dtype {image.dtype}"
         raise ValueError(msg)
     if pixels.ndim == 3:
         pixels = cv2.cvtColor(np.ascontiguousarray(pixels), cv2.COLOR_RGB2BGR)
@@ -477,4 +477,9 @@ def write_png(path: str | os.PathLike[str], image: np.ndarray) -> None:
     if not ok:  # pragma: no cover - OpenCV fails only on unsupported input
         msg = f"could not encode a PNG of shape {image.shape}"
         raise ValueError(msg)
-    atomic_write_bytes(path, encoded.tobytes())
+    return encoded.tobytes()
+
+
+def write_png(path: str | os.PathLike[str], image: np.ndarray) -> None:
+    """Write an image (see :func:`encode_png`) as PNG, atomically."""
+    atomic_write_bytes(path, encode_png(image))
