@@ -16,7 +16,7 @@ $(STAMP): $(PY) pyproject.toml
 
 ## make run: set up .venv and start the product on its embedded default
 run: $(STAMP)
-	$(VENV)/bin/photocollage demo
+	$(VENV)/bin/photocollage serve
 
 ## make test: set up .venv and run every test (and the lint/import contracts)
 test: $(STAMP)

@@ -218,6 +218,9 @@ class Collage(Base):
     cancel_requested: Mapped[bool] = mapped_column(default=False, server_default=sa.false())
     #: Deliveries of the job's task (a redelivered job restarts from its seed).
     attempts: Mapped[int] = mapped_column(default=0, server_default=sa.text("0"))
+    #: Renewed every few seconds by the worker running the job; a stale one means
+    #: no live worker holds it (a redelivered or re-enqueued task may take it over).
+    heartbeat_at: Mapped[datetime | None]
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
     started_at: Mapped[datetime | None]
     finished_at: Mapped[datetime | None]

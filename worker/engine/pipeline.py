@@ -46,6 +46,7 @@ __all__ = [
     "StageStarted",
     "TargetFeatures",
     "iter_events",
+    "match_in_worker",
     "run",
     "target_features",
 ]
@@ -182,7 +183,7 @@ def executor_runner(executor: Executor, library_path: str, *, chunks: int = 8) -
             return
         size = max(1, math.ceil(len(jobs) / chunks))
         parts = [jobs[i:i + size] for i in range(0, len(jobs), size)]
-        futures = [executor.submit(_match_in_worker, library_path, part, target, params)
+        futures = [executor.submit(match_in_worker, library_path, part, target, params)
                    for part in parts]
         for future in futures:
             yield future.result()
@@ -196,8 +197,9 @@ _WORKER_LIBRARIES: dict[str, Any] = {}
 _WORKER_CACHES: dict[tuple[str, bytes], FeatureCache] = {}
 
 
-def _match_in_worker(library_path: str, jobs, target, params) -> list[list[Candidate]]:
-    """Process-pool entry point: the library is opened once per process and its
+def match_in_worker(library_path: str, jobs, target, params) -> list[list[Candidate]]:
+    """Match ``jobs`` against the store at ``library_path`` (a process-pool or task
+    entry point): the library is opened once per process and its
     feature cache lives on across tasks (photo sizes recur within a pass)."""
     from .store import Library, manifest_version
 

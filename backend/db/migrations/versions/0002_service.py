@@ -34,6 +34,8 @@ COLLAGE_COLUMNS = (
                                            server_default=sa.false(), nullable=False)),
     ("attempts", lambda: sa.Column("attempts", sa.Integer(), server_default=sa.text("0"),
                                    nullable=False)),
+    ("heartbeat_at", lambda: sa.Column("heartbeat_at", sa.DateTime(timezone=True),
+                                       nullable=True)),
 )
 
 

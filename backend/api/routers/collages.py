@@ -1,0 +1,223 @@
+from __future__ import annotations
+
+import json
+import mimetypes
+from typing import Annotated, Any
+
+from fastapi import APIRouter, File, Query, Request, Response, UploadFile, status
+from fastapi.responses import JSONResponse
+from starlette.datastructures import UploadFile as StarletteUpload
+
+from backend.api.deps import QueueDep, SessionDep, SettingsDep, StorageDep
+from backend.api.routers.files import stored_file
+from backend.api.schemas.collages import (
+    CollageCreate,
+    CollageOut,
+    CollagePage,
+    PrintOut,
+    RerunRequest,
+    TargetOut,
+)
+from backend.db.models import CollagePass, CollageState
+from backend.services import access, jobs
+from backend.services.access import Action
+from backend.services.errors import Conflict, InvalidInput, NotFound
+
+router = APIRouter(tags=["collages"])
+
+_CREATE_BODY = {
+    "requestBody": {
+        "content": {
+            "application/json": {"schema": CollageCreate.model_json_schema()},
+            "multipart/form-data": {"schema": {
+                "type": "object",
+                "properties": {
+                    "target": {"type": "string", "format": "binary"},
+                    "target_id": {"type": "string"},
+                    "library_id": {"type": "string"},
+                    "preset": {"type": "string"},
+                    "params": {"type": "string", "description": "JSON object"},
+                    "seed": {"type": "integer"},
+                },
+                "required": ["library_id"],
+            }},
+        },
+        "required": True,
+    }
+}
+
+
+async def _read_create(request: Request) -> tuple[CollageCreate, StarletteUpload | None]:
+    kind = request.headers.get("content-type", "")
+    if kind.startswith("multipart/form-data"):
+        form = await request.form()
+        upload = form.get("target")
+        fields: dict[str, Any] = {k: v for k, v in form.items() if isinstance(v, str)}
+        if "params" in fields:
+            try:
+                fields["params"] = json.loads(fields["params"] or "{}")
+            except json.JSONDecodeError as exc:
+                raise InvalidInput(f"params: not valid JSON ({exc})", code="invalid",
+                                   details={"field": "params"}) from None
+        if fields.get("seed") in ("", None):
+            fields.pop("seed", None)
+        body = CollageCreate.model_validate(fields)
+        return body, upload if isinstance(upload, StarletteUpload) else None
+    try:
+        raw = await request.json()
+    except (json.JSONDecodeError, UnicodeDecodeError):
+        raise InvalidInput("the body must be JSON or a multipart form", code="invalid") from None
+    return CollageCreate.model_validate(raw), None
+
+
+@router.post("/collages", status_code=status.HTTP_202_ACCEPTED, response_model=CollageOut,
+             openapi_extra=_CREATE_BODY)
+async def create_collage(request: Request) -> JSONResponse:
+    from pydantic import ValidationError
+    from starlette.concurrency import run_in_threadpool
+
+    try:
+        body, upload = await _read_create(request)
+    except ValidationError as exc:
+        first = exc.errors()[0]
+        field = ".".join(str(p) for p in first["loc"]) or "body"
+        raise InvalidInput(f"{field}: {first['msg']}", code="invalid",
+                           details={"field": field}) from None
+    state = request.app.state
+    if upload is None and body.target_id is None:
+        raise InvalidInput("give a target: upload one as 'target' or name an earlier one as "
+                           "'target_id'", code="target_required", details={"field": "target"})
+
+    def create() -> CollageOut:
+        with state.sessions() as session:
+            if upload is not None:
+                target = jobs.add_target(session, state.storage, state.settings,
+                                         upload.filename or "target", upload.file)
+            else:
+                target = access.target(session, body.target_id, Action.READ)
+            request_ = jobs.JobRequest(library_id=body.library_id, params=body.params,
+                                       preset=body.preset, seed=body.seed, target_id=target.id)
+            job = jobs.create_collage(session, state.settings, request_, target)
+            session.commit()
+            jobs.enqueue(state.queue, job)
+            return CollageOut.of(job)
+
+    out = await run_in_threadpool(create)
+    return JSONResponse(out.model_dump(mode="json"), status_code=202,
+                        headers={"Location": out.urls["self"]})
+
+
+@router.get("/collages", response_model=CollagePage)
+def list_collages(session: SessionDep, offset: Annotated[int, Query(ge=0)] = 0,
+                  limit: Annotated[int, Query(ge=1, le=200)] = 50,
+                  library_id: str | None = None) -> CollagePage:
+    rows, total = jobs.list_collages(session, offset=offset, limit=limit, library_id=library_id)
+    return CollagePage(items=[CollageOut.of(r) for r in rows], total=total, offset=offset,
+                       limit=limit)
+
+
+@router.get("/collages/{collage_id}", response_model=CollageOut)
+def get_collage(collage_id: str, session: SessionDep) -> CollageOut:
+    return CollageOut.of(access.collage(session, collage_id, Action.READ))
+
+
+@router.post("/collages/{collage_id}/cancel", response_model=CollageOut)
+def cancel_collage(collage_id: str, session: SessionDep) -> CollageOut:
+    job = jobs.cancel(session, collage_id)
+    session.commit()
+    return CollageOut.of(job)
+
+
+@router.post("/collages/{collage_id}/rerun", status_code=status.HTTP_202_ACCEPTED,
+             response_model=CollageOut)
+def rerun_collage(collage_id: str, body: RerunRequest, session: SessionDep,
+                  settings: SettingsDep, queue: QueueDep) -> CollageOut:
+    job = jobs.rerun(session, settings, collage_id, body.params, preset=body.preset,
+                     seed=body.seed, keep_seed=not body.new_seed)
+    session.commit()
+    jobs.enqueue(queue, job)
+    return CollageOut.of(job)
+
+
+_PASS_FILES = {"collage": "image_key", "error": "error_map_key", "tiles": "active_key"}
+
+
+@router.get("/collages/{collage_id}/passes/{level}/{kind}.png", response_class=Response,
+            responses={200: {"content": {"image/png": {}}}})
+def pass_image(collage_id: str, level: int, kind: str, session: SessionDep,
+               storage: StorageDep):
+    job = access.collage(session, collage_id, Action.READ)
+    if kind not in _PASS_FILES:
+        raise NotFound(f"no pass image {kind!r}: one of collage, error, tiles",
+                       code="not_found")
+    row = next((p for p in job.passes if p.level == level), None)
+    key = getattr(row, _PASS_FILES[kind]) if isinstance(row, CollagePass) else None
+    if key is None:
+        raise NotFound(f"pass {level} has no {kind} image (yet)", code="pass_not_found")
+    return stored_file(storage, key, "image/png")
+
+
+def _finished(job) -> None:
+    if job.state != CollageState.SUCCEEDED:
+        raise Conflict(f"the collage is {job.state.value}, not finished",
+                       code="not_ready", details={"state": job.state.value})
+
+
+@router.get("/collages/{collage_id}/result.png", response_class=Response,
+            responses={200: {"content": {"image/png": {}}}})
+def result_image(collage_id: str, session: SessionDep, storage: StorageDep):
+    job = access.collage(session, collage_id, Action.READ)
+    _finished(job)
+    return stored_file(storage, job.result_key, "image/png", filename=f"collage-{job.id}.png")
+
+
+@router.get("/collages/{collage_id}/plan")
+def collage_plan(collage_id: str, session: SessionDep, storage: StorageDep):
+    job = access.collage(session, collage_id, Action.READ)
+    _finished(job)
+    return stored_file(storage, job.plan_key, "application/json")
+
+
+@router.get("/collages/{collage_id}/print", response_model=PrintOut,
+            responses={200: {"content": {"image/png": {}}},
+                       202: {"model": PrintOut, "description": "Rendering"}})
+def print_render(collage_id: str, session: SessionDep, storage: StorageDep,
+                 settings: SettingsDep, queue: QueueDep,
+                 size: Annotated[int, Query(ge=256)] = 8000):
+    render, queued = jobs.request_print(session, settings, collage_id, size)
+    session.commit()
+    if queued:
+        jobs.enqueue_print(queue, render)
+    if render.state == CollageState.SUCCEEDED and render.result_key:
+        return stored_file(storage, render.result_key, "image/png",
+                           filename=f"collage-{collage_id}-{size}.png")
+    # a failed render is queued again by request_print, so this is "in progress"
+    return JSONResponse(PrintOut.of(render).model_dump(mode="json"), status_code=202)
+
+
+@router.post("/targets", status_code=status.HTTP_201_CREATED, response_model=TargetOut,
+             tags=["targets"])
+def upload_target(file: Annotated[UploadFile, File(description="The target image")],
+                  session: SessionDep, storage: StorageDep,
+                  settings: SettingsDep) -> TargetOut:
+    target = jobs.add_target(session, storage, settings, file.filename or "target", file.file)
+    session.commit()
+    return TargetOut.of(target)
+
+
+@router.get("/targets/{target_id}", response_model=TargetOut, tags=["targets"])
+def get_target(target_id: str, session: SessionDep) -> TargetOut:
+    return TargetOut.of(access.target(session, target_id, Action.READ))
+
+
+@router.get("/targets/{target_id}/image", response_class=Response, tags=["targets"],
+            responses={200: {"content": {"image/*": {}}}})
+def target_image(target_id: str, session: SessionDep, storage: StorageDep):
+    target = access.target(session, target_id, Action.READ)
+    media = mimetypes.guess_type(target.name)[0] or "application/octet-stream"
+    return stored_file(storage, target.key, media)
+
+
+@router.get("/params/schema", tags=["params"])
+def params_schema() -> dict[str, Any]:
+    return jobs.parameter_schema()

@@ -1,0 +1,17 @@
+from __future__ import annotations
+
+from typing import Any
+
+import sqlalchemy as sa
+from fastapi import APIRouter
+
+from backend.api.deps import SessionDep
+
+router = APIRouter(tags=["health"])
+
+
+@router.get("/health")
+def health(session: SessionDep) -> dict[str, Any]:
+    """Liveness plus a database round-trip (503 with Retry-After if it is down)."""
+    session.execute(sa.text("select 1"))
+    return {"status": "ok"}

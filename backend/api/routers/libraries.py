@@ -1,0 +1,126 @@
+from __future__ import annotations
+
+import mimetypes
+from typing import Annotated
+
+from fastapi import APIRouter, File, Query, Response, UploadFile, status
+
+from backend.api.deps import QueueDep, SessionDep, SettingsDep, StorageDep
+from backend.api.routers.files import stored_file
+from backend.api.schemas.libraries import (
+    FileResultOut,
+    ImageOut,
+    ImagePage,
+    LibraryCreate,
+    LibraryOut,
+    LibraryPage,
+    LibraryUpdate,
+    UploadOut,
+)
+from backend.db.models import PhotoState
+from backend.services import access, libraries, uploads
+from backend.services.access import Action
+from backend.services.errors import NotFound
+
+router = APIRouter(prefix="/libraries", tags=["libraries"])
+
+
+def _out(session, library) -> LibraryOut:
+    return LibraryOut.of(library, libraries.state_counts(session, library.id))
+
+
+@router.post("", status_code=status.HTTP_201_CREATED, response_model=LibraryOut)
+def create_library(body: LibraryCreate, session: SessionDep) -> LibraryOut:
+    library = libraries.create(session, body.name)
+    session.commit()
+    return _out(session, library)
+
+
+@router.get("", response_model=LibraryPage)
+def list_libraries(session: SessionDep, offset: Annotated[int, Query(ge=0)] = 0,
+                   limit: Annotated[int, Query(ge=1, le=200)] = 50) -> LibraryPage:
+    page = libraries.list_libraries(session, offset=offset, limit=limit)
+    return LibraryPage(items=[_out(session, lib) for lib in page.items], total=page.total,
+                       offset=offset, limit=limit)
+
+
+@router.get("/{library_id}", response_model=LibraryOut)
+def get_library(library_id: str, session: SessionDep) -> LibraryOut:
+    return _out(session, access.library(session, library_id, Action.READ))
+
+
+@router.patch("/{library_id}", response_model=LibraryOut)
+def rename_library(library_id: str, body: LibraryUpdate, session: SessionDep) -> LibraryOut:
+    library = libraries.rename(session, library_id, body.name)
+    session.commit()
+    return _out(session, library)
+
+
+@router.delete("/{library_id}", status_code=status.HTTP_204_NO_CONTENT)
+def delete_library(library_id: str, session: SessionDep, storage: StorageDep,
+                   settings: SettingsDep) -> Response:
+    libraries.delete(session, storage, settings, library_id)
+    session.commit()
+    return Response(status_code=status.HTTP_204_NO_CONTENT)
+
+
+@router.post("/{library_id}/images", response_model=UploadOut,
+             responses={200: {"description": "Per file: accepted, duplicate or rejected"}})
+def upload_images(library_id: str, session: SessionDep, storage: StorageDep,
+                  settings: SettingsDep, queue: QueueDep,
+                  files: Annotated[list[UploadFile], File(description="Images and/or .zip "
+                                                                      "archives")]) -> UploadOut:
+    library = access.library(session, library_id, Action.WRITE)
+    results = uploads.add_uploads(session, storage, settings, library,
+                                  [(f.filename or "unnamed", f.file) for f in files])
+    session.commit()
+    accepted = sum(r.status == "accepted" for r in results)
+    if accepted:
+        libraries.queue_index(queue, library.id)
+    return UploadOut(files=[FileResultOut(name=r.name, status=r.status, reason=r.reason,
+                                          image_id=r.image_id) for r in results],
+                     accepted=accepted,
+                     duplicates=sum(r.status == "duplicate" for r in results),
+                     rejected=sum(r.status == "rejected" for r in results))
+
+
+@router.get("/{library_id}/images", response_model=ImagePage)
+def list_images(library_id: str, session: SessionDep,
+                offset: Annotated[int, Query(ge=0)] = 0,
+                limit: Annotated[int, Query(ge=1, le=500)] = 100,
+                state: PhotoState | None = None) -> ImagePage:
+    page = libraries.list_photos(session, library_id, offset=offset, limit=limit, state=state)
+    return ImagePage(items=[ImageOut.of(p) for p in page.items], total=page.total,
+                     offset=offset, limit=limit)
+
+
+@router.get("/{library_id}/images/{image_id}", response_model=ImageOut)
+def get_image(library_id: str, image_id: str, session: SessionDep) -> ImageOut:
+    return ImageOut.of(access.photo(session, library_id, image_id, Action.READ))
+
+
+@router.delete("/{library_id}/images/{image_id}", status_code=status.HTTP_204_NO_CONTENT)
+def delete_image(library_id: str, image_id: str, session: SessionDep, storage: StorageDep,
+                 queue: QueueDep) -> Response:
+    libraries.delete_photo(session, storage, library_id, image_id)
+    session.commit()
+    libraries.queue_index(queue, library_id)
+    return Response(status_code=status.HTTP_204_NO_CONTENT)
+
+
+@router.get("/{library_id}/images/{image_id}/thumbnail.jpg", response_class=Response,
+            responses={200: {"content": {"image/jpeg": {}}}})
+def image_thumbnail(library_id: str, image_id: str, session: SessionDep, storage: StorageDep):
+    photo = access.photo(session, library_id, image_id, Action.READ)
+    if photo.thumbnail_key is None:
+        raise NotFound("the thumbnail is made when the photo is indexed",
+                       code="thumbnail_not_ready")
+    return stored_file(storage, photo.thumbnail_key, "image/jpeg")
+
+
+@router.get("/{library_id}/images/{image_id}/original", response_class=Response,
+            responses={200: {"content": {"image/*": {}}}})
+def image_original(library_id: str, image_id: str, session: SessionDep, storage: StorageDep):
+    photo = access.photo(session, library_id, image_id, Action.READ)
+    media = mimetypes.guess_type(photo.original_name)[0] or "application/octet-stream"
+    return stored_file(storage, photo.original_key, media, filename=photo.original_name)

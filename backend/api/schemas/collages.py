@@ -1,0 +1,116 @@
+from __future__ import annotations
+
+from datetime import datetime
+from typing import Any
+
+from pydantic import BaseModel, Field
+
+from backend import events
+from backend.db.models import Collage, CollageState, PrintJob, Target
+
+
+class CollageCreate(BaseModel):
+    """JSON form of ``POST /collages`` (the multipart form has the same fields,
+    ``params`` as a JSON string, plus an optional ``target`` file)."""
+
+    library_id: str
+    target_id: str | None = None
+    preset: str = "balanced"
+    params: dict[str, Any] = Field(default_factory=dict)
+    seed: int | None = None
+
+
+class RerunRequest(BaseModel):
+    params: dict[str, Any] = Field(default_factory=dict)
+    preset: str | None = Field(None, description="Start from this preset instead of the job's "
+                                                 "own parameters.")
+    seed: int | None = None
+    new_seed: bool = Field(False, description="Draw a new seed instead of keeping the job's.")
+
+
+class TargetOut(BaseModel):
+    id: str
+    name: str
+    width: int
+    height: int
+    created_at: datetime
+    url: str
+
+    @classmethod
+    def of(cls, target: Target) -> TargetOut:
+        return cls(id=target.id, name=target.name, width=target.width, height=target.height,
+                   created_at=target.created_at, url=f"/targets/{target.id}/image")
+
+
+class PassOut(BaseModel):
+    level: int
+    metrics: dict[str, Any]
+    urls: dict[str, str]
+
+
+class CollageOut(BaseModel):
+    id: str
+    state: CollageState
+    library_id: str
+    target_id: str | None
+    parent_id: str | None
+    preset: str
+    params: dict[str, Any]
+    seed: int | None
+    stage: str | None
+    pass_index: int | None = Field(None, description="The pass running (1-based).")
+    passes_planned: int
+    percent: float
+    error: str | None
+    metrics: dict[str, Any] | None
+    timings: dict[str, Any] | None
+    attempts: int
+    created_at: datetime
+    started_at: datetime | None
+    finished_at: datetime | None
+    passes: list[PassOut]
+    urls: dict[str, str]
+
+    @classmethod
+    def of(cls, job: Collage) -> CollageOut:
+        base = f"/collages/{job.id}"
+        urls = {"self": base, "events": f"{base}/events", "cancel": f"{base}/cancel",
+                "rerun": f"{base}/rerun"}
+        if job.target_id:
+            urls["target"] = f"/targets/{job.target_id}/image"
+        if job.state == CollageState.SUCCEEDED:
+            urls |= events.collage_urls(job.id) | {"print": f"{base}/print"}
+        passes = [PassOut(level=p.level, metrics=p.metrics,
+                          urls=events.pass_urls(job.id, p.level, active=bool(p.active_key)))
+                  for p in job.passes]
+        return cls(id=job.id, state=job.state, library_id=job.library_id,
+                   target_id=job.target_id, parent_id=job.parent_id, preset=job.preset,
+                   params=job.params, seed=job.seed, stage=job.stage,
+                   pass_index=None if job.level is None else job.level + 1,
+                   passes_planned=job.levels, percent=round(100.0 * job.progress, 1),
+                   error=job.error, metrics=job.metrics, timings=job.timings,
+                   attempts=job.attempts, created_at=job.created_at,
+                   started_at=job.started_at, finished_at=job.finished_at, passes=passes,
+                   urls=urls)
+
+
+class CollagePage(BaseModel):
+    items: list[CollageOut]
+    total: int
+    offset: int
+    limit: int
+
+
+class PrintOut(BaseModel):
+    id: str
+    collage_id: str
+    size: int
+    state: CollageState
+    error: str | None
+    url: str
+
+    @classmethod
+    def of(cls, render: PrintJob) -> PrintOut:
+        return cls(id=render.id, collage_id=render.collage_id, size=render.size,
+                   state=render.state, error=render.error,
+                   url=f"/collages/{render.collage_id}/print?size={render.size}")

@@ -1,0 +1,67 @@
+"""A cheap first look at an uploaded image: is it one, and how big is it?
+
+Only the header is read (Pillow opens lazily), so an upload is answered at
+once; the full decode, which finds truncated or corrupt pixel data, happens in
+the indexer, and a photo it cannot decode is marked rejected with the reason.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass
+from functools import cache
+from pathlib import Path
+
+from PIL import Image, UnidentifiedImageError
+
+from backend.services.errors import InvalidInput
+
+#: Formats the indexer decodes (Pillow names; HEIF via pillow-heif).
+FORMATS = frozenset({"JPEG", "MPO", "PNG", "WEBP", "TIFF", "BMP", "GIF", "HEIF", "AVIF"})
+
+
+@dataclass(frozen=True, slots=True)
+class ImageInfo:
+    format: str
+    width: int
+    height: int
+
+
+@cache
+def _register_heif() -> None:
+    try:
+        import pillow_heif
+    except ImportError:  # pragma: no cover - a dependency, but HEIC is optional
+        return
+    pillow_heif.register_heif_opener()
+
+
+def inspect_image(path: str | Path, *, max_pixels: int) -> ImageInfo:
+    """Format and size from the header; :class:`InvalidInput` with the reason otherwise."""
+    _register_heif()
+    if Path(path).stat().st_size == 0:
+        raise InvalidInput("empty file", code="empty")
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", Image.DecompressionBombWarning)
+            with Image.open(path) as image:
+                info = ImageInfo(image.format or "", *image.size)
+    except UnidentifiedImageError:
+        msg = "not an image Photocollage can read (JPEG, PNG, WebP, TIFF, BMP, GIF or HEIC)"
+        raise InvalidInput(msg, code="not_an_image") from None
+    except (Image.DecompressionBombError, Image.DecompressionBombWarning):
+        msg = f"too many pixels (limit {max_pixels:,}): possibly a decompression bomb"
+        raise InvalidInput(msg, code="too_many_pixels") from None
+    except (OSError, SyntaxError, ValueError) as exc:
+        msg = f"corrupt image header: {exc}"
+        raise InvalidInput(msg, code="corrupt") from None
+    if info.format not in FORMATS:
+        msg = f"unsupported image format {info.format or 'unknown'}"
+        raise InvalidInput(msg, code="unsupported_format")
+    if info.width < 1 or info.height < 1:
+        raise InvalidInput("the image has no pixels", code="empty")
+    if info.width * info.height > max_pixels:
+        msg = (f"{info.width}x{info.height} is {info.width * info.height:,} pixels, over the "
+               f"limit of {max_pixels:,}")
+        raise InvalidInput(msg, code="too_many_pixels")
+    return info

@@ -1,0 +1,298 @@
+"""Collage jobs: targets, creating and listing jobs, cancel, rerun, print renders,
+and the worker's side of the job row (claim with a lease, heartbeat, finish).
+
+The job row is the truth about a job's state. A worker *claims* a job with a
+compare-and-set on ``attempts``; while it runs, it renews ``heartbeat_at``; a
+delivery that finds the job running with a fresh heartbeat is a duplicate and
+backs off, one that finds it stale takes the job over (its worker died).
+"""
+
+from __future__ import annotations
+
+import random
+import re
+from collections.abc import Mapping
+from dataclasses import dataclass
+from datetime import UTC, datetime, timedelta
+from typing import Any, BinaryIO
+
+import sqlalchemy as sa
+from sqlalchemy.orm import Session
+
+from backend import events
+from backend.db.models import Collage, CollageState, Photo, PhotoState, PrintJob, Target
+from backend.queue import RENDER_PRINT, RUN_COLLAGE, TaskQueue
+from backend.services import access
+from backend.services.access import Action
+from backend.services.errors import Conflict, InvalidInput, NotFound, TooManyJobs
+from backend.services.images import inspect_image
+from backend.settings import Settings
+from backend.storage import ObjectTooLarge, Storage
+from backend.storage.base import digest_of
+from worker.engine.params import PRESETS, json_schema, make_params
+
+#: A running job whose heartbeat is older than this has lost its worker.
+LEASE = timedelta(seconds=20)
+#: The worker renews its heartbeat this often.
+HEARTBEAT_SECONDS = 3.0
+MIN_PHOTOS = 2
+_PARAMETER = re.compile(r"parameter '(\w+)'")
+
+
+def now() -> datetime:
+    return datetime.now(UTC)
+
+
+# --------------------------------------------------------------------------- parameters
+
+
+def parameter_schema() -> dict[str, Any]:
+    """The engine's parameter schema, defaults and presets, for the UI."""
+    return json_schema()
+
+
+def validate_params(values: Mapping[str, Any] | None, preset: str) -> dict[str, Any]:
+    """Validated engine parameters as a dict; :class:`InvalidInput` names the parameter."""
+    if preset not in PRESETS:
+        msg = f"unknown preset {preset!r}; choose one of {', '.join(PRESETS)}"
+        raise InvalidInput(msg, code="invalid_preset", details={"parameter": "preset"})
+    try:
+        return make_params(dict(values or {}), preset=preset).to_dict()
+    except ValueError as exc:
+        found = _PARAMETER.search(str(exc))
+        details = {"parameter": found.group(1)} if found else {}
+        raise InvalidInput(str(exc), code="invalid_parameter", details=details) from None
+
+
+# --------------------------------------------------------------------------- targets
+
+
+def add_target(session: Session, storage: Storage, settings: Settings, name: str,
+               stream: BinaryIO) -> Target:
+    """Store an uploaded target image (the same bytes are stored once)."""
+    try:
+        key = storage.put_stream(stream, suffix="", max_bytes=settings.max_image_bytes)
+    except ObjectTooLarge:
+        msg = f"the target is larger than the limit of {settings.max_image_bytes:,} bytes"
+        raise InvalidInput(msg, code="target_too_large", details={"field": "target"}) from None
+    try:
+        info = inspect_image(storage.path(key), max_pixels=settings.max_target_pixels)
+    except InvalidInput as exc:
+        if not session.scalar(sa.select(sa.func.count()).where(Target.key == key)):
+            storage.delete(key)
+        raise InvalidInput(f"target {name!r}: {exc.message}", code=exc.code,
+                           details={"field": "target"}) from None
+    target = Target(sha256=digest_of(key), key=key, name=(name or "target")[-255:],
+                    width=info.width, height=info.height)
+    session.add(target)
+    session.flush()
+    return target
+
+
+# --------------------------------------------------------------------------- jobs
+
+
+@dataclass(frozen=True, slots=True)
+class JobRequest:
+    library_id: str
+    params: Mapping[str, Any]
+    preset: str = "balanced"
+    seed: int | None = None
+    target_id: str | None = None
+
+
+def _active_jobs(session: Session) -> int:
+    query = sa.select(sa.func.count()).where(
+        Collage.state.in_([CollageState.QUEUED, CollageState.RUNNING]))
+    return session.scalar(query) or 0
+
+
+def create_collage(session: Session, settings: Settings, request: JobRequest,
+                   target: Target, *, parent_id: str | None = None) -> Collage:
+    """A queued job (the caller commits, then :func:`enqueue`)."""
+    library = access.library(session, request.library_id, Action.USE)
+    params = validate_params(request.params, request.preset)
+    indexed = session.scalar(sa.select(sa.func.count()).where(
+        Photo.library_id == library.id, Photo.state == PhotoState.INDEXED)) or 0
+    pending = session.scalar(sa.select(sa.func.count()).where(
+        Photo.library_id == library.id, Photo.state == PhotoState.PENDING)) or 0
+    if indexed + pending < MIN_PHOTOS:
+        msg = (f"library {library.name!r} has {indexed} indexed photo(s); a collage needs at "
+               f"least {MIN_PHOTOS}: upload more photos first")
+        raise Conflict(msg, code="library_too_small", details={"field": "library_id"})
+    if _active_jobs(session) >= settings.max_concurrent_jobs:
+        msg = (f"{settings.max_concurrent_jobs} jobs are already queued or running; "
+               "try again when one has finished")
+        raise TooManyJobs(msg)
+    if request.seed is not None and not 0 <= request.seed < 2**63:
+        raise InvalidInput("seed must be in [0, 2**63)", code="invalid_parameter",
+                           details={"parameter": "seed"})
+    seed = request.seed if request.seed is not None else random.SystemRandom().randrange(2**31)
+    job = Collage(library_id=library.id, params=params, preset=request.preset, seed=seed,
+                  target_key=target.key, target_id=target.id, parent_id=parent_id,
+                  levels=int(params["levels"]))
+    session.add(job)
+    session.flush()
+    events.publish(session, job.id, events.StateEvent(state="queued"))
+    return job
+
+
+def enqueue(queue: TaskQueue, job: Collage) -> None:
+    queue.send(RUN_COLLAGE, [job.id])
+
+
+def list_collages(session: Session, *, offset: int = 0, limit: int = 50,
+                  library_id: str | None = None) -> tuple[list[Collage], int]:
+    where = [] if library_id is None else [Collage.library_id == library_id]
+    query = (sa.select(Collage).where(*where).order_by(Collage.created_at.desc(), Collage.id)
+             .offset(offset).limit(limit))
+    rows = [r for r in session.scalars(query) if access.allowed(r, Action.READ)]
+    total = session.scalar(sa.select(sa.func.count()).select_from(Collage).where(*where)) or 0
+    return rows, total
+
+
+def cancel(session: Session, collage_id: str) -> Collage:
+    """Cancel at once if queued; a running job stops at its worker's next progress point."""
+    job = access.collage(session, collage_id, Action.WRITE)
+    if CollageState(job.state).finished:
+        msg = f"the job has already {job.state.value}"
+        raise Conflict(msg, code="job_finished")
+    if job.state == CollageState.QUEUED:
+        _finish(session, job, CollageState.CANCELLED)
+        events.publish(session, job.id, events.CancelledEvent())
+    else:
+        job.cancel_requested = True
+    session.flush()
+    return job
+
+
+def rerun(session: Session, settings: Settings, collage_id: str,
+          changes: Mapping[str, Any], *, preset: str | None = None,
+          seed: int | None = None, keep_seed: bool = True) -> Collage:
+    """A new job with this one's target, library and parameters, ``changes`` applied."""
+    job = access.collage(session, collage_id, Action.USE)
+    target = session.get(Target, job.target_id) if job.target_id else None
+    if target is None:
+        raise NotFound("the target of this collage is gone", code="target_not_found")
+    # this job's resolved parameters, or a fresh preset, with the changes on top
+    params = (dict(job.params) if preset is None else {}) | dict(changes)
+    preset = preset or job.preset
+    new_seed = seed if seed is not None else (job.seed if keep_seed else None)
+    request = JobRequest(library_id=job.library_id, params=params, preset=preset,
+                         seed=new_seed, target_id=target.id)
+    return create_collage(session, settings, request, target, parent_id=job.id)
+
+
+def request_print(session: Session, settings: Settings, collage_id: str,
+                  size: int) -> tuple[PrintJob, bool]:
+    """The print render of ``size`` px (long side): existing, or new and to be queued."""
+    job = access.collage(session, collage_id, Action.READ)
+    if job.state != CollageState.SUCCEEDED:
+        raise Conflict("only a finished collage can be rendered for print", code="not_ready")
+    if not 256 <= size <= settings.max_print_size:
+        msg = f"print size must be in [256, {settings.max_print_size}], got {size}"
+        raise InvalidInput(msg, code="invalid_parameter", details={"parameter": "size"})
+    existing = session.scalar(sa.select(PrintJob).where(PrintJob.collage_id == job.id,
+                                                        PrintJob.size == size))
+    if existing is not None and existing.state != CollageState.FAILED:
+        return existing, False
+    if existing is not None:
+        existing.state, existing.error, existing.finished_at = CollageState.QUEUED, None, None
+        session.flush()
+        return existing, True
+    render = PrintJob(collage_id=job.id, size=size)
+    session.add(render)
+    session.flush()
+    return render, True
+
+
+def enqueue_print(queue: TaskQueue, render: PrintJob) -> None:
+    queue.send(RENDER_PRINT, [render.id])
+
+
+# --------------------------------------------------------------------------- worker side
+
+
+class Busy(Exception):
+    """Another live worker holds the job; retry this delivery later."""
+
+
+def claim(session: Session, collage_id: str) -> Collage | None:
+    """Take the job for this delivery (committed); None if there is nothing to do.
+
+    Raises :class:`Busy` when another worker holds it with a fresh heartbeat.
+    """
+    job = session.get(Collage, collage_id, populate_existing=True)
+    if job is None or CollageState(job.state).finished:
+        return None
+    if job.cancel_requested:
+        _finish(session, job, CollageState.CANCELLED)
+        events.publish(session, job.id, events.CancelledEvent())
+        session.commit()
+        return None
+    if (job.state == CollageState.RUNNING and job.heartbeat_at is not None
+            and now() - job.heartbeat_at < LEASE):
+        raise Busy(collage_id)
+    seen = job.attempts
+    claimed = session.execute(
+        sa.update(Collage)
+        .where(Collage.id == job.id, Collage.attempts == seen)
+        .values(state=CollageState.RUNNING, attempts=seen + 1, heartbeat_at=now(),
+                started_at=job.started_at or now(), stage="starting", error=None)
+    ).rowcount
+    if claimed != 1:
+        session.rollback()
+        raise Busy(collage_id)
+    events.publish(session, job.id, events.StateEvent(state="running", attempt=seen + 1))
+    session.commit()
+    session.refresh(job)
+    return job
+
+
+def _owned(job_id: str, attempt: int) -> list[Any]:
+    return [Collage.id == job_id, Collage.attempts == attempt,
+            Collage.state == CollageState.RUNNING]
+
+
+def heartbeat(session: Session, job_id: str, attempt: int) -> bool:
+    """Renew the lease; False if this attempt no longer owns the job (or it is cancelled)."""
+    result = session.execute(sa.update(Collage).where(*_owned(job_id, attempt))
+                             .values(heartbeat_at=now()))
+    session.commit()
+    if result.rowcount != 1:
+        return False
+    return not session.scalar(sa.select(Collage.cancel_requested).where(Collage.id == job_id))
+
+
+def update_progress(session: Session, job_id: str, attempt: int, **values: Any) -> bool:
+    """Write stage/progress/level of this attempt (the caller commits)."""
+    result = session.execute(sa.update(Collage).where(*_owned(job_id, attempt))
+                             .values(heartbeat_at=now(), **values))
+    return result.rowcount == 1
+
+
+def _finish(session: Session, job: Collage, state: CollageState, **values: Any) -> None:
+    job.state = state
+    job.finished_at = now()
+    job.heartbeat_at = None
+    for name, value in values.items():
+        setattr(job, name, value)
+
+
+def finish(session: Session, job_id: str, attempt: int, state: CollageState,
+           **values: Any) -> bool:
+    """Mark this attempt's job finished (the caller publishes the event and commits)."""
+    result = session.execute(
+        sa.update(Collage).where(*_owned(job_id, attempt))
+        .values(state=state, finished_at=now(), heartbeat_at=None, **values))
+    return result.rowcount == 1
+
+
+def orphaned_jobs(session: Session) -> list[Collage]:
+    """Jobs the database says are queued or running but no live worker holds."""
+    stale = now() - LEASE
+    query = sa.select(Collage).where(
+        sa.or_(Collage.state == CollageState.QUEUED,
+               sa.and_(Collage.state == CollageState.RUNNING,
+                       sa.or_(Collage.heartbeat_at.is_(None), Collage.heartbeat_at < stale))))
+    return list(session.scalars(query))

@@ -1,0 +1,194 @@
+"""Adding photos to a library: single images and .zip archives, each file answered
+accepted / duplicate / rejected with the reason, the good ones kept.
+
+Bytes are streamed into content-addressed storage (never the whole upload in
+memory); photo rows are added in the caller's transaction, so an upload that
+fails half-way leaves no row pointing at nothing, and objects that no row
+refers to are removed again.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import tempfile
+from collections.abc import Iterable
+from dataclasses import dataclass
+from pathlib import PurePosixPath
+from typing import BinaryIO, Literal
+
+import sqlalchemy as sa
+from sqlalchemy.orm import Session
+
+from backend.db.models import Library, Photo, Target
+from backend.services import archives
+from backend.services.errors import InvalidInput, LimitExceeded
+from backend.services.images import inspect_image
+from backend.settings import Settings
+from backend.storage import ObjectTooLarge, Storage
+from backend.storage.base import digest_of
+
+Status = Literal["accepted", "duplicate", "rejected"]
+_EXT = re.compile(r"\.[a-z0-9]{1,8}$")
+
+
+@dataclass(frozen=True, slots=True)
+class FileResult:
+    """What became of one uploaded file (or one member of an uploaded archive)."""
+
+    name: str
+    status: Status
+    reason: str | None = None
+    image_id: str | None = None
+
+
+def _suffix(name: str) -> str:
+    match = _EXT.search(name.lower())
+    return match.group(0) if match else ""
+
+
+def referenced(session: Session, key: str) -> bool:
+    """Whether any row still refers to storage object ``key``."""
+    photo = session.scalar(sa.select(sa.func.count()).where(Photo.original_key == key))
+    target = session.scalar(sa.select(sa.func.count()).where(Target.key == key))
+    return bool(photo or target)
+
+
+def discard_unreferenced(session: Session, storage: Storage, keys: Iterable[str]) -> None:
+    for key in set(keys):
+        if not referenced(session, key):
+            storage.delete(key)
+
+
+class _Batch:
+    """One upload request adding photos to one library."""
+
+    def __init__(self, session: Session, storage: Storage, settings: Settings,
+                 library: Library) -> None:
+        self.session, self.storage, self.settings, self.library = (
+            session, storage, settings, library)
+        self.results: list[FileResult] = []
+        self.new_keys: list[str] = []
+        self.seen: dict[str, str] = {}  # sha256 -> photo id, for this library
+        self.count = session.scalar(
+            sa.select(sa.func.count()).where(Photo.library_id == library.id)) or 0
+
+    def reject(self, name: str, reason: str) -> None:
+        self.results.append(FileResult(name, "rejected", reason))
+
+    def add_image(self, name: str, stream: BinaryIO) -> None:
+        name = name[-255:]
+        try:
+            key = self.storage.put_stream(stream, suffix=_suffix(name),
+                                          max_bytes=self.settings.max_image_bytes)
+        except ObjectTooLarge:
+            self.reject(name, f"larger than the limit of {self.settings.max_image_bytes:,} bytes")
+            return
+        except archives.ArchiveError as exc:
+            self.reject(name, str(exc))
+            return
+        self.new_keys.append(key)
+        try:
+            inspect_image(self.storage.path(key), max_pixels=self.settings.max_pixels)
+        except InvalidInput as exc:
+            self.reject(name, exc.message)
+            return
+        sha = digest_of(key)
+        existing = self.seen.get(sha) or self.session.scalar(
+            sa.select(Photo.id).where(Photo.library_id == self.library.id, Photo.sha256 == sha))
+        if existing is not None:
+            self.results.append(FileResult(name, "duplicate", "the library already has this "
+                                           "photo", existing))
+            return
+        if self.count >= self.settings.max_images_per_library:
+            self.reject(name, f"the library is full ({self.settings.max_images_per_library:,} "
+                        "photos)")
+            return
+        photo = Photo(library_id=self.library.id, sha256=sha, original_key=key,
+                      original_name=name, size_bytes=self.storage.size(key))
+        self.session.add(photo)
+        self.session.flush()
+        self.seen[sha] = photo.id
+        self.count += 1
+        self.results.append(FileResult(name, "accepted", None, photo.id))
+
+    def add_archive(self, name: str, stream: BinaryIO) -> None:
+        tmp_dir = self.settings.data_dir / "tmp"
+        tmp_dir.mkdir(parents=True, exist_ok=True)
+        handle, tmp_name = tempfile.mkstemp(dir=tmp_dir, prefix="upload-", suffix=".zip")
+        try:
+            with os.fdopen(handle, "wb") as out:
+                copied = _copy_limited(stream, out, self.settings.max_upload_bytes)
+            if copied is None:
+                self.reject(name, f"larger than the upload limit of "
+                            f"{self.settings.max_upload_bytes:,} bytes")
+                return
+            try:
+                for member in archives.iter_members(tmp_name, self._archive_limits()):
+                    shown = f"{name}/{member.name}"
+                    if member.reason is not None:
+                        self.reject(shown, member.reason)
+                        continue
+                    try:
+                        with member.open() as data:
+                            self.add_image(shown, data)
+                    except (archives.ArchiveError, OSError, EOFError) as exc:
+                        # CRC errors, truncated data: this member only
+                        self.reject(shown, f"unreadable in the archive: {exc}")
+            except archives.ArchiveError as exc:
+                self.reject(name, str(exc))
+        finally:
+            os.unlink(tmp_name)
+
+    def _archive_limits(self) -> archives.ArchiveLimits:
+        return archives.ArchiveLimits(max_member_bytes=self.settings.max_image_bytes,
+                                      max_total_bytes=self.settings.max_upload_bytes * 50)
+
+
+def _copy_limited(source: BinaryIO, out: BinaryIO, limit: int) -> int | None:
+    """Copy in 1 MiB chunks; None (having stopped) if more than ``limit`` bytes come."""
+    total = 0
+    while chunk := source.read(1024 * 1024):
+        total += len(chunk)
+        if total > limit:
+            return None
+        out.write(chunk)
+    return total
+
+
+def _is_archive(name: str, head: bytes) -> bool:
+    return archives.is_zip(head) or PurePosixPath(name.lower()).suffix == ".zip"
+
+
+def add_uploads(session: Session, storage: Storage, settings: Settings, library: Library,
+                files: Iterable[tuple[str, BinaryIO]]) -> list[FileResult]:
+    """Add each ``(filename, stream)``: an image, or a .zip of images.
+
+    Rows are added to ``session`` (the caller commits, then queues indexing);
+    objects of rejected files are removed unless some row refers to them.
+    """
+    batch = _Batch(session, storage, settings, library)
+    for name, stream in files:
+        name = PurePosixPath((name or "unnamed").replace("\\", "/")).name or "unnamed"
+        head = _peek(stream)
+        if _is_archive(name, head):
+            batch.add_archive(name, stream)
+        else:
+            batch.add_image(name, stream)
+    library.photo_count = batch.count
+    session.flush()
+    # objects of rejected files: no row refers to them (unless another library has them)
+    discard_unreferenced(session, storage, batch.new_keys)
+    return batch.results
+
+
+def _peek(stream: BinaryIO) -> bytes:
+    head = stream.read(8)
+    stream.seek(0)
+    return head
+
+
+def check_target_upload(size: int | None, settings: Settings) -> None:
+    if size is not None and size > settings.max_image_bytes:
+        msg = f"the target is larger than the limit of {settings.max_image_bytes:,} bytes"
+        raise LimitExceeded(msg, code="target_too_large")

@@ -1,0 +1,240 @@
+"""The ``photocollage`` command: the engine's commands plus the service's.
+
+``serve`` is the embedded default (one process tree, SQLite, no server to
+install); ``api``, ``worker`` and ``migrate`` are the pieces of a scaled-out
+deployment (``docker-compose.yml``), configured by ``PHOTOCOLLAGE_*``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import logging
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+from worker.engine import cli as engine_cli
+from worker.engine.cli import EXIT_FAILED, EXIT_OK, subcommand
+
+log = logging.getLogger("photocollage")
+
+SAMPLE_LIBRARY = "Sample photos"
+
+
+def _service_arguments(parser: argparse.ArgumentParser, *, http: bool = True) -> None:
+    if http:
+        parser.add_argument("--host", help="address to listen on (default 127.0.0.1; "
+                            "PHOTOCOLLAGE_HOST)")
+        parser.add_argument("--port", type=int, help="port (default 8000; PHOTOCOLLAGE_PORT)")
+    parser.add_argument("--data-dir", type=Path, metavar="DIR",
+                        help="originals, indexes, results and the SQLite files (default ./data; "
+                        "PHOTOCOLLAGE_DATA_DIR)")
+
+
+def _settings_from(args: argparse.Namespace):
+    """Command-line options become ``PHOTOCOLLAGE_*`` variables (inherited by workers)."""
+    for option in ("host", "port", "data_dir"):
+        value = getattr(args, option, None)
+        if value is not None:
+            os.environ[f"PHOTOCOLLAGE_{option.upper()}"] = str(value)
+    from backend.settings import get_settings
+
+    get_settings.cache_clear()
+    settings = get_settings()
+    settings.data_dir.mkdir(parents=True, exist_ok=True)
+    os.environ["PHOTOCOLLAGE_DATA_DIR"] = str(settings.data_dir.resolve())
+    get_settings.cache_clear()
+    return get_settings()
+
+
+def _migrate(settings) -> None:
+    from backend.db.migrate import upgrade
+
+    upgrade(settings.resolved_database_url)
+
+
+def create_sample_library(settings) -> str | None:
+    """On a fresh install: a "Sample photos" library from scikit-image's bundled
+    photos (and crops of them), queued for indexing, plus the demo target."""
+    import sqlalchemy as sa
+
+    from backend.db.models import Library
+    from backend.db.session import create_engine_for, session_factory
+    from backend.queue import TaskQueue
+    from backend.services import jobs, libraries, uploads
+    from backend.storage import LocalStorage
+
+    if not settings.sample_library or not engine_cli.demo_sources():
+        return None
+    engine = create_engine_for(settings.resolved_database_url)
+    queue = TaskQueue(settings)
+    try:
+        with session_factory(engine)() as session:
+            if session.scalar(sa.select(sa.func.count()).select_from(Library)):
+                return None
+            storage = LocalStorage(settings.storage_dir)
+            library = libraries.create(session, SAMPLE_LIBRARY)
+            photos = engine_cli.demo_library(settings.data_dir / "sample-photos")
+            with contextlib.ExitStack() as stack:
+                handles = [(name, stack.enter_context(open(path, "rb")))
+                           for name, path in sorted(photos.items())]
+                uploads.add_uploads(session, storage, settings, library, handles)
+            target = engine_cli.demo_sources()[engine_cli.DEMO_TARGET]
+            with open(target, "rb") as handle:
+                jobs.add_target(session, storage, settings, target.name, handle)
+            session.commit()
+            libraries.queue_index(queue, library.id)
+            return library.id
+    finally:
+        queue.close()
+        engine.dispose()
+
+
+def requeue_orphans(settings) -> int:
+    """Enqueue again the jobs the database says are queued or running but that no
+    live worker holds (a delivery finding one taken does nothing)."""
+    from backend.db.session import create_engine_for, session_factory
+    from backend.queue import TaskQueue
+    from backend.services import jobs
+
+    engine = create_engine_for(settings.resolved_database_url)
+    queue = TaskQueue(settings)
+    try:
+        with session_factory(engine)() as session:
+            orphans = jobs.orphaned_jobs(session)
+            for job in orphans:
+                jobs.enqueue(queue, job)
+            return len(orphans)
+    finally:
+        queue.close()
+        engine.dispose()
+
+
+def worker_command(settings, *, concurrency: int | None = None,
+                   name: str | None = None) -> list[str]:
+    from backend.queue import ALL_QUEUES
+
+    return [sys.executable, "-m", "celery", "-A", "worker.celery_app", "worker",
+            "-Q", ",".join(ALL_QUEUES), "-c", str(concurrency or settings.worker_concurrency),
+            "--loglevel", "INFO", "-n", name or f"worker-{os.getpid()}@%h",
+            "--without-gossip", "--without-mingle"]
+
+
+class _Supervisor(threading.Thread):
+    """Runs the Celery worker; starts it again if it dies (not when stopping)."""
+
+    def __init__(self, command: list[str], settings) -> None:
+        super().__init__(name="worker-supervisor", daemon=True)
+        self.command, self.settings = command, settings
+        self.process: subprocess.Popen | None = None
+        self.stopping = threading.Event()
+        self.restarts = 0
+
+    def run(self) -> None:
+        while not self.stopping.is_set():
+            self.process = subprocess.Popen(self.command, start_new_session=True)
+            code = self.process.wait()
+            if self.stopping.is_set():
+                return
+            self.restarts += 1
+            print(f"photocollage serve: the worker exited ({code}); starting it again",
+                  file=sys.stderr)
+            time.sleep(1.0)
+            threading.Timer(25.0, requeue_orphans, args=(self.settings,)).start()
+
+    def stop(self, timeout: float = 60.0) -> None:
+        self.stopping.set()
+        process = self.process
+        if process is None or process.poll() is not None:
+            return
+        process.send_signal(signal.SIGTERM)  # warm shutdown: running tasks finish
+        try:
+            process.wait(timeout)
+        except subprocess.TimeoutExpired:
+            process.send_signal(signal.SIGQUIT)  # cold: unacked tasks go back to the queue
+            try:
+                process.wait(10)
+            except subprocess.TimeoutExpired:
+                process.kill()
+
+
+@subcommand("serve", help="run the web service on its embedded default (SQLite, one worker)",
+            arguments=_service_arguments)
+def _serve(args: argparse.Namespace) -> int:
+    import uvicorn
+
+    from backend.main import create_app
+
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(message)s")
+    settings = _settings_from(args)
+    try:
+        _migrate(settings)
+    except Exception as exc:  # a database we cannot migrate: say so, do not start
+        print(f"photocollage serve: cannot prepare the database: {exc}", file=sys.stderr)
+        return EXIT_FAILED
+    sample = create_sample_library(settings)
+    if sample:
+        print(f"created the library {SAMPLE_LIBRARY!r} ({sample}); indexing it")
+    requeue_orphans(settings)
+    supervisor = _Supervisor(worker_command(settings, name=f"embedded-{os.getpid()}@%h"),
+                             settings)
+    supervisor.start()
+    config = uvicorn.Config(create_app(settings), host=settings.host, port=settings.port,
+                            log_level="info", lifespan="on")
+    server = uvicorn.Server(config)
+    print(f"Photocollage is running at http://{settings.host}:{settings.port}/ "
+          f"(API docs at /docs; data in {settings.data_dir}); Ctrl-C stops it", flush=True)
+    try:
+        server.run()
+    finally:
+        print("photocollage serve: stopping the worker (running tasks finish)", flush=True)
+        supervisor.stop()
+    return EXIT_OK
+
+
+@subcommand("api", help="run the HTTP API only (scaled out: configure PHOTOCOLLAGE_*)",
+            arguments=_service_arguments)
+def _api(args: argparse.Namespace) -> int:
+    import uvicorn
+
+    settings = _settings_from(args)
+    uvicorn.run("backend.main:create_app", factory=True, host=settings.host,
+                port=settings.port, proxy_headers=True)
+    return EXIT_OK
+
+
+def _worker_arguments(parser: argparse.ArgumentParser) -> None:
+    _service_arguments(parser, http=False)
+    parser.add_argument("--concurrency", type=int, help="processes (default 2)")
+
+
+@subcommand("worker", help="run a Celery worker for indexing and collage jobs",
+            arguments=_worker_arguments)
+def _worker(args: argparse.Namespace) -> int:
+    settings = _settings_from(args)
+    command = worker_command(settings, concurrency=args.concurrency)
+    os.execv(command[0], command)
+    return EXIT_FAILED  # pragma: no cover - execv does not return
+
+
+@subcommand("migrate", help="apply the database migrations and exit",
+            arguments=lambda p: _service_arguments(p, http=False))
+def _migrate_command(args: argparse.Namespace) -> int:
+    settings = _settings_from(args)
+    _migrate(settings)
+    print(f"database at the newest revision ({settings.resolved_database_url.split('@')[-1]})")
+    return EXIT_OK
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    return engine_cli.main(argv)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

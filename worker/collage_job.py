@@ -1,0 +1,119 @@
+"""One delivery of a collage job: claim it, run the pipeline, publish, finish.
+
+A failure a person can act on (bad target, too small a library, out-of-range
+parameter) fails the job with that reason; anything else fails it with the
+error named, and the traceback goes to the worker's log. Either way the
+passes already published stay viewable.
+"""
+
+from __future__ import annotations
+
+import logging
+import shutil
+import time
+
+import sqlalchemy as sa
+
+from backend import events
+from backend.db.models import Collage, CollageState, Photo, PhotoState
+from backend.services import jobs
+from worker.context import WorkerContext
+from worker.engine.io import ImageDecodeError, read_image
+from worker.engine.params import make_params
+from worker.engine.pipeline import iter_events
+from worker.engine.store import Library, StoreError
+from worker.fanout import PassAbandoned, SharedRunner
+from worker.reporting import Heartbeat, JobCancelled, JobLost, Reporter
+
+log = logging.getLogger(__name__)
+
+#: How long a job waits for its library's pending photos to be indexed.
+INDEX_WAIT_SECONDS = 900.0
+
+
+def _fail(context: WorkerContext, job_id: str, attempt: int, reason: str) -> None:
+    with context.sessions() as session:
+        if jobs.finish(session, job_id, attempt, CollageState.FAILED, error=reason,
+                       stage="failed"):
+            events.publish(session, job_id, events.FailedEvent(reason=reason))
+        session.commit()
+
+
+def _cancelled(context: WorkerContext, job_id: str, attempt: int) -> None:
+    with context.sessions() as session:
+        if jobs.finish(session, job_id, attempt, CollageState.CANCELLED, stage="cancelled"):
+            events.publish(session, job_id, events.CancelledEvent())
+        session.commit()
+
+
+def _wait_for_index(context: WorkerContext, job: Collage, reporter: Reporter) -> None:
+    """Block while the library still has photos waiting to be indexed."""
+    deadline = time.monotonic() + INDEX_WAIT_SECONDS
+    announced = False
+    while True:
+        with context.sessions() as session:
+            pending = session.scalar(sa.select(sa.func.count()).where(
+                Photo.library_id == job.library_id, Photo.state == PhotoState.PENDING)) or 0
+        if not pending:
+            return
+        if not announced:
+            reporter._write(events.StageEvent(stage="indexing", percent=0.0), stage="indexing")
+            announced = True
+        if time.monotonic() > deadline:
+            msg = (f"the library still has {pending} photo(s) waiting to be indexed after "
+                   f"{INDEX_WAIT_SECONDS / 60:.0f} minutes; is an index worker running?")
+            raise ValueError(msg)
+        reporter.check()
+        time.sleep(0.5)
+
+
+def run(context: WorkerContext, job_id: str) -> str:
+    """Run the job if this delivery should; return what happened. Raises
+    :class:`jobs.Busy` when a live worker holds the job (retry later)."""
+    settings = context.settings
+    with context.sessions() as session:
+        job = jobs.claim(session, job_id)
+        if job is None:
+            return "nothing to do"
+    attempt = job.attempts
+    for old in settings.work_dir.glob(f"{job_id}-*"):
+        shutil.rmtree(old, ignore_errors=True)
+    heartbeat = Heartbeat(context, job_id, attempt)
+    heartbeat.start()
+    store = settings.stores_dir / job.library_id
+    runner = SharedRunner(settings.work_dir / f"{job_id}-{attempt}", str(store), context.queue,
+                          chunks=settings.match_chunks, cancelled=heartbeat.stopping)
+    reporter = Reporter(context, job, attempt, heartbeat, runner)
+    try:
+        _wait_for_index(context, job, reporter)
+        params = make_params(job.params)
+        target = read_image(context.storage.path(job.target_key),
+                            max_pixels=settings.max_target_pixels)
+        try:
+            library = Library.open(store)
+        except StoreError:
+            msg = "the library has no indexed photos yet: upload photos and wait for indexing"
+            raise ValueError(msg) from None
+        try:
+            for event in iter_events(target, library, params, rng=job.seed, runner=runner):
+                reporter.handle(event)
+        except PassAbandoned:
+            reporter.check()
+            raise
+        return "succeeded"
+    except (JobCancelled, PassAbandoned):
+        _cancelled(context, job_id, attempt)
+        return "cancelled"
+    except JobLost:
+        return "lost to another attempt"
+    except (ValueError, ImageDecodeError, StoreError, FileNotFoundError) as exc:
+        _fail(context, job_id, attempt, str(exc))
+        return "failed"
+    except Exception as exc:
+        log.exception("collage %s failed", job_id)
+        _fail(context, job_id, attempt, f"internal error ({type(exc).__name__}: {exc}); "
+              "the worker log has the details")
+        return "failed"
+    finally:
+        heartbeat.stop()
+        runner.close()

@@ -1,0 +1,80 @@
+"""Indexing a library: bring its engine store in step with its photo rows.
+
+The store (``stores/<library id>``) is keyed by photo id; sources are the
+originals in storage. Rejected photos get their reason at once; indexed ones
+get their size and a thumbnail as each batch is committed, so a library's
+grid fills in while indexing runs. Photos uploaded meanwhile are picked up by
+another round before the task ends.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from pathlib import Path
+
+import sqlalchemy as sa
+
+from backend.db.models import Library as LibraryRow
+from backend.db.models import Photo, PhotoState
+from worker.context import WorkerContext
+from worker.engine.index import FileRejected, IndexFinished, IndexProgress, update_index
+from worker.engine.store import Library, StoreError
+
+#: Update photo states every this many processed files.
+SYNC_EVERY = 48
+
+
+def _sync(context: WorkerContext, library_id: str, store: Path,
+          rejected: Mapping[str, str]) -> None:
+    try:
+        index = Library.open(store)
+    except StoreError:
+        index = None
+    by_sha = {sha: i for i, sha in enumerate(index.sha256)} if index is not None else {}
+    with context.sessions() as session:
+        photos = session.scalars(sa.select(Photo).where(Photo.library_id == library_id,
+                                                        Photo.state == PhotoState.PENDING))
+        for photo in photos:
+            if photo.id in rejected:
+                photo.state, photo.reason = PhotoState.REJECTED, rejected[photo.id]
+            elif photo.sha256 in by_sha:
+                i = by_sha[photo.sha256]
+                height, width = (int(v) for v in index.sizes[i])
+                photo.width, photo.height = width, height
+                photo.thumbnail_key = context.storage.put_file(index.thumbnail_path(i),
+                                                               suffix=".jpg")
+                photo.state, photo.reason = PhotoState.INDEXED, None
+        session.commit()
+
+
+def index_library(context: WorkerContext, library_id: str) -> dict[str, int]:
+    """Index every photo of the library not yet in its store; forget removed ones.
+
+    Raises ``StoreLockedError`` when another worker is indexing the same library.
+    """
+    store = context.settings.stores_dir / library_id
+    totals = {"rounds": 0, "indexed": 0, "rejected": 0}
+    done: set[str] = set()
+    while True:
+        with context.sessions() as session:
+            if session.get(LibraryRow, library_id) is None:
+                return totals
+            rows = session.execute(sa.select(Photo.id, Photo.original_key, Photo.state)
+                                   .where(Photo.library_id == library_id)).all()
+        sources = {pid: context.storage.path(key) for pid, key, _state in rows}
+        pending = {pid for pid, _key, state in rows if state == PhotoState.PENDING}
+        if totals["rounds"] and not (pending - done):
+            return totals
+        totals["rounds"] += 1
+        rejected: dict[str, str] = {}
+        for event in update_index(sources, store, max_pixels=context.settings.max_pixels,
+                                  workers=1, batch_size=SYNC_EVERY):
+            if isinstance(event, FileRejected):
+                rejected[event.name] = event.reason
+            elif isinstance(event, IndexProgress) and event.done % SYNC_EVERY == 0:
+                _sync(context, library_id, store, rejected)
+            elif isinstance(event, IndexFinished):
+                totals["indexed"] += event.summary.described
+        totals["rejected"] += len(rejected)
+        _sync(context, library_id, store, rejected)
+        done |= pending

@@ -1,0 +1,298 @@
+"""Engine events -> stored PNGs, pass rows, job progress and published job events.
+
+A :class:`Reporter` belongs to one attempt of one job. Every write is guarded
+by the attempt (an attempt that lost the job to a redelivery stops writing),
+and a pass that an earlier attempt already published is not published again
+(the seed makes it the same). A :class:`Heartbeat` thread renews the job's
+lease and notices a cancel request; the reporter raises :class:`JobCancelled`
+at the next event.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import threading
+import time
+from typing import Any
+
+import numpy as np
+import sqlalchemy as sa
+
+from backend import events
+from backend.db.models import Collage, CollagePass, CollageState, Photo
+from backend.services import jobs
+from worker.context import WorkerContext
+from worker.engine.io import encode_png
+from worker.engine.pipeline import Event, Finished, PassDone, Progress, StageStarted
+from worker.engine.visualise import error_heatmap
+
+#: At most one progress write per this many seconds (the last one always).
+PROGRESS_SECONDS = 0.3
+
+
+class JobCancelled(Exception):
+    """The job was cancelled while running."""
+
+
+class JobLost(Exception):
+    """Another attempt owns the job now (this one was presumed dead)."""
+
+
+class Heartbeat(threading.Thread):
+    """Renews the job's lease every few seconds; records cancellation and loss."""
+
+    def __init__(
+        self,
+        context: WorkerContext,
+        job_id: str,
+        attempt: int,
+        interval: float = jobs.HEARTBEAT_SECONDS,
+    ) -> None:
+        super().__init__(name=f"heartbeat-{job_id}", daemon=True)
+        self.context, self.job_id, self.attempt, self.interval = context, job_id, attempt, interval
+        self.cancelled = threading.Event()
+        self.lost = threading.Event()
+        self._stop_event = threading.Event()
+
+    def run(self) -> None:
+        while not self._stop_event.wait(self.interval):
+            self.beat()
+
+    def beat(self) -> None:
+        with self.context.sessions() as session:
+            job = session.get(Collage, self.job_id)
+            owned = jobs.heartbeat(session, self.job_id, self.attempt)
+            if job is None or (
+                not owned and not (job.cancel_requested and job.attempts == self.attempt)
+            ):
+                self.lost.set()
+            elif not owned or job.cancel_requested:
+                self.cancelled.set()
+
+    def stop(self) -> None:
+        self._stop_event.set()
+
+    def stopping(self) -> bool:
+        return self.cancelled.is_set() or self.lost.is_set()
+
+
+def percent(stage: str, level: int | None, fraction: float, levels: int) -> float:
+    """Overall progress: features 0-5 %, each level an equal share of 5-95 %
+    (matching 70 %, compositing 20 %, tiling the next 10 % of it), then post-processing."""
+    if stage == "features":
+        return 1.0
+    if stage in ("postprocess", "metrics"):
+        return 95.0 if stage == "postprocess" else 98.0
+    share = 90.0 / max(1, levels)
+    level = level or 0
+    within = {"matching": 0.7 * fraction, "compositing": 0.7, "tiling": 0.9}.get(stage, 0.0)
+    if stage == "tiling" and level == 0:
+        return 4.0
+    if stage == "tiling":
+        level, within = level - 1, 0.9
+    return round(5.0 + share * (level + within), 2)
+
+
+class Reporter:
+    """Publishes one attempt's engine events (see the module docstring)."""
+
+    def __init__(
+        self,
+        context: WorkerContext,
+        job: Collage,
+        attempt: int,
+        heartbeat: Heartbeat,
+        runner: Any = None,
+    ) -> None:
+        self.context, self.job_id, self.attempt, self.heartbeat = (
+            context,
+            job.id,
+            attempt,
+            heartbeat,
+        )
+        self.levels = job.levels
+        self.library_id = job.library_id
+        self.stage, self.level = "starting", None
+        self.passes: list[dict[str, Any]] = []
+        self._last_progress = 0.0
+        self.runner = runner
+
+    # -- plumbing --------------------------------------------------------------
+
+    def check(self) -> None:
+        if self.heartbeat.lost.is_set():
+            raise JobLost(self.job_id)
+        if self.heartbeat.cancelled.is_set():
+            raise JobCancelled(self.job_id)
+
+    def _write(self, event: events._Event | None, **values: Any) -> None:
+        with self.context.sessions() as session:
+            if not jobs.update_progress(session, self.job_id, self.attempt, **values):
+                session.rollback()
+                self.heartbeat.beat()
+                self.check()
+                raise JobLost(self.job_id)
+            if event is not None:
+                events.publish(session, self.job_id, event)
+            session.commit()
+
+    def _put_png(self, image: np.ndarray) -> str:
+        return self.context.storage.put_bytes(encode_png(image), suffix=".png")
+
+    # -- events ----------------------------------------------------------------
+
+    def handle(self, event: Event) -> None:
+        self.check()
+        if isinstance(event, StageStarted):
+            self.stage, self.level = event.stage, event.level
+            pct = percent(event.stage, event.level, 0.0, self.levels)
+            values = {"stage": event.stage, "progress": pct / 100}
+            if event.level is not None:  # post-processing keeps the last pass's number
+                values["level"] = event.level
+            self._write(
+                events.StageEvent(stage=event.stage, level=event.level, percent=pct), **values
+            )
+        elif isinstance(event, Progress):
+            now = time.monotonic()
+            if event.done < event.total and now - self._last_progress < PROGRESS_SECONDS:
+                return
+            self._last_progress = now
+            pct = percent(event.stage, event.level, event.done / max(1, event.total), self.levels)
+            self._write(
+                events.ProgressEvent(
+                    stage=event.stage,
+                    level=event.level,
+                    done=event.done,
+                    total=event.total,
+                    percent=pct,
+                ),
+                progress=pct / 100,
+            )
+        elif isinstance(event, PassDone):
+            self._pass(event)
+        elif isinstance(event, Finished):
+            self._finished(event)
+
+    def _pass(self, event: PassDone) -> None:
+        keys = {
+            "image_key": self._put_png(event.collage),
+            "error_map_key": self._put_png(error_heatmap(event.error_map)),
+            "active_key": (
+                self._put_png(event.active_overlay) if event.active_overlay is not None else None
+            ),
+        }
+        pct = percent("tiling", event.level + 1, 0.0, self.levels)
+        record = {
+            "level": event.level,
+            "tiles": event.n_tiles,
+            "refined": event.n_active,
+            "next_active": event.next_active,
+            "metrics": event.metrics,
+        }
+        self.passes.append(record)
+        with self.context.sessions() as session:
+            row = session.scalar(
+                sa.select(CollagePass).where(
+                    CollagePass.collage_id == self.job_id, CollagePass.level == event.level
+                )
+            )
+            published = row is not None
+            if row is None:
+                row = CollagePass(collage_id=self.job_id, level=event.level, **keys)
+                session.add(row)
+            else:  # an earlier attempt made it; the seed makes this one the same
+                for name, value in keys.items():
+                    setattr(row, name, value)
+            row.metrics = record
+            if not jobs.update_progress(session, self.job_id, self.attempt, progress=pct / 100):
+                session.rollback()
+                raise JobLost(self.job_id)
+            if not published:
+                urls = events.pass_urls(
+                    self.job_id, event.level, active=keys["active_key"] is not None
+                )
+                events.publish(
+                    session,
+                    self.job_id,
+                    events.PassEvent(
+                        level=event.level,
+                        levels=self.levels,
+                        tiles=event.n_tiles,
+                        refined=event.n_active,
+                        next_active=event.next_active,
+                        metrics=event.metrics,
+                        urls=urls,
+                        percent=pct,
+                    ),
+                )
+            session.commit()
+
+    def _finished(self, event: Finished) -> None:
+        storage = self.context.storage
+        result_key = self._put_png(event.result)
+        layers = io.BytesIO()
+        np.savez_compressed(
+            layers,
+            labels=event.labels.astype(np.int32),
+            correction=event.correction.astype(np.float16),
+            strength=event.strength.astype(np.float16),
+        )
+        layers_key = storage.put_bytes(layers.getvalue(), suffix=".npz")
+        with self.context.sessions() as session:
+            plan = self._plan(session, event.plan)
+            plan_key = storage.put_bytes(json.dumps(plan, default=float).encode(), suffix=".json")
+            if not jobs.finish(
+                session,
+                self.job_id,
+                self.attempt,
+                CollageState.SUCCEEDED,
+                result_key=result_key,
+                plan_key=plan_key,
+                layers_key=layers_key,
+                metrics=plan["metrics"],
+                timings=plan["timings"],
+                progress=1.0,
+                stage="done",
+            ):
+                session.rollback()
+                raise JobLost(self.job_id)
+            events.publish(
+                session,
+                self.job_id,
+                events.DoneEvent(urls=events.collage_urls(self.job_id), metrics=plan["metrics"]),
+            )
+            session.commit()
+
+    def _plan(self, session, plan: dict[str, Any]) -> dict[str, Any]:
+        """The engine's plan with each tile's photo id, name and thumbnail URL."""
+        photos = {
+            sha: (pid, name)
+            for pid, sha, name in session.execute(
+                sa.select(Photo.id, Photo.sha256, Photo.original_name).where(
+                    Photo.library_id == self.library_id
+                )
+            )
+        }
+        tiles = []
+        for tile in plan["tiles"]:
+            photo = dict(tile["photo"])
+            pid, name = photos.get(photo["sha256"], (None, photo["name"]))
+            photo.update(id=pid, name=name)
+            if pid is not None:
+                base = f"/libraries/{self.library_id}/images/{pid}"
+                photo.update(thumbnail=f"{base}/thumbnail.jpg", original=f"{base}/original")
+            tiles.append({**tile, "photo": photo})
+        job = session.get(Collage, self.job_id)
+        chunks = dict(getattr(self.runner, "computed_by", {}))
+        return {
+            **plan,
+            "tiles": tiles,
+            "matching": {"chunks_by_worker": chunks},
+            "passes": self.passes,
+            "seed": job.seed,
+            "preset": job.preset,
+            "library_id": self.library_id,
+            "target_id": job.target_id,
+            "collage_id": self.job_id,
+        }
