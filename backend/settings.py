@@ -34,6 +34,8 @@ class Settings(BaseSettings):
     worker_concurrency: int = Field(2, ge=1, description="Worker processes of `serve`.")
     match_chunks: int = Field(12, ge=1, description="Pieces a matching pass is split into.")
     visibility_timeout: int = Field(6 * 3600, ge=60, description="Seconds before redelivery.")
+    job_lease_seconds: float = Field(20.0, ge=2.0, description="A running job whose worker "
+                                     "has not renewed its heartbeat for this long is orphaned.")
     sample_library: bool = Field(True, description="Create 'Sample photos' on first start.")
 
     @property

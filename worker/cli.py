@@ -17,6 +17,7 @@ import sys
 import threading
 import time
 from collections.abc import Sequence
+from datetime import timedelta
 from pathlib import Path
 
 from worker.engine import cli as engine_cli
@@ -107,7 +108,8 @@ def requeue_orphans(settings) -> int:
     queue = TaskQueue(settings)
     try:
         with session_factory(engine)() as session:
-            orphans = jobs.orphaned_jobs(session)
+            lease = timedelta(seconds=settings.job_lease_seconds)
+            orphans = jobs.orphaned_jobs(session, lease=lease)
             for job in orphans:
                 jobs.enqueue(queue, job)
             return len(orphans)
@@ -146,7 +148,9 @@ class _Supervisor(threading.Thread):
             print(f"photocollage serve: the worker exited ({code}); starting it again",
                   file=sys.stderr)
             time.sleep(1.0)
-            threading.Timer(25.0, requeue_orphans, args=(self.settings,)).start()
+            # once the dead worker's leases have expired
+            delay = self.settings.job_lease_seconds + 2.0
+            threading.Timer(delay, requeue_orphans, args=(self.settings,)).start()
 
     def stop(self, timeout: float = 60.0) -> None:
         self.stopping.set()

@@ -11,6 +11,7 @@ from __future__ import annotations
 import logging
 import shutil
 import time
+from datetime import timedelta
 
 import sqlalchemy as sa
 
@@ -29,6 +30,10 @@ log = logging.getLogger(__name__)
 
 #: How long a job waits for its library's pending photos to be indexed.
 INDEX_WAIT_SECONDS = 900.0
+
+
+def lease(settings) -> timedelta:
+    return timedelta(seconds=settings.job_lease_seconds)
 
 
 def _fail(context: WorkerContext, job_id: str, attempt: int, reason: str) -> None:
@@ -72,13 +77,14 @@ def run(context: WorkerContext, job_id: str) -> str:
     :class:`jobs.Busy` when a live worker holds the job (retry later)."""
     settings = context.settings
     with context.sessions() as session:
-        job = jobs.claim(session, job_id)
+        job = jobs.claim(session, job_id, lease=lease(settings))
         if job is None:
             return "nothing to do"
     attempt = job.attempts
     for old in settings.work_dir.glob(f"{job_id}-*"):
         shutil.rmtree(old, ignore_errors=True)
-    heartbeat = Heartbeat(context, job_id, attempt)
+    heartbeat = Heartbeat(context, job_id, attempt,
+                          jobs.heartbeat_interval(lease(settings)))
     heartbeat.start()
     store = settings.stores_dir / job.library_id
     runner = SharedRunner(settings.work_dir / f"{job_id}-{attempt}", str(store), context.queue,

@@ -31,10 +31,9 @@ from backend.storage import ObjectTooLarge, Storage
 from backend.storage.base import digest_of
 from worker.engine.params import PRESETS, json_schema, make_params
 
-#: A running job whose heartbeat is older than this has lost its worker.
+#: A running job whose heartbeat is older than this has lost its worker (default;
+#: ``Settings.job_lease_seconds``). The worker renews it every lease / 5.
 LEASE = timedelta(seconds=20)
-#: The worker renews its heartbeat this often.
-HEARTBEAT_SECONDS = 3.0
 MIN_PHOTOS = 2
 _PARAMETER = re.compile(r"parameter '(\w+)'")
 
@@ -217,7 +216,11 @@ class Busy(Exception):
     """Another live worker holds the job; retry this delivery later."""
 
 
-def claim(session: Session, collage_id: str) -> Collage | None:
+def heartbeat_interval(lease: timedelta) -> float:
+    return lease.total_seconds() / 5.0
+
+
+def claim(session: Session, collage_id: str, *, lease: timedelta = LEASE) -> Collage | None:
     """Take the job for this delivery (committed); None if there is nothing to do.
 
     Raises :class:`Busy` when another worker holds it with a fresh heartbeat.
@@ -231,7 +234,7 @@ def claim(session: Session, collage_id: str) -> Collage | None:
         session.commit()
         return None
     if (job.state == CollageState.RUNNING and job.heartbeat_at is not None
-            and now() - job.heartbeat_at < LEASE):
+            and now() - job.heartbeat_at < lease):
         raise Busy(collage_id)
     seen = job.attempts
     claimed = session.execute(
@@ -288,9 +291,9 @@ def finish(session: Session, job_id: str, attempt: int, state: CollageState,
     return result.rowcount == 1
 
 
-def orphaned_jobs(session: Session) -> list[Collage]:
+def orphaned_jobs(session: Session, *, lease: timedelta = LEASE) -> list[Collage]:
     """Jobs the database says are queued or running but no live worker holds."""
-    stale = now() - LEASE
+    stale = now() - lease
     query = sa.select(Collage).where(
         sa.or_(Collage.state == CollageState.QUEUED,
                sa.and_(Collage.state == CollageState.RUNNING,

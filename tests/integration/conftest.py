@@ -8,7 +8,9 @@ reason, except under ``CI=true``, where a missing service fails the run.
 
 from __future__ import annotations
 
+import contextlib
 import os
+import uuid
 from collections.abc import Iterator
 
 import pytest
@@ -64,3 +66,28 @@ def redis_client(redis_url: str) -> Iterator[object]:
     yield client
     client.flushdb()
     client.close()
+
+
+@contextlib.contextmanager
+def throwaway_schema(database_url: str) -> Iterator[str]:
+    """A URL whose connections use a fresh schema ``pc_test_<random>`` (dropped afterwards)."""
+    import sqlalchemy as sa
+    from sqlalchemy.engine import make_url
+
+    schema = f"pc_test_{uuid.uuid4().hex[:12]}"
+    admin = sa.create_engine(database_url)
+    with admin.begin() as connection:
+        connection.execute(sa.text(f'CREATE SCHEMA "{schema}"'))
+    url = make_url(database_url).update_query_dict({"options": f"-csearch_path={schema}"})
+    try:
+        yield url.render_as_string(hide_password=False)
+    finally:
+        with admin.begin() as connection:
+            connection.execute(sa.text(f'DROP SCHEMA "{schema}" CASCADE'))
+        admin.dispose()
+
+
+@pytest.fixture
+def pg_schema_url(database_url: str) -> Iterator[str]:
+    with throwaway_schema(database_url) as url:
+        yield url

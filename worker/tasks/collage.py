@@ -1,7 +1,7 @@
 from __future__ import annotations
 
 from backend.queue import RENDER_PRINT, RUN_COLLAGE
-from backend.services.jobs import LEASE, Busy
+from backend.services.jobs import Busy
 from worker import collage_job, printing
 from worker.context import context
 from worker.tasks.base import task
@@ -13,7 +13,7 @@ def run_collage(self, collage_id: str) -> str:
     try:
         return collage_job.run(context(), collage_id)
     except Busy as exc:
-        raise self.retry(countdown=LEASE.total_seconds()) from exc
+        raise self.retry(countdown=context().settings.job_lease_seconds) from exc
 
 
 @task(RENDER_PRINT)

@@ -1,0 +1,85 @@
+"""The API in-process (httpx via Starlette's TestClient) on SQLite and on PostgreSQL.
+
+The broker is a real kombu SQLAlchemy queue in a temporary SQLite file: the
+tests read what the API enqueued from it (no worker runs here).
+"""
+
+from __future__ import annotations
+
+import io
+import sqlite3
+import zipfile
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fastapi.testclient import TestClient
+from PIL import Image
+
+from backend.db.migrate import upgrade
+from backend.main import create_app
+from backend.settings import Settings
+from tests.conftest import synthetic_photo
+
+
+@pytest.fixture(params=["sqlite", pytest.param("postgres", marks=pytest.mark.postgres)])
+def settings(request: pytest.FixtureRequest, tmp_path: Path) -> Settings:
+    if request.param == "sqlite":
+        url = f"sqlite:///{tmp_path / 'db.sqlite'}"
+    else:
+        url = request.getfixturevalue("pg_schema_url")
+    upgrade(url)
+    return Settings(data_dir=tmp_path / "data", database_url=url,
+                    broker_url=f"sqla+sqlite:///{tmp_path / 'broker.db'}",
+                    sample_library=False, max_pixels=4_000_000)
+
+
+@pytest.fixture
+def client(settings: Settings) -> Iterator[TestClient]:
+    with TestClient(create_app(settings)) as test_client:
+        yield test_client
+
+
+def queued_tasks(settings: Settings, queue: str) -> int:
+    """Messages waiting in ``queue`` of the SQLite broker."""
+    path = settings.resolved_broker_url.removeprefix("sqla+sqlite:///")
+    if not Path(path).exists():
+        return 0
+    with sqlite3.connect(path) as db:
+        row = db.execute("select count(*) from kombu_message m join kombu_queue q "
+                         "on m.queue_id = q.id where q.name = ? and m.visible = 1",
+                         (queue,)).fetchone()
+    return int(row[0])
+
+
+def jpeg_bytes(seed: int, size: tuple[int, int] = (96, 128)) -> bytes:
+    buffer = io.BytesIO()
+    Image.fromarray(synthetic_photo(*size, seed=seed)).save(buffer, "JPEG", quality=90)
+    return buffer.getvalue()
+
+
+def png_bytes(pixels: np.ndarray) -> bytes:
+    buffer = io.BytesIO()
+    Image.fromarray(pixels).save(buffer, "PNG")
+    return buffer.getvalue()
+
+
+def zip_bytes(members: dict[str, bytes]) -> bytes:
+    buffer = io.BytesIO()
+    with zipfile.ZipFile(buffer, "w") as archive:
+        for name, data in members.items():
+            archive.writestr(name, data)
+    return buffer.getvalue()
+
+
+@pytest.fixture
+def library_id(client: TestClient) -> str:
+    return client.post("/libraries", json={"name": "Holidays"}).json()["id"]
+
+
+@pytest.fixture
+def photos_uploaded(client: TestClient, library_id: str) -> str:
+    files = [("files", (f"p{i}.jpg", jpeg_bytes(i), "image/jpeg")) for i in range(4)]
+    assert client.post(f"/libraries/{library_id}/images", files=files).status_code == 200
+    return library_id
