@@ -47,7 +47,7 @@ class Heartbeat(threading.Thread):
         context: WorkerContext,
         job_id: str,
         attempt: int,
-        interval: float = jobs.HEARTBEAT_SECONDS,
+        interval: float,
     ) -> None:
         super().__init__(name=f"heartbeat-{job_id}", daemon=True)
         self.context, self.job_id, self.attempt, self.interval = context, job_id, attempt, interval

@@ -1,0 +1,84 @@
+"""Real Celery worker processes for integration tests (no eager mode)."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+import uuid
+from collections.abc import Mapping
+from pathlib import Path
+
+from backend.queue import ALL_QUEUES
+
+
+def service_env(settings, **extra: str) -> dict[str, str]:
+    """The environment that configures a worker like ``settings``."""
+    env = dict(os.environ)
+    env.update({
+        "PHOTOCOLLAGE_DATA_DIR": str(settings.data_dir),
+        "PHOTOCOLLAGE_DATABASE_URL": settings.resolved_database_url,
+        "PHOTOCOLLAGE_BROKER_URL": settings.resolved_broker_url,
+        "PHOTOCOLLAGE_JOB_LEASE_SECONDS": str(settings.job_lease_seconds),
+        "PHOTOCOLLAGE_MATCH_CHUNKS": str(settings.match_chunks),
+    })
+    env.update(extra)
+    return env
+
+
+class CeleryWorker:
+    """``celery -A worker.celery_app worker`` in a subprocess, logging to a file."""
+
+    def __init__(self, env: Mapping[str, str], log: Path, *, concurrency: int = 2) -> None:
+        self.log = log
+        self.name = f"test-{uuid.uuid4().hex[:8]}@%h"
+        command = [sys.executable, "-m", "celery", "-A", "worker.celery_app", "worker",
+                   "-Q", ",".join(ALL_QUEUES), "-c", str(concurrency), "-n", self.name,
+                   "--loglevel", "INFO", "--without-gossip", "--without-mingle"]
+        self._log_file = open(log, "ab")  # noqa: SIM115 - closed in stop()
+        self.process = subprocess.Popen(command, env=dict(env), stdout=self._log_file,
+                                        stderr=subprocess.STDOUT, start_new_session=True)
+
+    def wait_ready(self, timeout: float = 60.0) -> None:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if self.process.poll() is not None:
+                raise RuntimeError(f"the worker exited: {self.log.read_text()[-3000:]}")
+            if b" ready." in self.log.read_bytes():
+                return
+            time.sleep(0.2)
+        raise TimeoutError(f"the worker did not start: {self.log.read_text()[-3000:]}")
+
+    def children(self) -> list[int]:
+        """PIDs of the pool processes (children of the worker's main process)."""
+        path = Path(f"/proc/{self.process.pid}/task/{self.process.pid}/children")
+        return [int(p) for p in path.read_text().split()]
+
+    def kill_pool(self) -> list[int]:
+        """SIGKILL every pool process (the main process replaces them)."""
+        pids = self.children()
+        for pid in pids:
+            os.kill(pid, signal.SIGKILL)
+        return pids
+
+    def stop(self) -> None:
+        if self.process.poll() is None:
+            self.process.send_signal(signal.SIGTERM)
+            try:
+                self.process.wait(30)
+            except subprocess.TimeoutExpired:
+                os.killpg(self.process.pid, signal.SIGKILL)
+                self.process.wait(10)
+        self._log_file.close()
+
+
+def wait_for(predicate, *, timeout: float, interval: float = 0.2, what: str = "condition"):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        value = predicate()
+        if value:
+            return value
+        time.sleep(interval)
+    raise TimeoutError(f"timed out after {timeout:.0f} s waiting for {what}")
