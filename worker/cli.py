@@ -128,6 +128,15 @@ def worker_command(settings, *, concurrency: int | None = None,
             "--without-gossip", "--without-mingle"]
 
 
+def _die_with_parent() -> None:
+    """In the child: receive SIGTERM when the thread that started it ends (Linux)."""
+    if sys.platform.startswith("linux"):
+        import ctypes
+
+        pr_set_pdeathsig = 1
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(pr_set_pdeathsig, signal.SIGTERM)
+
+
 class _Supervisor(threading.Thread):
     """Runs the Celery worker; starts it again if it dies (not when stopping)."""
 
@@ -140,9 +149,11 @@ class _Supervisor(threading.Thread):
 
     def run(self) -> None:
         while not self.stopping.is_set():
-            self.process = subprocess.Popen(self.command, start_new_session=True)
+            # same process group: Ctrl-C in a terminal reaches the worker too (warm
+            # shutdown), and the worker dies with this process (PDEATHSIG on Linux)
+            self.process = subprocess.Popen(self.command, preexec_fn=_die_with_parent)
             code = self.process.wait()
-            if self.stopping.is_set():
+            if self.stopping.is_set() or code == 0:
                 return
             self.restarts += 1
             print(f"photocollage serve: the worker exited ({code}); starting it again",
@@ -196,9 +207,12 @@ def _serve(args: argparse.Namespace) -> int:
           f"(API docs at /docs; data in {settings.data_dir}); Ctrl-C stops it", flush=True)
     try:
         server.run()
+    except KeyboardInterrupt:  # uvicorn re-raises the Ctrl-C it handled
+        pass
     finally:
         print("photocollage serve: stopping the worker (running tasks finish)", flush=True)
         supervisor.stop()
+    print("photocollage serve: stopped", flush=True)
     return EXIT_OK
 
 

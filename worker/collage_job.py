@@ -23,7 +23,7 @@ from worker.engine.io import ImageDecodeError, read_image
 from worker.engine.params import make_params
 from worker.engine.pipeline import iter_events
 from worker.engine.store import Library, StoreError
-from worker.fanout import PassAbandoned, SharedRunner
+from worker.fanout import PassAbandoned, SharedRunner, worker_name
 from worker.reporting import Heartbeat, JobCancelled, JobLost, Reporter
 
 log = logging.getLogger(__name__)
@@ -77,7 +77,7 @@ def run(context: WorkerContext, job_id: str) -> str:
     :class:`jobs.Busy` when a live worker holds the job (retry later)."""
     settings = context.settings
     with context.sessions() as session:
-        job = jobs.claim(session, job_id, lease=lease(settings))
+        job = jobs.claim(session, job_id, lease=lease(settings), worker=worker_name())
         if job is None:
             return "nothing to do"
     attempt = job.attempts

@@ -220,7 +220,8 @@ def heartbeat_interval(lease: timedelta) -> float:
     return lease.total_seconds() / 5.0
 
 
-def claim(session: Session, collage_id: str, *, lease: timedelta = LEASE) -> Collage | None:
+def claim(session: Session, collage_id: str, *, lease: timedelta = LEASE,
+          worker: str | None = None) -> Collage | None:
     """Take the job for this delivery (committed); None if there is nothing to do.
 
     Raises :class:`Busy` when another worker holds it with a fresh heartbeat.
@@ -241,7 +242,8 @@ def claim(session: Session, collage_id: str, *, lease: timedelta = LEASE) -> Col
         sa.update(Collage)
         .where(Collage.id == job.id, Collage.attempts == seen)
         .values(state=CollageState.RUNNING, attempts=seen + 1, heartbeat_at=now(),
-                started_at=job.started_at or now(), stage="starting", error=None)
+                started_at=job.started_at or now(), stage="starting", error=None,
+                worker=worker)
     ).rowcount
     if claimed != 1:
         session.rollback()

@@ -162,9 +162,9 @@ def test_a_killed_worker_is_redelivered_and_the_job_completes_the_same(stack, li
         state = api.get(f"/collages/{job['id']}").json()
         return state if state["state"] == "running" and (state["pass_index"] or 0) >= 2 else None
 
-    wait_for(in_second_pass, timeout=120, interval=0.05, what="the second pass")
-    killed = worker.kill_pool()
-    assert killed
+    state = wait_for(in_second_pass, timeout=120, interval=0.05, what="the second pass")
+    holder = int(state["worker"].rsplit(":", 1)[1])
+    assert worker.kill(holder)
     done = wait_finished(api, job["id"])
     assert done["state"] == "succeeded", done["error"]
     assert done["attempts"] >= 2

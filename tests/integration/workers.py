@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
 import sys
 import time
 import uuid
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from pathlib import Path
 
 from backend.queue import ALL_QUEUES
@@ -51,17 +52,12 @@ class CeleryWorker:
             time.sleep(0.2)
         raise TimeoutError(f"the worker did not start: {self.log.read_text()[-3000:]}")
 
-    def children(self) -> list[int]:
-        """PIDs of the pool processes (children of the worker's main process)."""
-        path = Path(f"/proc/{self.process.pid}/task/{self.process.pid}/children")
-        return [int(p) for p in path.read_text().split()]
-
-    def kill_pool(self) -> list[int]:
-        """SIGKILL every pool process (the main process replaces them)."""
-        pids = self.children()
-        for pid in pids:
-            os.kill(pid, signal.SIGKILL)
-        return pids
+    def kill(self, pid: int) -> bool:
+        """SIGKILL pool process ``pid`` (the main process replaces it); False if not ours."""
+        if pid not in children(self.process.pid):
+            return False
+        os.kill(pid, signal.SIGKILL)
+        return True
 
     def stop(self) -> None:
         if self.process.poll() is None:
@@ -72,6 +68,37 @@ class CeleryWorker:
                 os.killpg(self.process.pid, signal.SIGKILL)
                 self.process.wait(10)
         self._log_file.close()
+
+
+def parse_sse(lines: Iterable[str], *, stop_after: int | None = None
+              ) -> list[tuple[int, str, dict]]:
+    """``(id, event, data)`` of each server-sent event in ``lines``."""
+    events: list[tuple[int, str, dict]] = []
+    current: dict = {}
+    for line in lines:
+        if line.startswith("id: "):
+            current["id"] = int(line[4:])
+        elif line.startswith("event: "):
+            current["event"] = line[7:]
+        elif line.startswith("data: "):
+            current["data"] = json.loads(line[6:])
+        elif not line and "id" in current:
+            events.append((current["id"], current["event"], current["data"]))
+            current = {}
+            if stop_after is not None and len(events) >= stop_after:
+                break
+    return events
+
+
+def children(pid: int) -> list[int]:
+    """PIDs of the children of process ``pid`` (started by any of its threads)."""
+    out = []
+    for task in Path(f"/proc/{pid}/task").glob("*"):
+        try:
+            out += [int(p) for p in (task / "children").read_text().split()]
+        except FileNotFoundError:  # the thread ended
+            continue
+    return out
 
 
 def wait_for(predicate, *, timeout: float, interval: float = 0.2, what: str = "condition"):

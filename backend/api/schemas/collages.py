@@ -65,6 +65,7 @@ class CollageOut(BaseModel):
     metrics: dict[str, Any] | None
     timings: dict[str, Any] | None
     attempts: int
+    worker: str | None = Field(None, description="host:pid running the job's current attempt.")
     created_at: datetime
     started_at: datetime | None
     finished_at: datetime | None
@@ -89,7 +90,7 @@ class CollageOut(BaseModel):
                    pass_index=None if job.level is None else job.level + 1,
                    passes_planned=job.levels, percent=round(100.0 * job.progress, 1),
                    error=job.error, metrics=job.metrics, timings=job.timings,
-                   attempts=job.attempts, created_at=job.created_at,
+                   attempts=job.attempts, worker=job.worker, created_at=job.created_at,
                    started_at=job.started_at, finished_at=job.finished_at, passes=passes,
                    urls=urls)
 

@@ -9,6 +9,7 @@ from fastapi.testclient import TestClient
 from backend.settings import Settings
 from tests.integration.api.conftest import jpeg_bytes, queued_tasks
 from tests.integration.api.test_libraries import error_of
+from tests.integration.workers import parse_sse
 
 
 def post_collage(client: TestClient, library_id: str, **fields):
@@ -19,22 +20,10 @@ def post_collage(client: TestClient, library_id: str, **fields):
 
 
 def read_events(client: TestClient, url: str, **headers) -> list[tuple[int, str, dict]]:
-    out = []
     with client.stream("GET", url, headers=headers) as response:
         assert response.status_code == 200
         assert response.headers["content-type"].startswith("text/event-stream")
-        event: dict = {}
-        for line in response.iter_lines():
-            if line.startswith("id: "):
-                event["id"] = int(line[4:])
-            elif line.startswith("event: "):
-                event["event"] = line[7:]
-            elif line.startswith("data: "):
-                event["data"] = json.loads(line[6:])
-            elif line == "" and "id" in event:
-                out.append((event["id"], event["event"], event["data"]))
-                event = {}
-    return out
+        return parse_sse(response.iter_lines())
 
 
 def test_params_schema_has_every_parameter_with_range_and_presets(client: TestClient) -> None:

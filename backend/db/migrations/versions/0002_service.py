@@ -36,6 +36,7 @@ COLLAGE_COLUMNS = (
                                    nullable=False)),
     ("heartbeat_at", lambda: sa.Column("heartbeat_at", sa.DateTime(timezone=True),
                                        nullable=True)),
+    ("worker", lambda: sa.Column("worker", sa.String(length=255), nullable=True)),
 )
 
 
