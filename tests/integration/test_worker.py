@@ -21,6 +21,7 @@ from PIL import Image
 from backend.db.migrate import upgrade
 from backend.main import create_app
 from backend.settings import Settings
+from tests.integration.api.test_collages import read_events
 from tests.integration.workers import CeleryWorker, service_env, wait_for
 from worker.engine.cli import DEMO_TARGET, demo_library, demo_sources
 
@@ -99,8 +100,6 @@ def png(api: TestClient, url: str) -> np.ndarray:
 
 
 def pass_events(api: TestClient, job_id: str) -> list[dict]:
-    from tests.integration.api.test_collages import read_events
-
     return [data for _id, kind, data in read_events(api, f"/collages/{job_id}/events")
             if kind == "pass"]
 
@@ -176,3 +175,68 @@ def test_a_killed_worker_is_redelivered_and_the_job_completes_the_same(stack, li
     # no pass published twice, none lost
     levels = [p["level"] for p in pass_events(api, job["id"])]
     assert levels == sorted(set(levels)) == [p["level"] for p in done["passes"]]
+
+
+def test_cancel_a_running_job_stops_it(stack, library):
+    api = stack["api"]
+    job = start_job(api, library, seed=9)
+
+    def running():
+        state = api.get(f"/collages/{job['id']}").json()
+        return state["state"] == "running" and state["stage"] not in (None, "starting")
+
+    wait_for(running, timeout=60, interval=0.05, what="the job to start")
+    response = api.post(job["urls"]["cancel"])
+    assert response.status_code == 200
+    done = wait_finished(api, job["id"], timeout=30)
+    assert done["state"] == "cancelled"
+    assert "result" not in done["urls"]
+    kinds = [kind for _id, kind, _data in read_events(api, job["urls"]["events"])]
+    assert kinds[-1] == "cancelled" and "done" not in kinds
+
+
+def test_a_job_that_cannot_run_fails_with_a_reason(stack, library):
+    api, settings = stack["api"], stack["settings"]
+    job = start_job(api, library, seed=10)
+    # the library's index disappears under the job (a broken deployment)
+    store = settings.stores_dir / library
+    moved = store.with_name(store.name + ".away")
+    store.rename(moved)
+    try:
+        done = wait_finished(api, job["id"])
+    finally:
+        moved.rename(store)
+    assert done["state"] == "failed"
+    assert "no indexed photos" in done["error"]
+    last = read_events(api, job["urls"]["events"])[-1]
+    assert last[1] == "failed" and last[2]["reason"] == done["error"]
+
+
+def test_print_render_of_a_finished_collage(stack, finished_job):
+    api = stack["api"]
+    url = f"/collages/{finished_job['id']}/print"
+    first = api.get(url, params={"size": 1000})
+    assert first.status_code == 202 and first.json()["state"] in ("queued", "running")
+
+    def rendered():
+        response = api.get(url, params={"size": 1000})
+        return response if response.status_code == 200 else None
+
+    response = wait_for(rendered, timeout=120, interval=0.5, what="the print render")
+    assert response.headers["content-type"] == "image/png"
+    image = Image.open(io.BytesIO(response.content))
+    height, width = api.get(finished_job["urls"]["plan"]).json()["size"]
+    assert max(image.size) == 1000
+    assert abs(image.size[0] / image.size[1] - width / height) < 0.01
+    too_big = api.get(url, params={"size": 10**6})
+    assert too_big.status_code == 422
+
+
+def test_rerun_runs_with_the_changed_parameter(stack, finished_job):
+    api = stack["api"]
+    rerun = api.post(finished_job["urls"]["rerun"], json={"params": {"levels": 2}}).json()
+    done = wait_finished(api, rerun["id"])
+    assert done["state"] == "succeeded", done["error"]
+    assert 1 <= len(done["passes"]) <= 2
+    plan = api.get(done["urls"]["plan"]).json()
+    assert plan["params"]["levels"] == 2 and plan["seed"] == finished_job["seed"]
