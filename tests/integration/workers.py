@@ -8,11 +8,8 @@ import signal
 import subprocess
 import sys
 import time
-import uuid
 from collections.abc import Iterable, Mapping
 from pathlib import Path
-
-from backend.queue import ALL_QUEUES
 
 
 def service_env(settings, **extra: str) -> dict[str, str]:
@@ -34,10 +31,9 @@ class CeleryWorker:
 
     def __init__(self, env: Mapping[str, str], log: Path, *, concurrency: int = 2) -> None:
         self.log = log
-        self.name = f"test-{uuid.uuid4().hex[:8]}@%h"
-        command = [sys.executable, "-m", "celery", "-A", "worker.celery_app", "worker",
-                   "-Q", ",".join(ALL_QUEUES), "-c", str(concurrency), "-n", self.name,
-                   "--loglevel", "INFO", "--without-gossip", "--without-mingle"]
+        # exactly what docker-compose's worker service runs
+        command = [sys.executable, "-m", "worker.cli", "worker", "--concurrency",
+                   str(concurrency)]
         self._log_file = open(log, "ab")  # noqa: SIM115 - closed in stop()
         self.process = subprocess.Popen(command, env=dict(env), stdout=self._log_file,
                                         stderr=subprocess.STDOUT, start_new_session=True)
