@@ -20,6 +20,7 @@ import shutil
 import socket
 import time
 from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -96,8 +97,12 @@ class SharedRunner:
         self.passes = 0
         self.computed_by: dict[str, int] = {}
         self.workdir.mkdir(parents=True, exist_ok=True)
+        # the pipeline tiles the next level here while it composites this one
+        # (OpenCV and NumPy release the GIL for most of that work)
+        self.executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="tiling")
 
     def close(self) -> None:
+        self.executor.shutdown(wait=True, cancel_futures=True)
         shutil.rmtree(self.workdir, ignore_errors=True)
 
     def __call__(self, jobs: Sequence[Any], target: Any, params: Any) -> Iterator[list]:
