@@ -28,6 +28,7 @@ test: $(STAMP)
 bench: $(STAMP)
 	$(PY) bench/bench_index.py $(BENCH_ARGS)
 	$(PY) bench/bench_collage.py $(BENCH_ARGS)
+	$(PY) bench/bench_service.py $(BENCH_ARGS)
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .
