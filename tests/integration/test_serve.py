@@ -176,6 +176,23 @@ def test_a_killed_worker_mid_job_and_the_job_completes(served: Served,
     assert passes == sorted(set(passes))
 
 
+def test_a_dead_worker_is_started_again(served: Served, sample_library: str) -> None:
+    masters = [p for p in children(served.process.pid)
+               if b"celery" in Path(f"/proc/{p}/cmdline").read_bytes()]
+    assert len(masters) == 1
+    os.kill(masters[0], signal.SIGKILL)
+
+    def restarted():
+        now = [p for p in children(served.process.pid)
+               if b"celery" in Path(f"/proc/{p}/cmdline").read_bytes()]
+        return now and now != masters
+
+    wait_for(restarted, timeout=30, what="a new worker")
+    job = start(served, sample_library)
+    events = sse(served, job["urls"]["events"])
+    assert events[-1][1] == "done"
+
+
 def test_ctrl_c_stops_the_service_cleanly(served: Served) -> None:
     served.process.send_signal(signal.SIGINT)
     assert served.process.wait(90) == 0
