@@ -86,7 +86,8 @@ TERMINAL = frozenset({"done", "failed", "cancelled"})
 
 def collage_urls(collage_id: str) -> dict[str, str]:
     base = f"/collages/{collage_id}"
-    return {"result": f"{base}/result.png", "plan": f"{base}/plan", "job": base}
+    return {"result": f"{base}/result.png", "plan": f"{base}/plan", "job": base,
+            "animation": f"{base}/animation.gif"}
 
 
 def pass_urls(collage_id: str, level: int, *, active: bool) -> dict[str, str]:

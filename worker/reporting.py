@@ -25,7 +25,7 @@ from backend.services import jobs
 from worker.context import WorkerContext
 from worker.engine.io import encode_png
 from worker.engine.pipeline import Event, Finished, PassDone, Progress, StageStarted
-from worker.engine.visualise import error_heatmap
+from worker.engine.visualise import error_heatmap, passes_animation
 
 #: At most one progress write per this many seconds (the last one always).
 PROGRESS_SECONDS = 0.3
@@ -94,6 +94,18 @@ def percent(stage: str, level: int | None, fraction: float, levels: int) -> floa
     return round(5.0 + share * (level + within), 2)
 
 
+def _small(image: np.ndarray, side: int = 640) -> np.ndarray:
+    """A uint8 copy with the long side at most ``side`` (animation frames)."""
+    import cv2
+
+    scale = min(1.0, side / max(image.shape[:2]))
+    pixels = (np.clip(image, 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
+    if scale >= 1.0:
+        return pixels
+    size = (max(1, round(image.shape[1] * scale)), max(1, round(image.shape[0] * scale)))
+    return cv2.resize(pixels, size, interpolation=cv2.INTER_AREA)
+
+
 class Reporter:
     """Publishes one attempt's engine events (see the module docstring)."""
 
@@ -115,6 +127,7 @@ class Reporter:
         self.library_id = job.library_id
         self.stage, self.level = "starting", None
         self.passes: list[dict[str, Any]] = []
+        self.frames: list[np.ndarray] = []  # small copies of the pass collages
         self._last_progress = 0.0
         self.runner = runner
 
@@ -191,6 +204,7 @@ class Reporter:
             "metrics": event.metrics,
         }
         self.passes.append(record)
+        self.frames.append(_small(event.collage))
         with self.context.sessions() as session:
             row = session.scalar(
                 sa.select(CollagePass).where(
@@ -239,6 +253,8 @@ class Reporter:
             strength=event.strength.astype(np.float16),
         )
         layers_key = storage.put_bytes(layers.getvalue(), suffix=".npz")
+        animation_key = storage.put_bytes(
+            passes_animation([*self.frames, _small(event.result)]), suffix=".gif")
         with self.context.sessions() as session:
             plan = self._plan(session, event.plan)
             plan_key = storage.put_bytes(json.dumps(plan, default=float).encode(), suffix=".json")
@@ -250,6 +266,7 @@ class Reporter:
                 result_key=result_key,
                 plan_key=plan_key,
                 layers_key=layers_key,
+                animation_key=animation_key,
                 metrics=plan["metrics"],
                 timings=plan["timings"],
                 progress=1.0,

@@ -205,6 +205,8 @@ class Collage(Base):
     plan_key: Mapped[str | None] = mapped_column(sa.String(255))
     #: What a print render needs: ``.npz`` of labels, correction and strength.
     layers_key: Mapped[str | None] = mapped_column(sa.String(255))
+    #: An animated GIF of the passes and the result, for sharing.
+    animation_key: Mapped[str | None] = mapped_column(sa.String(255))
     error: Mapped[str | None] = mapped_column(sa.Text)
     #: 0.0 .. 1.0 over the whole job.
     progress: Mapped[float] = mapped_column(default=0.0, server_default=sa.text("0"))

@@ -139,6 +139,8 @@ def test_a_job_runs_to_the_end_publishing_every_pass(stack, finished_job):
         for kind, url in published["urls"].items():
             image = png(api, url)
             assert image.shape[:2] == (height, width), kind
+    gif = api.get(job["urls"]["animation"])
+    assert gif.status_code == 200 and gif.content[:6] == b"GIF89a"
     # every tile names its library photo, with a thumbnail the API serves
     tile = plan["tiles"][0]["photo"]
     assert api.get(tile["thumbnail"]).status_code == 200

@@ -1,11 +1,12 @@
-"""Images for people: the error map as a heat map (ALGORITHM.md section 6, eq 4.8)."""
+"""Images for people: the error map as a heat map (ALGORITHM.md section 6, eq 4.8) and
+an animation of the refinement passes (section 7) for sharing."""
 
 from __future__ import annotations
 
 import cv2
 import numpy as np
 
-__all__ = ["error_heatmap"]
+__all__ = ["error_heatmap", "passes_animation"]
 
 
 def error_heatmap(error_map: np.ndarray, *, percentile: float = 99.5) -> np.ndarray:
@@ -18,3 +19,35 @@ def error_heatmap(error_map: np.ndarray, *, percentile: float = 99.5) -> np.ndar
     scale = float(np.percentile(values, percentile)) or 1.0
     grey = np.clip(values / scale * 255.0, 0, 255).astype(np.uint8)
     return np.ascontiguousarray(cv2.applyColorMap(grey, cv2.COLORMAP_INFERNO)[..., ::-1])
+
+
+def passes_animation(frames: list[np.ndarray], *, max_side: int = 640, frame_ms: int = 900,
+                     last_ms: int = 2500) -> bytes:
+    """An endlessly looping GIF of ``frames`` (each (M, N, 3) float in [0, 1] or uint8,
+    all the same shape): the passes, then the result, held longer. Long side at most
+    ``max_side``; each frame gets its own adaptive palette."""
+    import io
+
+    from PIL import Image
+
+    if not frames:
+        msg = "an animation needs at least one frame"
+        raise ValueError(msg)
+    shape = frames[0].shape
+    if any(f.shape != shape for f in frames) or len(shape) != 3 or shape[2] != 3:
+        msg = f"frames must all be (M, N, 3) of one shape, got {[f.shape for f in frames]}"
+        raise ValueError(msg)
+    scale = min(1.0, max_side / max(shape[:2]))
+    size = (max(1, round(shape[1] * scale)), max(1, round(shape[0] * scale)))
+    images = []
+    for frame in frames:
+        pixels = frame if frame.dtype == np.uint8 else (
+            np.clip(frame, 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
+        small = cv2.resize(np.ascontiguousarray(pixels), size, interpolation=cv2.INTER_AREA)
+        images.append(Image.fromarray(small).quantize(colors=255, method=Image.Quantize.MEDIANCUT,
+                                                      dither=Image.Dither.FLOYDSTEINBERG))
+    out = io.BytesIO()
+    durations = [frame_ms] * (len(images) - 1) + [last_ms]
+    images[0].save(out, "GIF", save_all=True, append_images=images[1:], duration=durations,
+                   loop=0, optimize=False, disposal=1)
+    return out.getvalue()

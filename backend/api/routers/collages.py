@@ -171,6 +171,17 @@ def result_image(collage_id: str, session: SessionDep, storage: StorageDep):
     return stored_file(storage, job.result_key, "image/png", filename=f"collage-{job.id}.png")
 
 
+@router.get("/collages/{collage_id}/animation.gif", response_class=Response,
+            responses={200: {"content": {"image/gif": {}}}})
+def passes_animation(collage_id: str, session: SessionDep, storage: StorageDep):
+    job = access.collage(session, collage_id, Action.READ)
+    _finished(job)
+    if job.animation_key is None:
+        raise NotFound("this collage has no animation", code="not_found")
+    return stored_file(storage, job.animation_key, "image/gif",
+                       filename=f"collage-{job.id}-passes.gif")
+
+
 @router.get("/collages/{collage_id}/plan")
 def collage_plan(collage_id: str, session: SessionDep, storage: StorageDep):
     job = access.collage(session, collage_id, Action.READ)

@@ -25,6 +25,8 @@ COLLAGE_COLUMNS = (
     ("preset", lambda: sa.Column("preset", sa.String(length=32), nullable=False,
                                  server_default="balanced")),
     ("layers_key", lambda: sa.Column("layers_key", sa.String(length=255), nullable=True)),
+    ("animation_key", lambda: sa.Column("animation_key", sa.String(length=255),
+                                        nullable=True)),
     ("levels", lambda: sa.Column("levels", sa.Integer(), server_default=sa.text("1"),
                                  nullable=False)),
     ("level", lambda: sa.Column("level", sa.Integer(), nullable=True)),

@@ -25,3 +25,23 @@ def test_outliers_saturate_instead_of_darkening_everything() -> None:
 def test_rejects_non_2d() -> None:
     with pytest.raises(ValueError, match="error_map"):
         error_heatmap(np.zeros((4, 4, 3)))
+
+
+def test_passes_animation_is_a_looping_gif_with_one_frame_per_image() -> None:
+    import io
+
+    from PIL import Image
+
+    from worker.engine.visualise import passes_animation
+
+    frames = [np.full((300, 900, 3), v, np.float32) for v in (0.1, 0.5, 0.9)]
+    gif = Image.open(io.BytesIO(passes_animation(frames, max_side=450)))
+    assert gif.format == "GIF" and gif.n_frames == 3 and gif.size == (450, 150)
+    assert gif.info["loop"] == 0
+    means = []
+    for i in range(3):
+        gif.seek(i)
+        means.append(np.asarray(gif.convert("RGB")).mean())
+    assert means[0] < means[1] < means[2]
+    with pytest.raises(ValueError, match="one shape"):
+        passes_animation([frames[0], frames[0][:10]])
