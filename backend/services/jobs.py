@@ -88,7 +88,32 @@ def add_target(session: Session, storage: Storage, settings: Settings, name: str
     return target
 
 
+def list_targets(session: Session, *, offset: int = 0,
+                 limit: int = 50) -> tuple[list[Target], int]:
+    query = (sa.select(Target).order_by(Target.created_at.desc(), Target.id)
+             .offset(offset).limit(limit))
+    rows = [t for t in session.scalars(query) if access.allowed(t, Action.READ)]
+    return rows, session.scalar(sa.select(sa.func.count()).select_from(Target)) or 0
+
+
 # --------------------------------------------------------------------------- jobs
+
+
+def label_png(storage: Storage, job: Collage) -> bytes:
+    """The job's label map as an 8-bit RGB PNG (tile index = R + 256 G) for canvases."""
+    import io
+
+    import numpy as np
+    from PIL import Image
+
+    with storage.open(job.layers_key) as handle:
+        labels = np.load(io.BytesIO(handle.read()))["labels"].astype(np.int64)
+    rgb = np.zeros((*labels.shape, 3), np.uint8)
+    rgb[..., 0] = labels & 0xFF
+    rgb[..., 1] = (labels >> 8) & 0xFF
+    out = io.BytesIO()
+    Image.fromarray(rgb).save(out, "PNG", compress_level=6)
+    return out.getvalue()
 
 
 @dataclass(frozen=True, slots=True)

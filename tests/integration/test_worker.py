@@ -242,3 +242,17 @@ def test_rerun_runs_with_the_changed_parameter(stack, finished_job):
     assert 1 <= len(done["passes"]) <= 2
     plan = api.get(done["urls"]["plan"]).json()
     assert plan["params"]["levels"] == 2 and plan["seed"] == finished_job["seed"]
+
+
+def test_label_map_matches_the_plan(stack, finished_job):
+    api = stack["api"]
+    plan = api.get(finished_job["urls"]["plan"]).json()
+    rgb = png(api, finished_job["urls"]["labels"]).astype(int)
+    labels = rgb[..., 0] + 256 * rgb[..., 1]
+    assert labels.shape == tuple(plan["size"])
+    assert labels.max() == len(plan["tiles"]) - 1
+    for tile in plan["tiles"][:5]:
+        r0, c0, r1, c1 = tile["bbox"]
+        assert (labels[r0:r1, c0:c1] == tile["id"]).sum() == tile["area"]
+    targets = api.get("/targets").json()
+    assert finished_job["target_id"] in {t["id"] for t in targets["items"]}

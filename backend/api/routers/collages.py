@@ -9,7 +9,7 @@ from fastapi.responses import JSONResponse
 from starlette.datastructures import UploadFile as StarletteUpload
 
 from backend.api.deps import QueueDep, SessionDep, SettingsDep, StorageDep
-from backend.api.routers.files import stored_file
+from backend.api.routers.files import IMMUTABLE, stored_file
 from backend.api.schemas.collages import (
     CollageCreate,
     CollageOut,
@@ -17,6 +17,7 @@ from backend.api.schemas.collages import (
     PrintOut,
     RerunRequest,
     TargetOut,
+    TargetPage,
 )
 from backend.db.models import CollagePass, CollageState
 from backend.services import access, jobs
@@ -182,6 +183,16 @@ def passes_animation(collage_id: str, session: SessionDep, storage: StorageDep):
                        filename=f"collage-{job.id}-passes.gif")
 
 
+@router.get("/collages/{collage_id}/labels.png", response_class=Response,
+            responses={200: {"content": {"image/png": {}}}})
+def label_map(collage_id: str, session: SessionDep, storage: StorageDep):
+    """Which tile of the plan owns each pixel, for the browser: tile = R + 256 G."""
+    job = access.collage(session, collage_id, Action.READ)
+    _finished(job)
+    data = jobs.label_png(storage, job)
+    return Response(data, media_type="image/png", headers={"Cache-Control": IMMUTABLE})
+
+
 @router.get("/collages/{collage_id}/plan")
 def collage_plan(collage_id: str, session: SessionDep, storage: StorageDep):
     job = access.collage(session, collage_id, Action.READ)
@@ -214,6 +225,14 @@ def upload_target(file: Annotated[UploadFile, File(description="The target image
     target = jobs.add_target(session, storage, settings, file.filename or "target", file.file)
     session.commit()
     return TargetOut.of(target)
+
+
+@router.get("/targets", response_model=TargetPage, tags=["targets"])
+def list_targets(session: SessionDep, offset: Annotated[int, Query(ge=0)] = 0,
+                 limit: Annotated[int, Query(ge=1, le=200)] = 50) -> TargetPage:
+    rows, total = jobs.list_targets(session, offset=offset, limit=limit)
+    return TargetPage(items=[TargetOut.of(t) for t in rows], total=total, offset=offset,
+                      limit=limit)
 
 
 @router.get("/targets/{target_id}", response_model=TargetOut, tags=["targets"])

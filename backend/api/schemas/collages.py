@@ -42,6 +42,13 @@ class TargetOut(BaseModel):
                    created_at=target.created_at, url=f"/targets/{target.id}/image")
 
 
+class TargetPage(BaseModel):
+    items: list[TargetOut]
+    total: int
+    offset: int
+    limit: int
+
+
 class PassOut(BaseModel):
     level: int
     metrics: dict[str, Any]
@@ -80,7 +87,8 @@ class CollageOut(BaseModel):
         if job.target_id:
             urls["target"] = f"/targets/{job.target_id}/image"
         if job.state == CollageState.SUCCEEDED:
-            urls |= events.collage_urls(job.id) | {"print": f"{base}/print"}
+            urls |= events.collage_urls(job.id) | {"print": f"{base}/print",
+                                                    "labels": f"{base}/labels.png"}
         passes = [PassOut(level=p.level, metrics=p.metrics,
                           urls=events.pass_urls(job.id, p.level, active=bool(p.active_key)))
                   for p in job.passes]
