@@ -1,0 +1,88 @@
+// Small DOM helpers shared by the views: element builder, toasts, formatting.
+
+/**
+ * Build an element: h("a", {href: "#/", class: "x", onclick: fn}, "text", child).
+ * @param {string} tag
+ * @param {Record<string, any>|null} [attrs]
+ * @param {...any} children
+ * @returns {HTMLElement}
+ */
+export function h(tag, attrs = null, ...children) {
+  const el = document.createElement(tag);
+  for (const [key, value] of Object.entries(attrs || {})) {
+    if (value === undefined || value === null || value === false) continue;
+    if (key.startsWith("on") && typeof value === "function") {
+      el.addEventListener(key.slice(2), value);
+    } else if (key === "class") {
+      el.className = value;
+    } else if (key === "dataset") {
+      Object.assign(el.dataset, value);
+    } else if (key === "value" || key === "checked" || key === "disabled" && typeof value === "boolean") {
+      el[key] = value;
+    } else {
+      el.setAttribute(key, value === true ? "" : String(value));
+    }
+  }
+  for (const child of children.flat(Infinity)) {
+    if (child === null || child === undefined || child === false) continue;
+    el.append(child instanceof Node ? child : String(child));
+  }
+  return el;
+}
+
+/** Show a short message; errors stay until dismissed. */
+export function toast(message, kind = "info") {
+  const box = document.getElementById("toasts");
+  const item = h("div", { class: `toast toast-${kind}`, role: kind === "error" ? "alert" : null },
+    h("span", null, message),
+    h("button", { class: "icon", type: "button", "aria-label": "Dismiss", onclick: () => item.remove() }, "×"));
+  box.append(item);
+  if (kind !== "error") setTimeout(() => item.remove(), 5000);
+}
+
+export function formatBytes(n) {
+  if (n < 1024) return `${n} B`;
+  if (n < 1024 ** 2) return `${(n / 1024).toFixed(0)} kB`;
+  if (n < 1024 ** 3) return `${(n / 1024 ** 2).toFixed(1)} MB`;
+  return `${(n / 1024 ** 3).toFixed(2)} GB`;
+}
+
+export function formatDate(iso) {
+  if (!iso) return "";
+  return new Date(iso).toLocaleString(undefined, { dateStyle: "medium", timeStyle: "short" });
+}
+
+export function formatSeconds(s) {
+  return s < 60 ? `${s.toFixed(1)} s` : `${Math.floor(s / 60)} min ${Math.round(s % 60)} s`;
+}
+
+/** Replace the view's content, set the page title and move focus for screen readers. */
+export function mount(view, title, ...children) {
+  document.title = title ? `${title} · Photocollage` : "Photocollage";
+  view.replaceChildren(...children);
+  const heading = view.querySelector("h1");
+  if (heading) {
+    heading.setAttribute("tabindex", "-1");
+    heading.focus({ preventScroll: true });
+  }
+}
+
+export function stateBadge(state) {
+  return h("span", { class: `badge badge-${state}` }, state);
+}
+
+/** A labelled progress bar (role=progressbar) that can be updated. */
+export function progressBar(label) {
+  const fill = h("div", { class: "progress-fill" });
+  const bar = h("div", {
+    class: "progress", role: "progressbar", "aria-label": label,
+    "aria-valuemin": "0", "aria-valuemax": "100", "aria-valuenow": "0",
+  }, fill);
+  bar.set = (percent, text) => {
+    const p = Math.max(0, Math.min(100, percent));
+    bar.setAttribute("aria-valuenow", String(Math.round(p)));
+    if (text) bar.setAttribute("aria-valuetext", text);
+    fill.style.width = `${p}%`;
+  };
+  return bar;
+}

@@ -1,0 +1,267 @@
+// One collage job: live progress and passes over SSE (reconnecting by itself), cancel;
+// then the result: before/after against the target, zoom and pan, every tile's source photo,
+// the metrics, downloads, print render, the passes as an animation, and "tweak and rerun".
+import { api } from "../api.js";
+import { formatDate, formatSeconds, h, mount, progressBar, stateBadge, toast } from "../ui.js";
+
+const STAGES = {
+  starting: "Starting", indexing: "Waiting for the library to be indexed", features: "Reading the target",
+  tiling: "Tiling", matching: "Matching photos", compositing: "Compositing", postprocess: "Colour correction",
+  metrics: "Measuring", done: "Done", failed: "Failed", cancelled: "Cancelled",
+};
+
+function stageText(job, stage, level) {
+  const name = STAGES[stage] || stage || "Queued";
+  const pass = level !== null && level !== undefined ? ` · pass ${level + 1} of ${job.passes_planned}` : "";
+  return `${name}${pass}`;
+}
+
+export async function render(view, [collageId]) {
+  let job = await api(`/collages/${collageId}`);
+  let source = null;
+  const finished = () => ["succeeded", "failed", "cancelled"].includes(job.state);
+
+  const badge = h("span", null, stateBadge(job.state));
+  const bar = progressBar("Collage progress");
+  const status = h("p", { class: "status-line", id: "job-status" });
+  const connection = h("p", { class: "muted small", hidden: true });
+  const cancel = h("button", { type: "button", class: "ghost danger", onclick: async () => {
+    cancel.disabled = true;
+    try { job = await api(`/collages/${collageId}/cancel`, { method: "POST" }); update(); } catch (error) { toast(error.message, "error"); }
+  } }, "Cancel");
+  const passes = h("ol", { class: "passes", "aria-label": "Passes" });
+  const resultSection = h("section", { class: "result", "aria-label": "Result", hidden: true });
+  const errorBox = h("div", { class: "error-box", role: "alert", hidden: true });
+  const seenPasses = new Set();
+
+  function update(percent, text) {
+    badge.replaceChildren(stateBadge(job.state));
+    const pct = percent ?? job.percent;
+    const line = text || (job.state === "queued" ? "Queued: waiting for a worker" : stageText(job, job.stage, job.pass_index === null ? null : job.pass_index - 1));
+    bar.set(job.state === "succeeded" ? 100 : pct, `${Math.round(pct)}% · ${line}`);
+    status.textContent = `${line} · ${Math.round(job.state === "succeeded" ? 100 : pct)}%`;
+    cancel.hidden = finished();
+    if (job.state === "failed") {
+      errorBox.hidden = false;
+      errorBox.replaceChildren(h("strong", null, "The collage failed: "), job.error || "no reason given",
+        h("p", null, h("a", { href: `#/new?from=${job.id}` }, "Change the settings and try again")));
+    }
+    if (job.state === "cancelled") {
+      errorBox.hidden = false;
+      errorBox.replaceChildren("This collage was cancelled. ", h("a", { href: `#/new?from=${job.id}` }, "Start it again"));
+    }
+  }
+
+  function addPass(level, urls, metrics) {
+    if (seenPasses.has(level)) return;
+    seenPasses.add(level);
+    const img = h("img", { src: urls.collage, alt: `Pass ${level + 1}: collage`, loading: "lazy" });
+    const name = `pass-${level}-view`;
+    const choices = [["collage", "Collage"], ["error", "Error map"], ["tiles", "Tiles to refine"]].filter(([k]) => urls[k]);
+    const toggles = h("fieldset", { class: "toggle" }, h("legend", { class: "visually-hidden" }, `Pass ${level + 1} view`),
+      ...choices.map(([key, label], i) => {
+        const id = `${name}-${key}`;
+        const radio = h("input", { type: "radio", name, id, value: key, checked: i === 0 });
+        radio.addEventListener("change", () => { img.src = urls[key]; img.alt = `Pass ${level + 1}: ${label.toLowerCase()}`; });
+        return h("span", null, radio, h("label", { for: id }, label));
+      }));
+    const psnr = metrics && metrics.psnr_y ? ` · ${metrics.psnr_y["0.02"].toFixed(1)} dB` : "";
+    const item = h("li", { class: "pass", dataset: { level: String(level) } },
+      h("h3", null, `Pass ${level + 1}`, h("span", { class: "muted" }, psnr)), img, toggles);
+    const after = [...passes.children].find((li) => Number(li.dataset.level) > level);
+    passes.insertBefore(item, after || null);
+  }
+
+  function listen() {
+    if (finished()) return;
+    source = new EventSource(`/collages/${collageId}/events`);
+    source.onopen = () => { connection.hidden = true; };
+    source.onerror = () => {
+      if (finished()) return;
+      connection.hidden = false;
+      connection.textContent = "Connection lost; reconnecting…";
+    };
+    const on = (type, fn) => source.addEventListener(type, (e) => fn(JSON.parse(e.data)));
+    on("state", (d) => { job.state = d.state; update(); });
+    on("stage", (d) => { job.state = "running"; job.stage = d.stage; update(d.percent, stageText(job, d.stage, d.level)); });
+    on("progress", (d) => update(d.percent, `${stageText(job, d.stage, d.level)} (${d.done}/${d.total})`));
+    on("pass", (d) => { addPass(d.level, d.urls, d.metrics); update(d.percent); });
+    const end = async () => {
+      source.close();
+      job = await api(`/collages/${collageId}`);
+      update();
+      if (job.state === "succeeded") await showResult();
+    };
+    on("done", end);
+    on("failed", end);
+    on("cancelled", end);
+  }
+
+  async function showResult() {
+    const plan = await api(job.urls.plan);
+    resultSection.hidden = false;
+    resultSection.replaceChildren(...resultParts(job, plan));
+    setupTiles(resultSection, job, plan);
+  }
+
+  const header = h("div", { class: "title-row" },
+    h("h1", null, "Collage ", badge),
+    h("div", { class: "card-actions" }, h("a", { class: "button ghost", href: `#/new?from=${job.id}` }, "Tweak and rerun"), cancel));
+  mount(view, "Collage",
+    h("p", { class: "crumbs" }, h("a", { href: "#/history" }, "History"), " / "),
+    header,
+    h("p", { class: "muted" }, `Started ${formatDate(job.created_at)} · preset ${job.preset} · seed ${job.seed}`),
+    bar, status, connection, errorBox, resultSection,
+    h("h2", null, "Passes"), h("p", { class: "muted" }, "Each pass refines the tiles where the match was poorest."), passes);
+  for (const p of job.passes) addPass(p.level, p.urls, p.metrics.metrics || p.metrics);
+  update();
+  if (job.state === "succeeded") await showResult();
+  listen();
+  return () => { if (source) source.close(); };
+}
+
+function metric(label, value, hint) {
+  return h("div", { class: "metric" }, h("dt", null, label), h("dd", null, value), hint ? h("dd", { class: "muted small" }, hint) : "");
+}
+
+function resultParts(job, plan) {
+  const m = plan.metrics;
+  const psnr = m.accuracy.psnr_y["0.02"];
+  const tiles = m.tiles;
+  const targetUrl = `/targets/${job.target_id}/image`;
+  const [height, width] = plan.size;
+  const viewer = h("pc-zoom", { class: "viewer", "aria-label": "The collage: hover or tap a tile to see its photo; + and - zoom, arrows pan, Enter picks the tile in the middle" },
+    h("img", { src: job.urls.result, alt: "The finished photocollage", width: String(width), height: String(height), class: "result-image" }),
+    h("canvas", { class: "tile-outline", width: String(width), height: String(height), "aria-hidden": "true" }));
+  const tileInfo = h("aside", { class: "tile-info", "aria-live": "polite" },
+    h("p", { class: "muted" }, "Hover or tap a tile to see which photo it came from."));
+  const printSize = h("select", { id: "print-size", "aria-label": "Print size (long side)" },
+    ...[4000, 8000, 12000].map((s) => h("option", { value: String(s), selected: s === 8000 }, `${s} px`)));
+  const printStatus = h("span", { class: "muted small", role: "status" });
+  const printButton = h("button", { type: "button", class: "ghost", onclick: () => renderPrint(job, printSize, printButton, printStatus) }, "Render for print");
+  const views = h("fieldset", { class: "toggle" }, h("legend", { class: "visually-hidden" }, "Compare"),
+    ...[["zoom", "Explore"], ["compare", "Before / after"], ["side", "Side by side"]].map(([key, label], i) => {
+      const radio = h("input", { type: "radio", name: "result-view", id: `view-${key}`, value: key, checked: i === 0 });
+      radio.addEventListener("change", () => {
+        for (const panel of document.querySelectorAll("[data-panel]")) panel.hidden = panel.dataset.panel !== key;
+      });
+      return h("span", null, radio, h("label", { for: `view-${key}` }, label));
+    }));
+  return [
+    h("h2", null, "Result"),
+    views,
+    h("div", { class: "result-grid" },
+      h("div", { dataset: { panel: "zoom" } }, viewer),
+      h("div", { dataset: { panel: "compare" }, hidden: true }, h("pc-compare", { before: targetUrl, after: job.urls.result })),
+      h("div", { dataset: { panel: "side" }, class: "side-by-side", hidden: true },
+        h("figure", null, h("img", { src: targetUrl, alt: "The target image" }), h("figcaption", null, "Target")),
+        h("figure", null, h("img", { src: job.urls.result, alt: "The photocollage" }), h("figcaption", null, "Collage"))),
+      tileInfo),
+    h("dl", { class: "metrics", "aria-label": "Metrics" },
+      metric("Likeness at a distance", `${psnr.toFixed(1)} dB`, "PSNR of brightness, seen from 50× the image's size; higher is closer to the target"),
+      metric("Colour difference", m.accuracy.ciede2000_2pct.toFixed(1), "CIEDE2000 at a distance; below 5 is hard to tell apart"),
+      metric("Tiles", String(tiles.tile_count), `median tile ${tiles.median_area_cells.toFixed(1)}× a 32 px cell`),
+      metric("Photos used", String(tiles.distinct_photos), tiles.repeats ? `${tiles.repeats} tiles repeat a photo` : "no photo repeats"),
+      m.detail_correlation ? metric("Photo detail kept", `${Math.round(m.detail_correlation.median * 100)}%`, "how much of each photo's own detail survives the colour correction") : "",
+      job.started_at && job.finished_at ? metric("Time", formatSeconds((new Date(job.finished_at) - new Date(job.started_at)) / 1000)) : ""),
+    h("div", { class: "downloads" },
+      h("a", { class: "button primary", href: job.urls.result, download: `collage-${job.id}.png` }, "Download PNG"),
+      h("a", { class: "button ghost", href: job.urls.plan, download: `collage-${job.id}.json` }, "Download plan"),
+      h("a", { class: "button ghost", href: job.urls.animation, download: `collage-${job.id}.gif` }, "Passes animation (GIF)"),
+      h("span", { class: "print" }, printSize, printButton, printStatus)),
+    h("figure", { class: "animation" }, h("img", { src: job.urls.animation, alt: "The passes, one after another", loading: "lazy" }),
+      h("figcaption", { class: "muted small" }, "The passes, then the result")),
+  ];
+}
+
+async function renderPrint(job, select, button, status) {
+  const size = select.value;
+  button.disabled = true;
+  status.textContent = "Rendering…";
+  const url = `${job.urls.print}?size=${size}`;
+  try {
+    for (;;) {
+      const response = await fetch(url);
+      if (response.status === 200) {
+        const blob = await response.blob();
+        const link = h("a", { href: URL.createObjectURL(blob), download: `collage-${job.id}-${size}.png`, class: "button ghost" }, `Save ${size} px PNG`);
+        status.replaceChildren(link);
+        link.focus();
+        return;
+      }
+      if (response.status !== 202) {
+        const body = await response.json().catch(() => ({}));
+        throw new Error((body.error && body.error.message) || `print render failed (${response.status})`);
+      }
+      await new Promise((r) => setTimeout(r, 1500));
+    }
+  } catch (error) {
+    status.textContent = error.message;
+  } finally {
+    button.disabled = false;
+  }
+}
+
+function setupTiles(section, job, plan) {
+  const viewer = section.querySelector("pc-zoom");
+  const canvas = section.querySelector("canvas.tile-outline");
+  const info = section.querySelector(".tile-info");
+  const [height, width] = plan.size;
+  let labels = null;
+  const image = new Image();
+  image.onload = () => {
+    const c = document.createElement("canvas");
+    c.width = width;
+    c.height = height;
+    const ctx = c.getContext("2d", { willReadFrequently: true });
+    ctx.drawImage(image, 0, 0);
+    const data = ctx.getImageData(0, 0, width, height).data;
+    labels = new Uint16Array(width * height);
+    for (let i = 0, j = 0; i < labels.length; i += 1, j += 4) labels[i] = data[j] + 256 * data[j + 1];
+  };
+  image.src = job.urls.labels;
+  let current = -1;
+  viewer.addEventListener("pc-point", (event) => {
+    if (!labels) return;
+    const col = Math.min(width - 1, Math.floor(event.detail.x * width));
+    const row = Math.min(height - 1, Math.floor(event.detail.y * height));
+    const tile = labels[row * width + col];
+    if (tile === current && event.detail.kind === "hover") return;
+    current = tile;
+    outline(canvas, labels, width, plan.tiles[tile]);
+    describe(info, plan.tiles[tile]);
+  });
+}
+
+function outline(canvas, labels, width, tile) {
+  const ctx = canvas.getContext("2d");
+  ctx.clearRect(0, 0, canvas.width, canvas.height);
+  const [r0, c0, r1, c1] = tile.bbox;
+  const w = c1 - c0;
+  const hgt = r1 - r0;
+  if (w <= 0 || hgt <= 0) return;
+  const pixels = ctx.createImageData(w, hgt);
+  const id = tile.id;
+  for (let r = r0; r < r1; r += 1) {
+    for (let c = c0; c < c1; c += 1) {
+      const k = r * width + c;
+      if (labels[k] !== id) continue;
+      const edge = c === c0 || c === c1 - 1 || r === r0 || r === r1 - 1
+        || labels[k - 1] !== id || labels[k + 1] !== id || labels[k - width] !== id || labels[k + width] !== id;
+      const o = ((r - r0) * w + (c - c0)) * 4;
+      if (edge) { pixels.data[o] = 255; pixels.data[o + 1] = 190; pixels.data[o + 2] = 60; pixels.data[o + 3] = 255; }
+      else { pixels.data[o + 3] = 0; }
+    }
+  }
+  ctx.putImageData(pixels, c0, r0);
+}
+
+function describe(info, tile) {
+  const photo = tile.photo;
+  info.replaceChildren(
+    h("h3", null, "This tile"),
+    photo.thumbnail ? h("img", { src: photo.thumbnail, alt: photo.name, class: "tile-thumb" }) : "",
+    h("p", { class: "tile-name" }, photo.name),
+    h("p", { class: "muted small" }, `Pass ${tile.level + 1} · ${tile.area.toLocaleString()} px · photo scaled to ${Math.round(tile.scale * 100)}%`),
+    photo.original ? h("a", { href: photo.original, target: "_blank", rel: "noopener", class: "button ghost" }, "Open the photo") : "");
+}

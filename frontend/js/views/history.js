@@ -1,0 +1,22 @@
+// History: the collages made, newest first, with a thumbnail, state and settings.
+import { api } from "../api.js";
+import { formatDate, h, mount, stateBadge } from "../ui.js";
+
+function thumbnail(job) {
+  if (job.state === "succeeded") return job.urls.result;
+  if (job.passes.length) return job.passes[job.passes.length - 1].urls.collage;
+  return job.urls.target || "";
+}
+
+export async function render(view) {
+  const page = await api("/collages?limit=100");
+  const list = h("ul", { class: "history-grid", "aria-label": "Collages" },
+    ...page.items.map((job) => h("li", { class: "history-card" },
+      h("a", { href: `#/collages/${job.id}`, "aria-label": `Collage of ${formatDate(job.created_at)}, ${job.state}` },
+        h("img", { src: thumbnail(job), alt: "", loading: "lazy" }),
+        h("div", { class: "history-meta" }, stateBadge(job.state),
+          h("span", null, formatDate(job.created_at)),
+          h("span", { class: "muted small" }, `${job.preset} · ${job.params.size} px · ${job.params.levels} passes`))))));
+  mount(view, "History", h("h1", null, "History"),
+    page.items.length ? list : h("p", { class: "empty" }, "No collages yet. ", h("a", { href: "#/new" }, "Make the first one")));
+}

@@ -1,0 +1,211 @@
+// New collage: a target (upload with preview, or an earlier one), a library, a preset on an
+// accuracy <-> discernibility slider and every engine parameter from GET /params/schema.
+import { api, paramSchema } from "../api.js";
+import { h, mount, toast } from "../ui.js";
+
+const PRESETS = ["discernible", "balanced", "accurate"];
+const PRESET_TEXT = {
+  discernible: "Few, large tiles: every photo easy to recognise",
+  balanced: "A balance of likeness and recognisable photos",
+  accurate: "More, smaller tiles: the target reads best",
+};
+const GROUP_TITLES = {
+  output: "Output", tiling: "Tiles", matching: "Matching", refinement: "Refinement",
+  compositing: "Seams and blending", postprocess: "Colour correction",
+};
+
+/** Why ``raw`` is not a valid value of property ``spec`` (or null). */
+export function problem(name, spec, raw) {
+  if (raw === "") return null; // the preset's value
+  const value = Number(raw);
+  if (!Number.isFinite(value)) return `${name} must be a number`;
+  if (spec.type === "integer" && !Number.isInteger(value)) return `${name} must be a whole number`;
+  if (value < spec.minimum || value > spec.maximum) {
+    return `${name} must be between ${spec.minimum} and ${spec.maximum}`;
+  }
+  return null;
+}
+
+export async function render(view, _match, query) {
+  const [schema, libraries, targets] = await Promise.all([
+    paramSchema(), api("/libraries?limit=200"), api("/targets?limit=24"),
+  ]);
+  const from = query.get("from") ? await api(`/collages/${query.get("from")}`) : null;
+  let preset = from ? from.preset : "balanced";
+  let targetFile = null;
+  let targetId = from ? from.target_id : null;
+
+  // --- target
+  const preview = h("img", { class: "target-preview", alt: "Target preview", hidden: true });
+  const fileInput = h("input", { type: "file", id: "target-input", accept: "image/*,.heic,.heif",
+    "aria-describedby": "target-help" });
+  const targetChoices = h("div", { class: "target-choices", role: "radiogroup", "aria-label": "Earlier targets" },
+    ...targets.items.map((t) => {
+      const radio = h("input", { type: "radio", name: "target-choice", value: t.id, id: `target-${t.id}`,
+        class: "visually-hidden", checked: t.id === targetId });
+      radio.addEventListener("change", () => choose(t));
+      return h("label", { for: `target-${t.id}`, class: "target-choice", title: t.name }, radio,
+        h("img", { src: t.url, alt: t.name, loading: "lazy" }));
+    }));
+  function choose(t) {
+    targetId = t.id;
+    targetFile = null;
+    fileInput.value = "";
+    preview.src = t.url;
+    preview.hidden = false;
+    validate();
+  }
+  fileInput.addEventListener("change", () => {
+    const file = fileInput.files[0];
+    if (!file) return;
+    targetFile = file;
+    targetId = null;
+    for (const radio of targetChoices.querySelectorAll("input")) radio.checked = false;
+    preview.src = URL.createObjectURL(file);
+    preview.hidden = false;
+    validate();
+  });
+  if (targetId) {
+    const t = targets.items.find((x) => x.id === targetId);
+    preview.src = t ? t.url : `/targets/${targetId}/image`;
+    preview.hidden = false;
+  }
+
+  // --- library
+  const librarySelect = h("select", { id: "library-select", name: "library_id", required: true },
+    ...libraries.items.map((lib) => h("option", { value: lib.id }, `${lib.name} (${lib.states.indexed} photos)`)));
+  const wanted = from ? from.library_id : query.get("library");
+  if (wanted) librarySelect.value = wanted;
+
+  // --- preset slider
+  const slider = h("input", { type: "range", id: "preset-slider", min: "0", max: "2", step: "1",
+    value: String(PRESETS.indexOf(preset)), "aria-valuetext": preset, "aria-describedby": "preset-text" });
+  const presetText = h("p", { id: "preset-text", class: "muted" }, PRESET_TEXT[preset]);
+  slider.addEventListener("input", () => {
+    preset = PRESETS[Number(slider.value)];
+    slider.setAttribute("aria-valuetext", preset);
+    presetText.textContent = PRESET_TEXT[preset];
+    for (const field of fields.values()) field.input.placeholder = String(presetValue(field.name));
+    validate();
+  });
+  const presetValue = (name) => schema["x-presets"][preset][name];
+
+  // --- advanced parameters, from the schema
+  const fields = new Map();
+  const groups = new Map();
+  for (const [name, spec] of Object.entries(schema.properties)) {
+    const group = spec["x-group"] || "other";
+    if (!groups.has(group)) groups.set(group, []);
+    const id = `param-${name}`;
+    const input = h("input", { type: "number", id, name, inputmode: spec.type === "integer" ? "numeric" : "decimal",
+      step: spec.type === "integer" ? "1" : "any", min: String(spec.minimum), max: String(spec.maximum),
+      placeholder: String(presetValue(name)), "aria-describedby": `${id}-help ${id}-error` });
+    const error = h("p", { class: "field-error", id: `${id}-error`, role: "alert", hidden: true });
+    const label = name.replaceAll("_", " ");
+    const field = { name, spec, input, error, label };
+    fields.set(name, field);
+    if (from && from.params[name] !== undefined && from.params[name] !== presetValue(name)) {
+      input.value = String(from.params[name]);
+    }
+    input.addEventListener("input", validate);
+    groups.get(group).push(h("div", { class: "field", dataset: { param: name } },
+      h("label", { for: id }, label),
+      input,
+      h("p", { class: "field-help", id: `${id}-help` }, spec.description, " ",
+        h("span", { class: "muted" }, `Default ${spec.default}, range ${spec.minimum} – ${spec.maximum}.`)),
+      error));
+  }
+  const advanced = h("details", { class: "advanced" }, h("summary", null, "Advanced parameters"),
+    h("p", { class: "muted" }, "Empty fields take the preset's value (shown greyed)."),
+    ...[...groups].map(([group, items]) => h("fieldset", null, h("legend", null, GROUP_TITLES[group] || group), ...items)));
+  const seed = h("input", { type: "number", id: "seed-input", min: "0", step: "1", inputmode: "numeric",
+    placeholder: "random", value: from && from.seed !== null ? String(from.seed) : "" });
+
+  const submit = h("button", { type: "submit", class: "primary big" }, from ? "Rerun with these settings" : "Make the collage");
+  const formError = h("p", { class: "form-error", role: "alert", hidden: true });
+
+  function validate() {
+    let ok = true;
+    for (const field of fields.values()) {
+      const message = problem(field.label, field.spec, field.input.value.trim());
+      field.error.hidden = !message;
+      field.error.textContent = message || "";
+      field.input.setAttribute("aria-invalid", message ? "true" : "false");
+      if (message) ok = false;
+    }
+    if (!targetFile && !targetId) ok = false;
+    if (!librarySelect.value) ok = false;
+    submit.disabled = !ok;
+    return ok;
+  }
+
+  function changedParams() {
+    const params = {};
+    for (const field of fields.values()) {
+      const raw = field.input.value.trim();
+      if (raw !== "") params[field.name] = Number(raw);
+    }
+    return params;
+  }
+
+  const form = h("form", { class: "collage-form", novalidate: true },
+    h("section", { class: "panel" }, h("h2", null, "1. Target"),
+      h("label", { for: "target-input" }, "Upload a target image"), fileInput,
+      h("p", { id: "target-help", class: "muted" }, "The picture the collage should show from a distance."),
+      targets.items.length ? h("p", null, "or pick an earlier one:") : "", targetChoices, preview),
+    h("section", { class: "panel" }, h("h2", null, "2. Photos"),
+      h("label", { for: "library-select" }, "Library"),
+      libraries.items.length ? librarySelect : h("p", null, "No library yet: ", h("a", { href: "#/libraries" }, "create one")),
+    ),
+    h("section", { class: "panel" }, h("h2", null, "3. Look"),
+      h("label", { for: "preset-slider" }, "Accuracy ↔ discernibility"),
+      h("div", { class: "slider-row" }, h("span", null, "Photos"), slider, h("span", null, "Likeness")),
+      presetText, advanced,
+      h("div", { class: "field" }, h("label", { for: "seed-input" }, "Seed"), seed,
+        h("p", { class: "field-help" }, "The same seed and settings make the same collage."))),
+    formError, submit);
+
+  form.addEventListener("submit", async (event) => {
+    event.preventDefault();
+    if (!validate()) return;
+    submit.disabled = true;
+    formError.hidden = true;
+    try {
+      let job;
+      const seedValue = seed.value.trim() === "" ? null : Number(seed.value);
+      if (from && targetId === from.target_id && librarySelect.value === from.library_id) {
+        job = await api(`/collages/${from.id}/rerun`, { method: "POST", json: {
+          params: changedParams(), preset, seed: seedValue, new_seed: seedValue === null } });
+      } else {
+        const data = new FormData();
+        data.append("library_id", librarySelect.value);
+        data.append("preset", preset);
+        data.append("params", JSON.stringify(changedParams()));
+        if (seedValue !== null) data.append("seed", String(seedValue));
+        if (targetFile) data.append("target", targetFile, targetFile.name);
+        else data.append("target_id", targetId);
+        job = await api("/collages", { method: "POST", form: data });
+      }
+      location.hash = `#/collages/${job.id}`;
+    } catch (error) {
+      const name = error.details && error.details.parameter;
+      const field = name && fields.get(name);
+      if (field) {
+        advanced.open = true;
+        field.error.textContent = error.message;
+        field.error.hidden = false;
+        field.input.setAttribute("aria-invalid", "true");
+        field.input.focus();
+      }
+      formError.textContent = error.message;
+      formError.hidden = false;
+      submit.disabled = false;
+    }
+  });
+
+  mount(view, from ? "Tweak and rerun" : "New collage",
+    h("h1", null, from ? "Tweak and rerun" : "New collage"),
+    h("p", { class: "lede" }, "A picture made of your own photos: a few large tiles, cut along the photos' own edges."),
+    form);
+  validate();
+}
