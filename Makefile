@@ -4,7 +4,7 @@ VENV   ?= .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: run test lint bench clean
+.PHONY: run test browser-deps lint bench clean
 
 $(PY):
 	$(PYTHON) -m venv $(VENV)
@@ -18,11 +18,24 @@ $(STAMP): $(PY) pyproject.toml
 run: $(STAMP)
 	$(VENV)/bin/photocollage serve
 
-## make test: set up .venv and run every test (and the lint/import contracts)
-test: $(STAMP)
+## make test: set up .venv and run every test (and the lint/import contracts);
+## under CI=true it first installs Chromium for the browser tests (browser-deps)
+test: $(STAMP) $(if $(filter true,$(CI)),browser-deps)
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/lint-imports
 	$(PY) -m pytest
+
+## make browser-deps: Debian's Chromium for the browser tests (tests/browser), if missing
+CHROMIUM := /usr/bin/chromium
+browser-deps:
+	@if [ ! -x $(CHROMIUM) ]; then \
+	  if [ "$$(id -u)" = 0 ]; then SUDO=; \
+	  elif command -v sudo >/dev/null 2>&1; then SUDO=sudo; \
+	  else echo "browser-deps: $(CHROMIUM) is missing and we are not root (no sudo)" >&2; exit 1; fi; \
+	  $$SUDO apt-get update && \
+	  $$SUDO env DEBIAN_FRONTEND=noninteractive \
+	    apt-get install -y --no-install-recommends chromium chromium-driver; \
+	fi
 
 ## make bench: benchmarks on demand (never part of the tests)
 bench: $(STAMP)

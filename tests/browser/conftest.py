@@ -1,0 +1,229 @@
+"""Browser tests: Debian's Chromium driven by Playwright against ``photocollage serve``.
+
+Chromium is the system one (``apt-get install chromium chromium-driver``; ``make
+browser-deps`` does it, and ``make test`` runs that under ``CI=true``), never
+Playwright's own download. ``PHOTOCOLLAGE_TEST_CHROMIUM`` (default
+``/usr/bin/chromium``) names the executable. Where it or the ``playwright``
+package is missing the browser tests are skipped with the reason, except under
+``CI=true``, where that is a failure. Every test here carries the ``browser``
+marker: ``pytest -m "not browser"`` leaves them out.
+
+Fixtures: ``served`` (the service in a subprocess, once per session), ``browser``,
+``page`` (desktop, 1280x860) and ``phone_page`` (390x844, touch), both with
+``base_url`` set and the console errors collected in ``.console_errors``; a
+failing test leaves ``artifacts/<test>-failure.png``; ``screenshot(name)`` saves
+``artifacts/<name>.png``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import re
+import signal
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import httpx
+import pytest
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent.parent
+ARTIFACTS = HERE / "artifacts"
+CHROMIUM = os.environ.get("PHOTOCOLLAGE_TEST_CHROMIUM", "/usr/bin/chromium")
+CHROMIUM_ARGS = [
+    "--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
+    "--disable-quic", "--no-first-run", "--disable-component-update", "--disable-sync",
+]
+DESKTOP = {"width": 1280, "height": 860}
+PHONE = {"width": 390, "height": 844}
+
+
+# -- the marker and the outcome of each test (for the failure screenshot) ----------------
+
+@pytest.hookimpl(tryfirst=True)  # before -m deselects
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    for item in items:
+        if HERE in item.path.parents:
+            item.add_marker(pytest.mark.browser)
+
+
+_OUTCOME = pytest.StashKey[dict[str, pytest.TestReport]]()
+
+
+@pytest.hookimpl(wrapper=True)
+def pytest_runtest_makereport(item: pytest.Item, call: pytest.CallInfo) -> Any:
+    report = yield
+    item.stash.setdefault(_OUTCOME, {})[report.when] = report
+    return report
+
+
+def _failed(request: pytest.FixtureRequest) -> bool:
+    reports = request.node.stash.get(_OUTCOME, {})
+    return any(r.failed for r in reports.values())
+
+
+def _file_name(name: str) -> str:
+    return re.sub(r"[^A-Za-z0-9_.-]+", "_", name).strip("_")
+
+
+# -- availability: skip locally, fail under CI=true ---------------------------------------
+
+def _unavailable(reason: str) -> None:
+    if os.environ.get("CI", "").lower() == "true":
+        pytest.fail(f"{reason}; under CI=true the browser tests must run", pytrace=False)
+    pytest.skip(reason)
+
+
+@pytest.fixture(scope="session")
+def chromium_path() -> str:
+    path = Path(CHROMIUM)
+    if not (path.is_file() and os.access(path, os.X_OK)):
+        _unavailable(f"Chromium not found at {CHROMIUM} (PHOTOCOLLAGE_TEST_CHROMIUM); "
+                     "install it with `make browser-deps` "
+                     "(apt-get install chromium chromium-driver)")
+    return str(path)
+
+
+# -- the service --------------------------------------------------------------------------
+
+def free_port() -> int:
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return sock.getsockname()[1]
+
+
+@dataclass
+class Served:
+    base_url: str
+    data_dir: Path
+    log_path: Path
+    process: subprocess.Popen
+
+
+@pytest.fixture(scope="session")
+def served(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Served]:
+    """``photocollage serve`` on a fresh data folder and a free port."""
+    tmp = tmp_path_factory.mktemp("browser-serve")
+    port = free_port()
+    env = {k: v for k, v in os.environ.items() if not k.startswith("PHOTOCOLLAGE_")}
+    env["PHOTOCOLLAGE_JOB_LEASE_SECONDS"] = "4"
+    log_path = tmp / "serve.log"
+    with open(log_path, "wb") as out:
+        process = subprocess.Popen(
+            [sys.executable, "-m", "worker.cli", "serve", "--data-dir", str(tmp / "data"),
+             "--port", str(port)],
+            cwd=ROOT, env=env, stdout=out, stderr=subprocess.STDOUT, start_new_session=True)
+    served = Served(f"http://127.0.0.1:{port}", tmp / "data", log_path, process)
+    try:
+        deadline = time.monotonic() + 90
+        with httpx.Client(base_url=served.base_url, timeout=5) as http:
+            while True:
+                if process.poll() is not None:
+                    raise RuntimeError(f"photocollage serve exited ({process.returncode}): "
+                                       f"{log_path.read_text()[-3000:]}")
+                try:
+                    if http.get("/health").status_code == 200:
+                        break
+                except httpx.TransportError:
+                    pass
+                if time.monotonic() > deadline:
+                    raise TimeoutError(f"photocollage serve not healthy after 90 s: "
+                                       f"{log_path.read_text()[-3000:]}")
+                time.sleep(0.25)
+        yield served
+    finally:
+        if process.poll() is None:
+            process.send_signal(signal.SIGINT)
+            with contextlib.suppress(subprocess.TimeoutExpired):
+                process.wait(60)
+        # whatever is left of its session (worker processes)
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(process.pid, signal.SIGKILL)
+        process.wait()
+
+
+# -- the browser and its pages ------------------------------------------------------------
+
+@pytest.fixture(scope="session")
+def browser(chromium_path: str) -> Iterator[Any]:
+    try:
+        from playwright.sync_api import sync_playwright
+    except ImportError as error:
+        _unavailable(f"playwright is not installed ({error}); pip install -e '.[test]'")
+    with sync_playwright() as playwright:
+        browser = playwright.chromium.launch(executable_path=chromium_path, headless=True,
+                                             args=CHROMIUM_ARGS)
+        yield browser
+        browser.close()
+
+
+def _open_page(browser: Any, served: Served, **options: Any) -> tuple[Any, Any]:
+    context = browser.new_context(base_url=served.base_url, **options)
+    page = context.new_page()
+    errors: list[str] = []
+    page.on("console", lambda message: errors.append(
+        f"console.error: {message.text} ({message.location.get('url', '')})")
+        if message.type == "error" else None)
+    page.on("pageerror", lambda error: errors.append(f"pageerror: {error}"))
+    page.console_errors = errors
+    return context, page
+
+
+def _close_page(request: pytest.FixtureRequest, context: Any, page: Any, suffix: str) -> None:
+    try:
+        if _failed(request):
+            ARTIFACTS.mkdir(parents=True, exist_ok=True)
+            path = ARTIFACTS / f"{_file_name(request.node.name)}{suffix}-failure.png"
+            try:
+                page.screenshot(path=str(path), full_page=True)
+            except Exception as error:  # the page may be gone; the test's failure matters
+                print(f"failure screenshot {path} not taken: {error}", file=sys.stderr)
+            if page.console_errors:
+                print("browser console errors:\n  " + "\n  ".join(page.console_errors),
+                      file=sys.stderr)
+    finally:
+        context.close()
+
+
+@pytest.fixture
+def page(request: pytest.FixtureRequest, browser: Any, served: Served) -> Iterator[Any]:
+    """A desktop page (1280x860); ``page.goto("/docs")`` is relative to the service."""
+    context, page = _open_page(browser, served, viewport=DESKTOP)
+    yield page
+    _close_page(request, context, page, "")
+
+
+@pytest.fixture
+def phone_page(request: pytest.FixtureRequest, browser: Any, served: Served) -> Iterator[Any]:
+    """A phone-sized touch page (390x844, mobile viewport)."""
+    context, page = _open_page(browser, served, viewport=PHONE, is_mobile=True,
+                               has_touch=True)
+    yield page
+    _close_page(request, context, page, "-phone")
+
+
+@pytest.fixture
+def screenshot(request: pytest.FixtureRequest) -> Callable[..., Path]:
+    """``screenshot(name, target=None)`` -> ``artifacts/<name>.png`` (full page).
+
+    ``target`` defaults to the test's ``page`` (or its ``phone_page`` if it has no ``page``).
+    """
+
+    def take(name: str, target: Any = None) -> Path:
+        if target is None:
+            fixture = "phone_page" if ("phone_page" in request.fixturenames
+                                       and "page" not in request.fixturenames) else "page"
+            target = request.getfixturevalue(fixture)
+        ARTIFACTS.mkdir(parents=True, exist_ok=True)
+        path = ARTIFACTS / f"{_file_name(name)}.png"
+        target.screenshot(path=str(path), full_page=True)
+        return path
+
+    return take

@@ -1,0 +1,23 @@
+"""Smoke tests of the browser set-up: Chromium reaches the service started by ``served``."""
+
+from __future__ import annotations
+
+import json
+
+
+def test_the_api_docs_page_opens(page, screenshot) -> None:
+    # Swagger UI's script and CSS come from a CDN, which may not answer here: the title
+    # is in the HTML the service sends, so it does not depend on them.
+    response = page.goto("/docs", wait_until="domcontentloaded")
+    assert response is not None and response.status == 200
+    assert "Photocollage" in page.title()
+    assert screenshot("docs").stat().st_size > 0
+
+
+def test_the_parameter_schema_over_the_page_request_context(page) -> None:
+    response = page.request.get("/params/schema")
+    assert response.ok, response.text()
+    assert response.headers["content-type"].startswith("application/json")
+    schema = json.loads(response.body())
+    assert isinstance(schema, dict) and "properties" in schema
+    assert page.console_errors == []
