@@ -10,7 +10,7 @@ const PRESET_TEXT = {
   accurate: "More, smaller tiles: the target reads best",
 };
 const GROUP_TITLES = {
-  output: "Output", tiling: "Tiles", matching: "Matching", refinement: "Refinement",
+  output: "Output", features: "Target features", tiling: "Tiles", matching: "Matching", refinement: "Refinement",
   compositing: "Seams and blending", postprocess: "Colour correction",
 };
 
