@@ -221,6 +221,8 @@ class Reporter:
             row.metrics = record
             if not jobs.update_progress(session, self.job_id, self.attempt, progress=pct / 100):
                 session.rollback()
+                self.heartbeat.beat()
+                self.check()
                 raise JobLost(self.job_id)
             if not published:
                 urls = events.pass_urls(

@@ -295,8 +295,11 @@ def heartbeat(session: Session, job_id: str, attempt: int) -> bool:
 
 
 def update_progress(session: Session, job_id: str, attempt: int, **values: Any) -> bool:
-    """Write stage/progress/level of this attempt (the caller commits)."""
-    result = session.execute(sa.update(Collage).where(*_owned(job_id, attempt))
+    """Write stage/progress/level of this attempt (the caller commits); False if the
+    attempt no longer owns the job or a cancel was requested (every progress point is
+    a cancellation point)."""
+    result = session.execute(sa.update(Collage)
+                             .where(*_owned(job_id, attempt), Collage.cancel_requested.is_(False))
                              .values(heartbeat_at=now(), **values))
     return result.rowcount == 1
 

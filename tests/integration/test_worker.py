@@ -76,10 +76,10 @@ def library(stack) -> str:
     return library_id
 
 
-def start_job(api: TestClient, library_id: str, seed: int = 5) -> dict:
+def start_job(api: TestClient, library_id: str, seed: int = 5, **params) -> dict:
     target = demo_sources()[DEMO_TARGET]
     response = api.post("/collages", data={"library_id": library_id, "seed": str(seed),
-                                           "params": json.dumps(PARAMS)},
+                                           "params": json.dumps(PARAMS | params)},
                         files={"target": (target.name, target.read_bytes(), "image/png")})
     assert response.status_code == 202, response.text
     return response.json()
@@ -181,7 +181,7 @@ def test_a_killed_worker_is_redelivered_and_the_job_completes_the_same(stack, li
 
 def test_cancel_a_running_job_stops_it(stack, library):
     api = stack["api"]
-    job = start_job(api, library, seed=9)
+    job = start_job(api, library, seed=9, size=1536)  # long enough to be cancelled
 
     def running():
         state = api.get(f"/collages/{job['id']}").json()
