@@ -99,10 +99,14 @@ def create_sample_library(settings) -> str | None:
 
 def requeue_orphans(settings) -> int:
     """Enqueue again the jobs the database says are queued or running but that no
-    live worker holds (a delivery finding one taken does nothing)."""
+    live worker holds (a delivery finding one taken does nothing), and the indexing of
+    libraries with photos still pending (indexing is idempotent)."""
+    import sqlalchemy as sa
+
+    from backend.db.models import Photo, PhotoState
     from backend.db.session import create_engine_for, session_factory
     from backend.queue import TaskQueue
-    from backend.services import jobs
+    from backend.services import jobs, libraries
 
     engine = create_engine_for(settings.resolved_database_url)
     queue = TaskQueue(settings)
@@ -112,6 +116,10 @@ def requeue_orphans(settings) -> int:
             orphans = jobs.orphaned_jobs(session, lease=lease)
             for job in orphans:
                 jobs.enqueue(queue, job)
+            pending = session.scalars(sa.select(Photo.library_id).distinct()
+                                      .where(Photo.state == PhotoState.PENDING))
+            for library_id in pending:
+                libraries.queue_index(queue, library_id)
             return len(orphans)
     finally:
         queue.close()
@@ -129,12 +137,14 @@ def worker_command(settings, *, concurrency: int | None = None,
 
 
 def _die_with_parent() -> None:
-    """In the child: receive SIGTERM when the thread that started it ends (Linux)."""
+    """In the child: be killed when the thread that started it ends (Linux), so that a
+    ``serve`` that dies leaves no worker behind; what it held is re-enqueued at the
+    next start (late acks, :func:`requeue_orphans`)."""
     if sys.platform.startswith("linux"):
         import ctypes
 
         pr_set_pdeathsig = 1
-        ctypes.CDLL("libc.so.6", use_errno=True).prctl(pr_set_pdeathsig, signal.SIGTERM)
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(pr_set_pdeathsig, signal.SIGKILL)
 
 
 class _Supervisor(threading.Thread):

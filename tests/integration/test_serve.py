@@ -197,3 +197,27 @@ def test_ctrl_c_stops_the_service_cleanly(served: Served) -> None:
     served.process.send_signal(signal.SIGINT)
     assert served.process.wait(90) == 0
     assert b"stopping the worker" in served.log.read_bytes()
+
+
+def test_a_killed_serve_leaves_no_worker_behind(tmp_path) -> None:
+    port = free_port()
+    env = {k: v for k, v in os.environ.items() if not k.startswith("PHOTOCOLLAGE_")}
+    env["PHOTOCOLLAGE_SAMPLE_LIBRARY"] = "false"
+    process = subprocess.Popen(
+        [sys.executable, "-m", "worker.cli", "serve", "--data-dir", str(tmp_path / "data"),
+         "--port", str(port)], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+        start_new_session=True)
+    try:
+        def worker_pids():
+            return [p for p in children(process.pid)
+                    if b"celery" in Path(f"/proc/{p}/cmdline").read_bytes()]
+
+        worker = wait_for(worker_pids, timeout=60, what="the worker")[0]
+        process.kill()
+        process.wait(10)
+        wait_for(lambda: not Path(f"/proc/{worker}").exists()
+                 or b"zombie" in Path(f"/proc/{worker}/status").read_bytes().lower(),
+                 timeout=10, what="the worker to die with serve")
+    finally:
+        if process.poll() is None:
+            os.killpg(process.pid, signal.SIGKILL)
