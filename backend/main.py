@@ -15,7 +15,7 @@ from fastapi import FastAPI, Request
 from fastapi.staticfiles import StaticFiles
 
 from backend.api import errors
-from backend.api.routers import collages, events, health, libraries
+from backend.api.routers import accounts, collages, events, health, libraries, teams
 from backend.db.session import create_engine_for, session_factory
 from backend.queue import TaskQueue
 from backend.settings import Settings, get_settings
@@ -55,7 +55,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                                          f"the request is larger than {limit:,} bytes")
         return await call_next(request)
 
-    for module in (health, libraries, collages, events):
+    for module in (health, accounts, teams, libraries, collages, events):
         app.include_router(module.router)
     if FRONTEND.is_dir():
         app.mount("/", StaticFiles(directory=FRONTEND, html=True), name="frontend")

@@ -36,6 +36,17 @@ class Settings(BaseSettings):
     visibility_timeout: int = Field(6 * 3600, ge=60, description="Seconds before redelivery.")
     job_lease_seconds: float = Field(20.0, ge=2.0, description="A running job whose worker "
                                      "has not renewed its heartbeat for this long is orphaned.")
+    signup: str = Field("open", pattern="^(open|invite)$", description="Later sign-ups: open or "
+                        "invite-only (the first account, the administrator, is always allowed).")
+    session_days: int = Field(14, ge=1, description="A web log-in lasts this long.")
+    secure_cookies: bool = Field(False, description="Mark cookies Secure (behind HTTPS).")
+    login_attempts_per_account: int = Field(5, ge=1, description="Failed log-ins per account "
+                                            "per window before 429.")
+    login_attempts_per_address: int = Field(20, ge=1)
+    login_window_seconds: int = Field(900, ge=1)
+    quota_storage_bytes: int = Field(50 * 2**30, ge=0, description="Default per team/person.")
+    quota_photos: int = Field(100_000, ge=0, description="Default per team/person.")
+    quota_jobs: int = Field(4, ge=1, description="Concurrent jobs per team/person (default).")
     sample_library: bool = Field(True, description="Create 'Sample photos' on first start.")
 
     @property

@@ -80,7 +80,7 @@ def create_sample_library(settings) -> str | None:
             if session.scalar(sa.select(sa.func.count()).select_from(Library)):
                 return None
             storage = LocalStorage(settings.storage_dir)
-            library = libraries.create(session, SAMPLE_LIBRARY)
+            library = libraries.create(session, None, SAMPLE_LIBRARY)  # the first account adopts it
             photos = engine_cli.demo_library(settings.data_dir / "sample-photos")
             with contextlib.ExitStack() as stack:
                 handles = [(name, stack.enter_context(open(path, "rb")))

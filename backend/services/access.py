@@ -1,67 +1,178 @@
 """THE access policy: every route, event stream and download loads its resource here.
 
-Until accounts and teams exist (issue #6) an install has one implicit user who
-may do everything; what this module already fixes is the shape: a resource is
-loaded *through* the policy with the action wanted, and one that does not exist
-(or, later, that the caller may not see) is a :class:`NotFound`, never a hint
-that it exists.
+A caller is a :class:`Principal` (a signed-in person or an API token, with their team
+roles). A resource the caller may not see answers :class:`NotFound` (never a hint that
+it exists); one they may see but not change answers :class:`Forbidden`.
+
+- Libraries belong to a person (``owner_id``) or a team (``team_id``). The owner, and a
+  team's owners and editors, *manage* it (upload, delete photos, rename, delete,
+  share); a team's viewers and members of teams it is shared with may *read* and *use*
+  it in collages.
+- Collages are visible to their creator and, if made from a team library, to that
+  team's members; the creator and the team's owners and editors may cancel them.
+- Targets are visible to their owner and to whoever may see a collage made from them.
+- Administrators may do everything. A read-only token may only read.
 """
 
 from __future__ import annotations
 
 import enum
-from typing import TypeVar
+from collections.abc import Mapping
+from dataclasses import dataclass, field
 
+import sqlalchemy as sa
 from sqlalchemy.orm import Session
 
-from backend.db.models import Collage, Library, Photo, PrintJob, Target
-from backend.services.errors import NotFound
+from backend.db.models import Collage, Library, LibraryShare, Photo, PrintJob, Role, Target
+from backend.services.errors import Forbidden, NotFound
+
+MANAGERS = frozenset({Role.OWNER, Role.EDITOR})
 
 
 class Action(enum.StrEnum):
     READ = "read"
     USE = "use"  # make collages from a library
-    WRITE = "write"  # upload, rename, delete photos
+    WRITE = "write"  # upload, rename, delete photos; cancel a collage
     DELETE = "delete"
+    SHARE = "share"
 
 
-_M = TypeVar("_M", Library, Collage, Photo, Target, PrintJob)
-
-_NAMES = {Library: "library", Collage: "collage", Photo: "image", Target: "target",
-          PrintJob: "print"}
+_READING = frozenset({Action.READ, Action.USE})
 
 
-def _load(session: Session, model: type[_M], ident: str, action: Action) -> _M:
-    row = session.get(model, ident)
-    if row is None or not allowed(row, action):
-        noun = _NAMES[model]
-        msg = f"no {noun} with id {ident!r}"
-        raise NotFound(msg, code=f"{noun}_not_found")
+@dataclass(frozen=True)
+class Principal:
+    """Who is asking: a person's id, whether an administrator, their roles by team id."""
+
+    user_id: str
+    is_admin: bool = False
+    roles: Mapping[str, Role] = field(default_factory=dict)
+    read_only: bool = False
+    csrf_token: str | None = None
+    via: str = "session"
+
+    def role(self, team_id: str | None) -> Role | None:
+        return self.roles.get(team_id) if team_id else None
+
+
+def _hidden(noun: str, ident: str) -> NotFound:
+    return NotFound(f"no {noun} with id {ident!r}", code=f"{noun}_not_found")
+
+
+def _forbidden(noun: str, action: Action) -> Forbidden:
+    return Forbidden(f"you may see this {noun} but not {action.value} it", code="forbidden")
+
+
+# --------------------------------------------------------------------------- libraries
+
+
+def shared_teams(session: Session, library_id: str) -> set[str]:
+    return set(session.scalars(sa.select(LibraryShare.team_id)
+                               .where(LibraryShare.library_id == library_id)))
+
+
+def library_level(session: Session, principal: Principal, library: Library) -> str | None:
+    """``"manage"``, ``"read"`` or None (not visible)."""
+    if principal.is_admin or library.owner_id == principal.user_id:
+        return "manage"
+    role = principal.role(library.team_id)
+    if role in MANAGERS:
+        return "manage"
+    if role is not None:
+        return "read"
+    if shared_teams(session, library.id) & set(principal.roles):
+        return "read"
+    return None
+
+
+def library(session: Session, principal: Principal, library_id: str,
+            action: Action = Action.READ) -> Library:
+    row = session.get(Library, library_id)
+    level = library_level(session, principal, row) if row is not None else None
+    if level is None:
+        raise _hidden("library", library_id)
+    if action not in _READING and level != "manage":
+        raise _forbidden("library", action)
     return row
 
 
-def allowed(resource: object, action: Action) -> bool:
-    """Whether the caller may apply ``action`` to ``resource`` (single-user install: yes)."""
-    return True
+def visible_libraries(principal: Principal) -> sa.ColumnElement[bool]:
+    """A WHERE clause: the libraries the caller may see."""
+    if principal.is_admin:
+        return sa.true()
+    teams = list(principal.roles)
+    shared = sa.select(LibraryShare.library_id).where(LibraryShare.team_id.in_(teams))
+    return sa.or_(Library.owner_id == principal.user_id, Library.team_id.in_(teams),
+                  Library.id.in_(shared))
 
 
-def library(session: Session, library_id: str, action: Action = Action.READ) -> Library:
-    return _load(session, Library, library_id, action)
-
-
-def collage(session: Session, collage_id: str, action: Action = Action.READ) -> Collage:
-    return _load(session, Collage, collage_id, action)
-
-
-def target(session: Session, target_id: str, action: Action = Action.READ) -> Target:
-    return _load(session, Target, target_id, action)
-
-
-def photo(session: Session, library_id: str, photo_id: str,
+def photo(session: Session, principal: Principal, library_id: str, photo_id: str,
           action: Action = Action.READ) -> Photo:
-    lib = library(session, library_id, Action.READ if action is Action.READ else Action.WRITE)
+    lib = library(session, principal, library_id, action)
     row = session.get(Photo, photo_id)
     if row is None or row.library_id != lib.id:
         msg = f"no image with id {photo_id!r} in library {library_id!r}"
         raise NotFound(msg, code="image_not_found")
     return row
+
+
+# --------------------------------------------------------------------------- collages
+
+
+def collage_level(session: Session, principal: Principal, job: Collage) -> str | None:
+    if principal.is_admin or job.created_by == principal.user_id:
+        return "manage"
+    team_id = session.scalar(sa.select(Library.team_id).where(Library.id == job.library_id))
+    role = principal.role(team_id)
+    if role in MANAGERS:
+        return "manage"
+    return "read" if role is not None else None
+
+
+def collage(session: Session, principal: Principal, collage_id: str,
+            action: Action = Action.READ) -> Collage:
+    row = session.get(Collage, collage_id)
+    level = collage_level(session, principal, row) if row is not None else None
+    if level is None:
+        raise _hidden("collage", collage_id)
+    if action not in _READING and level != "manage":
+        raise _forbidden("collage", action)
+    return row
+
+
+def visible_collages(principal: Principal) -> sa.ColumnElement[bool]:
+    if principal.is_admin:
+        return sa.true()
+    team_libraries = sa.select(Library.id).where(Library.team_id.in_(list(principal.roles)))
+    return sa.or_(Collage.created_by == principal.user_id,
+                  Collage.library_id.in_(team_libraries))
+
+
+def print_job(session: Session, principal: Principal, print_id: str) -> PrintJob:
+    row = session.get(PrintJob, print_id)
+    if row is None:
+        raise _hidden("print", print_id)
+    collage(session, principal, row.collage_id)
+    return row
+
+
+# --------------------------------------------------------------------------- targets
+
+
+def target(session: Session, principal: Principal, target_id: str,
+           action: Action = Action.READ) -> Target:
+    row = session.get(Target, target_id)
+    if row is None:
+        raise _hidden("target", target_id)
+    if principal.is_admin or row.owner_id == principal.user_id:
+        return row
+    if action in _READING:
+        used = session.scalars(sa.select(Collage).where(Collage.target_id == row.id,
+                                                        visible_collages(principal)).limit(1))
+        if used.first() is not None:
+            return row
+    raise _hidden("target", target_id)
+
+
+def visible_targets(principal: Principal) -> sa.ColumnElement[bool]:
+    return sa.true() if principal.is_admin else Target.owner_id == principal.user_id

@@ -49,3 +49,27 @@ class TooManyJobs(ServiceError):
 class Unavailable(ServiceError):
     code = "unavailable"
     status = 503
+
+
+class NotAuthenticated(ServiceError):
+    code = "not_authenticated"
+    status = 401
+
+
+class Forbidden(ServiceError):
+    code = "forbidden"
+    status = 403
+
+
+class TooManyAttempts(ServiceError):
+    code = "too_many_attempts"
+    status = 429
+
+    def __init__(self, message: str, *, retry_after: int, **kwargs) -> None:
+        super().__init__(message, **kwargs)
+        self.retry_after = retry_after
+
+
+class QuotaExceeded(ServiceError):
+    code = "quota_exceeded"
+    status = 413

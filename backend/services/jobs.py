@@ -23,7 +23,7 @@ from backend import events
 from backend.db.models import Collage, CollageState, Photo, PhotoState, PrintJob, Target
 from backend.queue import RENDER_PRINT, RUN_COLLAGE, TaskQueue
 from backend.services import access
-from backend.services.access import Action
+from backend.services.access import Action, Principal
 from backend.services.errors import Conflict, InvalidInput, NotFound, TooManyJobs
 from backend.services.images import inspect_image
 from backend.settings import Settings
@@ -67,7 +67,7 @@ def validate_params(values: Mapping[str, Any] | None, preset: str) -> dict[str, 
 
 
 def add_target(session: Session, storage: Storage, settings: Settings, name: str,
-               stream: BinaryIO) -> Target:
+               stream: BinaryIO, *, owner_id: str | None = None) -> Target:
     """Store an uploaded target image (the same bytes are stored once)."""
     try:
         key = storage.put_stream(stream, suffix="", max_bytes=settings.max_image_bytes)
@@ -82,18 +82,19 @@ def add_target(session: Session, storage: Storage, settings: Settings, name: str
         raise InvalidInput(f"target {name!r}: {exc.message}", code=exc.code,
                            details={"field": "target"}) from None
     target = Target(sha256=digest_of(key), key=key, name=(name or "target")[-255:],
-                    width=info.width, height=info.height)
+                    width=info.width, height=info.height, owner_id=owner_id)
     session.add(target)
     session.flush()
     return target
 
 
-def list_targets(session: Session, *, offset: int = 0,
+def list_targets(session: Session, principal: Principal, *, offset: int = 0,
                  limit: int = 50) -> tuple[list[Target], int]:
-    query = (sa.select(Target).order_by(Target.created_at.desc(), Target.id)
+    where = access.visible_targets(principal)
+    query = (sa.select(Target).where(where).order_by(Target.created_at.desc(), Target.id)
              .offset(offset).limit(limit))
-    rows = [t for t in session.scalars(query) if access.allowed(t, Action.READ)]
-    return rows, session.scalar(sa.select(sa.func.count()).select_from(Target)) or 0
+    total = session.scalar(sa.select(sa.func.count()).select_from(Target).where(where)) or 0
+    return list(session.scalars(query)), total
 
 
 # --------------------------------------------------------------------------- jobs
@@ -131,10 +132,11 @@ def _active_jobs(session: Session) -> int:
     return session.scalar(query) or 0
 
 
-def create_collage(session: Session, settings: Settings, request: JobRequest,
-                   target: Target, *, parent_id: str | None = None) -> Collage:
+def create_collage(session: Session, principal: Principal, settings: Settings,
+                   request: JobRequest, target: Target, *,
+                   parent_id: str | None = None) -> Collage:
     """A queued job (the caller commits, then :func:`enqueue`)."""
-    library = access.library(session, request.library_id, Action.USE)
+    library = access.library(session, principal, request.library_id, Action.USE)
     params = validate_params(request.params, request.preset)
     indexed = session.scalar(sa.select(sa.func.count()).where(
         Photo.library_id == library.id, Photo.state == PhotoState.INDEXED)) or 0
@@ -144,6 +146,16 @@ def create_collage(session: Session, settings: Settings, request: JobRequest,
         msg = (f"library {library.name!r} has {indexed} indexed photo(s); a collage needs at "
                f"least {MIN_PHOTOS}: upload more photos first")
         raise Conflict(msg, code="library_too_small", details={"field": "library_id"})
+    from backend.db.models import Team
+    from backend.services import teams
+
+    team = session.get(Team, library.team_id) if library.team_id else None
+    allowed_jobs = teams.quota(settings, team).max_concurrent_jobs
+    if teams.active_jobs(session, library) >= allowed_jobs:
+        space = "the team's" if team else "your"
+        msg = (f"{space} quota of {allowed_jobs} concurrent jobs is used up; try again when "
+               "one has finished")
+        raise TooManyJobs(msg, code="quota_exceeded")
     if _active_jobs(session) >= settings.max_concurrent_jobs:
         msg = (f"{settings.max_concurrent_jobs} jobs are already queued or running; "
                "try again when one has finished")
@@ -154,6 +166,7 @@ def create_collage(session: Session, settings: Settings, request: JobRequest,
     seed = request.seed if request.seed is not None else random.SystemRandom().randrange(2**31)
     job = Collage(library_id=library.id, params=params, preset=request.preset, seed=seed,
                   target_key=target.key, target_id=target.id, parent_id=parent_id,
+                  created_by=principal.user_id,
                   levels=int(params["levels"]))
     session.add(job)
     session.flush()
@@ -165,19 +178,22 @@ def enqueue(queue: TaskQueue, job: Collage) -> None:
     queue.send(RUN_COLLAGE, [job.id])
 
 
-def list_collages(session: Session, *, offset: int = 0, limit: int = 50,
-                  library_id: str | None = None) -> tuple[list[Collage], int]:
-    where = [] if library_id is None else [Collage.library_id == library_id]
+def list_collages(session: Session, principal: Principal, *, offset: int = 0,
+                  limit: int = 50, library_id: str | None = None
+                  ) -> tuple[list[Collage], int]:
+    where = [access.visible_collages(principal)]
+    if library_id is not None:
+        where.append(Collage.library_id == library_id)
     query = (sa.select(Collage).where(*where).order_by(Collage.created_at.desc(), Collage.id)
              .offset(offset).limit(limit))
-    rows = [r for r in session.scalars(query) if access.allowed(r, Action.READ)]
+    rows = list(session.scalars(query))
     total = session.scalar(sa.select(sa.func.count()).select_from(Collage).where(*where)) or 0
     return rows, total
 
 
-def cancel(session: Session, collage_id: str) -> Collage:
+def cancel(session: Session, principal: Principal, collage_id: str) -> Collage:
     """Cancel at once if queued; a running job stops at its worker's next progress point."""
-    job = access.collage(session, collage_id, Action.WRITE)
+    job = access.collage(session, principal, collage_id, Action.WRITE)
     if CollageState(job.state).finished:
         msg = f"the job has already {job.state.value}"
         raise Conflict(msg, code="job_finished")
@@ -190,11 +206,11 @@ def cancel(session: Session, collage_id: str) -> Collage:
     return job
 
 
-def rerun(session: Session, settings: Settings, collage_id: str,
+def rerun(session: Session, principal: Principal, settings: Settings, collage_id: str,
           changes: Mapping[str, Any], *, preset: str | None = None,
           seed: int | None = None, keep_seed: bool = True) -> Collage:
     """A new job with this one's target, library and parameters, ``changes`` applied."""
-    job = access.collage(session, collage_id, Action.USE)
+    job = access.collage(session, principal, collage_id, Action.USE)
     target = session.get(Target, job.target_id) if job.target_id else None
     if target is None:
         raise NotFound("the target of this collage is gone", code="target_not_found")
@@ -204,13 +220,13 @@ def rerun(session: Session, settings: Settings, collage_id: str,
     new_seed = seed if seed is not None else (job.seed if keep_seed else None)
     request = JobRequest(library_id=job.library_id, params=params, preset=preset,
                          seed=new_seed, target_id=target.id)
-    return create_collage(session, settings, request, target, parent_id=job.id)
+    return create_collage(session, principal, settings, request, target, parent_id=job.id)
 
 
-def request_print(session: Session, settings: Settings, collage_id: str,
-                  size: int) -> tuple[PrintJob, bool]:
+def request_print(session: Session, principal: Principal, settings: Settings,
+                  collage_id: str, size: int) -> tuple[PrintJob, bool]:
     """The print render of ``size`` px (long side): existing, or new and to be queued."""
-    job = access.collage(session, collage_id, Action.READ)
+    job = access.collage(session, principal, collage_id, Action.READ)
     if job.state != CollageState.SUCCEEDED:
         raise Conflict("only a finished collage can be rendered for print", code="not_ready")
     if not 256 <= size <= settings.max_print_size:

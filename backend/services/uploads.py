@@ -72,6 +72,13 @@ class _Batch:
         self.seen: dict[str, str] = {}  # sha256 -> photo id, for this library
         self.count = session.scalar(
             sa.select(sa.func.count()).where(Photo.library_id == library.id)) or 0
+        from backend.db.models import Team
+        from backend.services import teams
+
+        team = session.get(Team, library.team_id) if library.team_id else None
+        self.quota = teams.quota(settings, team)
+        self.space = "the team's" if team else "your"
+        self.used_bytes, self.used_photos = teams.usage(session, library)
 
     def reject(self, name: str, reason: str) -> None:
         self.results.append(FileResult(name, "rejected", reason))
@@ -104,8 +111,19 @@ class _Batch:
             self.reject(name, f"the library is full ({self.settings.max_images_per_library:,} "
                         "photos)")
             return
+        size = self.storage.size(key)
+        if self.used_photos + 1 > self.quota.max_photos:
+            self.reject(name, f"{self.space} photo quota of {self.quota.max_photos:,} photos "
+                        "is used up")
+            return
+        if self.used_bytes + size > self.quota.max_storage_bytes:
+            self.reject(name, f"{self.space} storage quota of "
+                        f"{self.quota.max_storage_bytes:,} bytes would be exceeded")
+            return
+        self.used_photos += 1
+        self.used_bytes += size
         photo = Photo(library_id=self.library.id, sha256=sha, original_key=key,
-                      original_name=name, size_bytes=self.storage.size(key))
+                      original_name=name, size_bytes=size)
         self.session.add(photo)
         self.session.flush()
         self.seen[sha] = photo.id
@@ -161,7 +179,8 @@ def _is_archive(name: str, head: bytes) -> bool:
 
 
 def add_uploads(session: Session, storage: Storage, settings: Settings, library: Library,
-                files: Iterable[tuple[str, BinaryIO]]) -> list[FileResult]:
+                files: Iterable[tuple[str, BinaryIO]], *, user_id: str | None = None
+                ) -> list[FileResult]:
     """Add each ``(filename, stream)``: an image, or a .zip of images.
 
     Rows are added to ``session`` (the caller commits, then queues indexing);
@@ -176,6 +195,13 @@ def add_uploads(session: Session, storage: Storage, settings: Settings, library:
         else:
             batch.add_image(name, stream)
     library.photo_count = batch.count
+    from backend.services import audit
+
+    accepted = [r for r in batch.results if r.status == "accepted"]
+    if accepted:
+        audit.record(session, library.team_id, user_id, "photos.uploaded", "library",
+                     library.id, {"accepted": len(accepted),
+                                  "names": [r.name for r in accepted[:20]]})
     session.flush()
     # objects of rejected files: no row refers to them (unless another library has them)
     discard_unreferenced(session, storage, batch.new_keys)

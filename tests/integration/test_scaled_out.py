@@ -56,7 +56,11 @@ def test_migrate_then_api_on_postgres_and_redis(tmp_path: Path, pg_schema_url: s
                     return False
 
             wait_for(healthy, timeout=60, what="the API")
-            created = client.post("/libraries", json={"name": "Shared"})
+            signed = client.post("/auth/signup", json={"email": "ops@example.com",
+                                                       "password": "correct horse battery"})
+            assert signed.status_code == 201
+            created = client.post("/libraries", json={"name": "Shared"},
+                                  headers={"X-CSRF-Token": signed.json()["csrf_token"]})
             assert created.status_code == 201
             assert client.get("/libraries").json()["total"] == 1
     finally:

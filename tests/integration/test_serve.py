@@ -71,6 +71,14 @@ def served(tmp_path_factory) -> Iterator[Served]:
 
     try:
         wait_for(up, timeout=90, what="photocollage serve")
+        # the first visitor creates the administrator; scripts then use an API token
+        answer = served.http.post("/auth/signup", json={"email": "admin@example.com",
+                                                        "password": "correct horse battery"})
+        assert answer.status_code == 201, answer.text
+        token = served.http.post("/tokens", json={"name": "e2e"},
+                                 headers={"X-CSRF-Token": answer.json()["csrf_token"]})
+        served.http.cookies.clear()
+        served.http.headers["Authorization"] = f"Bearer {token.json()['token']}"
         yield served
     finally:
         if process.poll() is None:

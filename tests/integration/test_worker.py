@@ -21,6 +21,7 @@ from PIL import Image
 from backend.db.migrate import upgrade
 from backend.main import create_app
 from backend.settings import Settings
+from tests.integration.api.conftest import as_token, sign_up, token_for
 from tests.integration.api.test_collages import read_events
 from tests.integration.workers import CeleryWorker, service_env, wait_for
 from worker.engine.cli import DEMO_TARGET, demo_library, demo_sources
@@ -47,6 +48,8 @@ def stack(tmp_path_factory, redis_url: str, database_url: str) -> Iterator[dict]
         try:
             worker.wait_ready()
             with TestClient(create_app(settings)) as api:
+                sign_up(api, "worker-tests@example.com")
+                as_token(api, token_for(api))
                 yield {"api": api, "worker": worker, "settings": settings, "tmp": tmp}
         finally:
             worker.stop()

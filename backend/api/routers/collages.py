@@ -8,7 +8,7 @@ from fastapi import APIRouter, File, Query, Request, Response, UploadFile, statu
 from fastapi.responses import JSONResponse
 from starlette.datastructures import UploadFile as StarletteUpload
 
-from backend.api.deps import QueueDep, SessionDep, SettingsDep, StorageDep
+from backend.api.deps import CurrentUser, QueueDep, SessionDep, SettingsDep, StorageDep
 from backend.api.routers.files import IMMUTABLE, stored_file
 from backend.api.schemas.collages import (
     CollageCreate,
@@ -73,7 +73,7 @@ async def _read_create(request: Request) -> tuple[CollageCreate, StarletteUpload
 
 @router.post("/collages", status_code=status.HTTP_202_ACCEPTED, response_model=CollageOut,
              openapi_extra=_CREATE_BODY)
-async def create_collage(request: Request) -> JSONResponse:
+async def create_collage(request: Request, me: CurrentUser) -> JSONResponse:
     from pydantic import ValidationError
     from starlette.concurrency import run_in_threadpool
 
@@ -93,12 +93,13 @@ async def create_collage(request: Request) -> JSONResponse:
         with state.sessions() as session:
             if upload is not None:
                 target = jobs.add_target(session, state.storage, state.settings,
-                                         upload.filename or "target", upload.file)
+                                         upload.filename or "target", upload.file,
+                                         owner_id=me.user_id)
             else:
-                target = access.target(session, body.target_id, Action.READ)
+                target = access.target(session, me, body.target_id, Action.READ)
             request_ = jobs.JobRequest(library_id=body.library_id, params=body.params,
                                        preset=body.preset, seed=body.seed, target_id=target.id)
-            job = jobs.create_collage(session, state.settings, request_, target)
+            job = jobs.create_collage(session, me, state.settings, request_, target)
             session.commit()
             jobs.enqueue(state.queue, job)
             return CollageOut.of(job)
@@ -109,22 +110,24 @@ async def create_collage(request: Request) -> JSONResponse:
 
 
 @router.get("/collages", response_model=CollagePage)
-def list_collages(session: SessionDep, offset: Annotated[int, Query(ge=0)] = 0,
+def list_collages(session: SessionDep, me: CurrentUser,
+                  offset: Annotated[int, Query(ge=0)] = 0,
                   limit: Annotated[int, Query(ge=1, le=200)] = 50,
                   library_id: str | None = None) -> CollagePage:
-    rows, total = jobs.list_collages(session, offset=offset, limit=limit, library_id=library_id)
+    rows, total = jobs.list_collages(session, me, offset=offset, limit=limit,
+                                     library_id=library_id)
     return CollagePage(items=[CollageOut.of(r) for r in rows], total=total, offset=offset,
                        limit=limit)
 
 
 @router.get("/collages/{collage_id}", response_model=CollageOut)
-def get_collage(collage_id: str, session: SessionDep) -> CollageOut:
-    return CollageOut.of(access.collage(session, collage_id, Action.READ))
+def get_collage(collage_id: str, session: SessionDep, me: CurrentUser) -> CollageOut:
+    return CollageOut.of(access.collage(session, me, collage_id, Action.READ))
 
 
 @router.post("/collages/{collage_id}/cancel", response_model=CollageOut)
-def cancel_collage(collage_id: str, session: SessionDep) -> CollageOut:
-    job = jobs.cancel(session, collage_id)
+def cancel_collage(collage_id: str, session: SessionDep, me: CurrentUser) -> CollageOut:
+    job = jobs.cancel(session, me, collage_id)
     session.commit()
     return CollageOut.of(job)
 
@@ -132,8 +135,8 @@ def cancel_collage(collage_id: str, session: SessionDep) -> CollageOut:
 @router.post("/collages/{collage_id}/rerun", status_code=status.HTTP_202_ACCEPTED,
              response_model=CollageOut)
 def rerun_collage(collage_id: str, body: RerunRequest, session: SessionDep,
-                  settings: SettingsDep, queue: QueueDep) -> CollageOut:
-    job = jobs.rerun(session, settings, collage_id, body.params, preset=body.preset,
+                  settings: SettingsDep, queue: QueueDep, me: CurrentUser) -> CollageOut:
+    job = jobs.rerun(session, me, settings, collage_id, body.params, preset=body.preset,
                      seed=body.seed, keep_seed=not body.new_seed)
     session.commit()
     jobs.enqueue(queue, job)
@@ -146,8 +149,8 @@ _PASS_FILES = {"collage": "image_key", "error": "error_map_key", "tiles": "activ
 @router.get("/collages/{collage_id}/passes/{level}/{kind}.png", response_class=Response,
             responses={200: {"content": {"image/png": {}}}})
 def pass_image(collage_id: str, level: int, kind: str, session: SessionDep,
-               storage: StorageDep):
-    job = access.collage(session, collage_id, Action.READ)
+               storage: StorageDep, me: CurrentUser):
+    job = access.collage(session, me, collage_id, Action.READ)
     if kind not in _PASS_FILES:
         raise NotFound(f"no pass image {kind!r}: one of collage, error, tiles",
                        code="not_found")
@@ -166,16 +169,17 @@ def _finished(job) -> None:
 
 @router.get("/collages/{collage_id}/result.png", response_class=Response,
             responses={200: {"content": {"image/png": {}}}})
-def result_image(collage_id: str, session: SessionDep, storage: StorageDep):
-    job = access.collage(session, collage_id, Action.READ)
+def result_image(collage_id: str, session: SessionDep, storage: StorageDep, me: CurrentUser):
+    job = access.collage(session, me, collage_id, Action.READ)
     _finished(job)
     return stored_file(storage, job.result_key, "image/png", filename=f"collage-{job.id}.png")
 
 
 @router.get("/collages/{collage_id}/animation.gif", response_class=Response,
             responses={200: {"content": {"image/gif": {}}}})
-def passes_animation(collage_id: str, session: SessionDep, storage: StorageDep):
-    job = access.collage(session, collage_id, Action.READ)
+def passes_animation(collage_id: str, session: SessionDep, storage: StorageDep,
+                     me: CurrentUser):
+    job = access.collage(session, me, collage_id, Action.READ)
     _finished(job)
     if job.animation_key is None:
         raise NotFound("this collage has no animation", code="not_found")
@@ -185,17 +189,17 @@ def passes_animation(collage_id: str, session: SessionDep, storage: StorageDep):
 
 @router.get("/collages/{collage_id}/labels.png", response_class=Response,
             responses={200: {"content": {"image/png": {}}}})
-def label_map(collage_id: str, session: SessionDep, storage: StorageDep):
+def label_map(collage_id: str, session: SessionDep, storage: StorageDep, me: CurrentUser):
     """Which tile of the plan owns each pixel, for the browser: tile = R + 256 G."""
-    job = access.collage(session, collage_id, Action.READ)
+    job = access.collage(session, me, collage_id, Action.READ)
     _finished(job)
     data = jobs.label_png(storage, job)
     return Response(data, media_type="image/png", headers={"Cache-Control": IMMUTABLE})
 
 
 @router.get("/collages/{collage_id}/plan")
-def collage_plan(collage_id: str, session: SessionDep, storage: StorageDep):
-    job = access.collage(session, collage_id, Action.READ)
+def collage_plan(collage_id: str, session: SessionDep, storage: StorageDep, me: CurrentUser):
+    job = access.collage(session, me, collage_id, Action.READ)
     _finished(job)
     return stored_file(storage, job.plan_key, "application/json")
 
@@ -204,9 +208,9 @@ def collage_plan(collage_id: str, session: SessionDep, storage: StorageDep):
             responses={200: {"content": {"image/png": {}}},
                        202: {"model": PrintOut, "description": "Rendering"}})
 def print_render(collage_id: str, session: SessionDep, storage: StorageDep,
-                 settings: SettingsDep, queue: QueueDep,
+                 settings: SettingsDep, queue: QueueDep, me: CurrentUser,
                  size: Annotated[int, Query(ge=256)] = 8000):
-    render, queued = jobs.request_print(session, settings, collage_id, size)
+    render, queued = jobs.request_print(session, me, settings, collage_id, size)
     session.commit()
     if queued:
         jobs.enqueue_print(queue, render)
@@ -221,29 +225,31 @@ def print_render(collage_id: str, session: SessionDep, storage: StorageDep,
              tags=["targets"])
 def upload_target(file: Annotated[UploadFile, File(description="The target image")],
                   session: SessionDep, storage: StorageDep,
-                  settings: SettingsDep) -> TargetOut:
-    target = jobs.add_target(session, storage, settings, file.filename or "target", file.file)
+                  settings: SettingsDep, me: CurrentUser) -> TargetOut:
+    target = jobs.add_target(session, storage, settings, file.filename or "target", file.file,
+                             owner_id=me.user_id)
     session.commit()
     return TargetOut.of(target)
 
 
 @router.get("/targets", response_model=TargetPage, tags=["targets"])
-def list_targets(session: SessionDep, offset: Annotated[int, Query(ge=0)] = 0,
+def list_targets(session: SessionDep, me: CurrentUser,
+                 offset: Annotated[int, Query(ge=0)] = 0,
                  limit: Annotated[int, Query(ge=1, le=200)] = 50) -> TargetPage:
-    rows, total = jobs.list_targets(session, offset=offset, limit=limit)
+    rows, total = jobs.list_targets(session, me, offset=offset, limit=limit)
     return TargetPage(items=[TargetOut.of(t) for t in rows], total=total, offset=offset,
                       limit=limit)
 
 
 @router.get("/targets/{target_id}", response_model=TargetOut, tags=["targets"])
-def get_target(target_id: str, session: SessionDep) -> TargetOut:
-    return TargetOut.of(access.target(session, target_id, Action.READ))
+def get_target(target_id: str, session: SessionDep, me: CurrentUser) -> TargetOut:
+    return TargetOut.of(access.target(session, me, target_id, Action.READ))
 
 
 @router.get("/targets/{target_id}/image", response_class=Response, tags=["targets"],
             responses={200: {"content": {"image/*": {}}}})
-def target_image(target_id: str, session: SessionDep, storage: StorageDep):
-    target = access.target(session, target_id, Action.READ)
+def target_image(target_id: str, session: SessionDep, storage: StorageDep, me: CurrentUser):
+    target = access.target(session, me, target_id, Action.READ)
     media = mimetypes.guess_type(target.name)[0] or "application/octet-stream"
     return stored_file(storage, target.key, media)
 

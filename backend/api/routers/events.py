@@ -20,7 +20,7 @@ from fastapi.responses import StreamingResponse
 from starlette.concurrency import run_in_threadpool
 
 from backend import events
-from backend.api.deps import SessionDep
+from backend.api.deps import CurrentUser, SessionDep
 from backend.services import access
 from backend.services.access import Action
 
@@ -72,10 +72,11 @@ def collage_events(
     collage_id: str,
     request: Request,
     session: SessionDep,
+    me: CurrentUser,
     last_event_id: Annotated[str | None, Header(alias="Last-Event-ID")] = None,
     since: Annotated[int | None, Query(alias="last_event_id", ge=0)] = None,
 ) -> StreamingResponse:
-    access.collage(session, collage_id, Action.READ)
+    access.collage(session, me, collage_id, Action.READ)  # authorised once, at subscribe
     after = since or 0
     if last_event_id and last_event_id.strip().isdigit():
         after = int(last_event_id.strip())

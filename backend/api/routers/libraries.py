@@ -5,7 +5,7 @@ from typing import Annotated
 
 from fastapi import APIRouter, File, Query, Response, UploadFile, status
 
-from backend.api.deps import QueueDep, SessionDep, SettingsDep, StorageDep
+from backend.api.deps import CurrentUser, QueueDep, SessionDep, SettingsDep, StorageDep
 from backend.api.routers.files import stored_file
 from backend.api.schemas.libraries import (
     FileResultOut,
@@ -15,51 +15,56 @@ from backend.api.schemas.libraries import (
     LibraryOut,
     LibraryPage,
     LibraryUpdate,
+    ShareCreate,
     UploadOut,
 )
 from backend.db.models import PhotoState
-from backend.services import access, libraries, uploads
+from backend.services import access, libraries, teams, uploads
 from backend.services.access import Action
 from backend.services.errors import NotFound
 
 router = APIRouter(prefix="/libraries", tags=["libraries"])
 
 
-def _out(session, library) -> LibraryOut:
-    return LibraryOut.of(library, libraries.state_counts(session, library.id))
+def _out(session, principal, library) -> LibraryOut:
+    return LibraryOut.of(library, libraries.state_counts(session, library.id),
+                         libraries.describe(session, principal, library))
 
 
 @router.post("", status_code=status.HTTP_201_CREATED, response_model=LibraryOut)
-def create_library(body: LibraryCreate, session: SessionDep) -> LibraryOut:
-    library = libraries.create(session, body.name)
+def create_library(body: LibraryCreate, session: SessionDep, me: CurrentUser) -> LibraryOut:
+    library = libraries.create(session, me, body.name, body.team_id)
     session.commit()
-    return _out(session, library)
+    return _out(session, me, library)
 
 
 @router.get("", response_model=LibraryPage)
-def list_libraries(session: SessionDep, offset: Annotated[int, Query(ge=0)] = 0,
-                   limit: Annotated[int, Query(ge=1, le=200)] = 50) -> LibraryPage:
-    page = libraries.list_libraries(session, offset=offset, limit=limit)
-    return LibraryPage(items=[_out(session, lib) for lib in page.items], total=page.total,
+def list_libraries(session: SessionDep, me: CurrentUser,
+                   offset: Annotated[int, Query(ge=0)] = 0,
+                   limit: Annotated[int, Query(ge=1, le=200)] = 50,
+                   team_id: str | None = None) -> LibraryPage:
+    page = libraries.list_libraries(session, me, offset=offset, limit=limit, team_id=team_id)
+    return LibraryPage(items=[_out(session, me, lib) for lib in page.items], total=page.total,
                        offset=offset, limit=limit)
 
 
 @router.get("/{library_id}", response_model=LibraryOut)
-def get_library(library_id: str, session: SessionDep) -> LibraryOut:
-    return _out(session, access.library(session, library_id, Action.READ))
+def get_library(library_id: str, session: SessionDep, me: CurrentUser) -> LibraryOut:
+    return _out(session, me, access.library(session, me, library_id, Action.READ))
 
 
 @router.patch("/{library_id}", response_model=LibraryOut)
-def rename_library(library_id: str, body: LibraryUpdate, session: SessionDep) -> LibraryOut:
-    library = libraries.rename(session, library_id, body.name)
+def rename_library(library_id: str, body: LibraryUpdate, session: SessionDep,
+                   me: CurrentUser) -> LibraryOut:
+    library = libraries.rename(session, me, library_id, body.name)
     session.commit()
-    return _out(session, library)
+    return _out(session, me, library)
 
 
 @router.delete("/{library_id}", status_code=status.HTTP_204_NO_CONTENT)
 def delete_library(library_id: str, session: SessionDep, storage: StorageDep,
-                   settings: SettingsDep) -> Response:
-    libraries.delete(session, storage, settings, library_id)
+                   settings: SettingsDep, me: CurrentUser) -> Response:
+    libraries.delete(session, me, storage, settings, library_id)
     session.commit()
     return Response(status_code=status.HTTP_204_NO_CONTENT)
 
@@ -67,12 +72,13 @@ def delete_library(library_id: str, session: SessionDep, storage: StorageDep,
 @router.post("/{library_id}/images", response_model=UploadOut,
              responses={200: {"description": "Per file: accepted, duplicate or rejected"}})
 def upload_images(library_id: str, session: SessionDep, storage: StorageDep,
-                  settings: SettingsDep, queue: QueueDep,
+                  settings: SettingsDep, queue: QueueDep, me: CurrentUser,
                   files: Annotated[list[UploadFile], File(description="Images and/or .zip "
                                                                       "archives")]) -> UploadOut:
-    library = access.library(session, library_id, Action.WRITE)
+    library = access.library(session, me, library_id, Action.WRITE)
     results = uploads.add_uploads(session, storage, settings, library,
-                                  [(f.filename or "unnamed", f.file) for f in files])
+                                  [(f.filename or "unnamed", f.file) for f in files],
+                                  user_id=me.user_id)
     session.commit()
     accepted = sum(r.status == "accepted" for r in results)
     if accepted:
@@ -85,24 +91,26 @@ def upload_images(library_id: str, session: SessionDep, storage: StorageDep,
 
 
 @router.get("/{library_id}/images", response_model=ImagePage)
-def list_images(library_id: str, session: SessionDep,
+def list_images(library_id: str, session: SessionDep, me: CurrentUser,
                 offset: Annotated[int, Query(ge=0)] = 0,
                 limit: Annotated[int, Query(ge=1, le=500)] = 100,
                 state: PhotoState | None = None) -> ImagePage:
-    page = libraries.list_photos(session, library_id, offset=offset, limit=limit, state=state)
+    page = libraries.list_photos(session, me, library_id, offset=offset, limit=limit,
+                                 state=state)
     return ImagePage(items=[ImageOut.of(p) for p in page.items], total=page.total,
                      offset=offset, limit=limit)
 
 
 @router.get("/{library_id}/images/{image_id}", response_model=ImageOut)
-def get_image(library_id: str, image_id: str, session: SessionDep) -> ImageOut:
-    return ImageOut.of(access.photo(session, library_id, image_id, Action.READ))
+def get_image(library_id: str, image_id: str, session: SessionDep,
+              me: CurrentUser) -> ImageOut:
+    return ImageOut.of(access.photo(session, me, library_id, image_id, Action.READ))
 
 
 @router.delete("/{library_id}/images/{image_id}", status_code=status.HTTP_204_NO_CONTENT)
 def delete_image(library_id: str, image_id: str, session: SessionDep, storage: StorageDep,
-                 queue: QueueDep) -> Response:
-    libraries.delete_photo(session, storage, library_id, image_id)
+                 queue: QueueDep, me: CurrentUser) -> Response:
+    libraries.delete_photo(session, me, storage, library_id, image_id)
     session.commit()
     libraries.queue_index(queue, library_id)
     return Response(status_code=status.HTTP_204_NO_CONTENT)
@@ -110,8 +118,9 @@ def delete_image(library_id: str, image_id: str, session: SessionDep, storage: S
 
 @router.get("/{library_id}/images/{image_id}/thumbnail.jpg", response_class=Response,
             responses={200: {"content": {"image/jpeg": {}}}})
-def image_thumbnail(library_id: str, image_id: str, session: SessionDep, storage: StorageDep):
-    photo = access.photo(session, library_id, image_id, Action.READ)
+def image_thumbnail(library_id: str, image_id: str, session: SessionDep, storage: StorageDep,
+                    me: CurrentUser):
+    photo = access.photo(session, me, library_id, image_id, Action.READ)
     if photo.thumbnail_key is None:
         raise NotFound("the thumbnail is made when the photo is indexed",
                        code="thumbnail_not_ready")
@@ -120,7 +129,27 @@ def image_thumbnail(library_id: str, image_id: str, session: SessionDep, storage
 
 @router.get("/{library_id}/images/{image_id}/original", response_class=Response,
             responses={200: {"content": {"image/*": {}}}})
-def image_original(library_id: str, image_id: str, session: SessionDep, storage: StorageDep):
-    photo = access.photo(session, library_id, image_id, Action.READ)
+def image_original(library_id: str, image_id: str, session: SessionDep, storage: StorageDep,
+                   me: CurrentUser):
+    photo = access.photo(session, me, library_id, image_id, Action.READ)
     media = mimetypes.guess_type(photo.original_name)[0] or "application/octet-stream"
     return stored_file(storage, photo.original_key, media, filename=photo.original_name)
+
+
+@router.post("/{library_id}/shares", status_code=status.HTTP_201_CREATED,
+             response_model=LibraryOut)
+def share_library(library_id: str, body: ShareCreate, session: SessionDep,
+                  me: CurrentUser) -> LibraryOut:
+    library = access.library(session, me, library_id, Action.SHARE)
+    teams.share(session, me, library, body.team_id)
+    session.commit()
+    return _out(session, me, library)
+
+
+@router.delete("/{library_id}/shares/{team_id}", status_code=status.HTTP_204_NO_CONTENT)
+def unshare_library(library_id: str, team_id: str, session: SessionDep,
+                    me: CurrentUser) -> Response:
+    library = access.library(session, me, library_id, Action.SHARE)
+    teams.unshare(session, me, library, team_id)
+    session.commit()
+    return Response(status_code=status.HTTP_204_NO_CONTENT)

@@ -1,7 +1,7 @@
 from __future__ import annotations
 
 from datetime import datetime
-from typing import Literal
+from typing import Any, Literal
 
 from pydantic import BaseModel, Field
 
@@ -10,6 +10,11 @@ from backend.db.models import Library, Photo, PhotoState
 
 class LibraryCreate(BaseModel):
     name: str = Field(min_length=1, max_length=200)
+    team_id: str | None = Field(None, description="A team library (editors); none = yours.")
+
+
+class ShareCreate(BaseModel):
+    team_id: str
 
 
 class LibraryUpdate(BaseModel):
@@ -23,12 +28,15 @@ class LibraryOut(BaseModel):
     states: dict[str, int]
     created_at: datetime
     updated_at: datetime
+    owner: dict[str, Any]
+    shared_with: list[dict[str, Any]]
+    permissions: dict[str, bool]
     urls: dict[str, str]
 
     @classmethod
-    def of(cls, library: Library, states: dict[str, int]) -> LibraryOut:
+    def of(cls, library: Library, states: dict[str, int], about: dict[str, Any]) -> LibraryOut:
         return cls(id=library.id, name=library.name, photo_count=library.photo_count,
-                   states=states, created_at=library.created_at,
+                   states=states, created_at=library.created_at, **about,
                    updated_at=library.updated_at,
                    urls={"self": f"/libraries/{library.id}",
                          "images": f"/libraries/{library.id}/images"})

@@ -35,10 +35,45 @@ def settings(request: pytest.FixtureRequest, tmp_path: Path) -> Settings:
                     sample_library=False, max_pixels=4_000_000)
 
 
+PASSWORD = "correct horse battery"
+
+
+def sign_up(client: TestClient, email: str, **extra) -> dict:
+    """Sign up on ``client`` (which keeps the session cookie); returns the answer."""
+    response = client.post("/auth/signup", json={"email": email, "password": PASSWORD,
+                                                 "name": email.split("@")[0], **extra})
+    assert response.status_code == 201, response.text
+    return response.json()
+
+
+def token_for(client: TestClient, **extra) -> str:
+    """An API token of the client's signed-in user."""
+    csrf = client.get("/auth/me").json()["csrf_token"]
+    response = client.post("/tokens", json={"name": "tests", **extra},
+                           headers={"X-CSRF-Token": csrf})
+    assert response.status_code == 201, response.text
+    return response.json()["token"]
+
+
+def as_token(client: TestClient, token: str) -> TestClient:
+    client.cookies.clear()
+    client.headers["Authorization"] = f"Bearer {token}"
+    return client
+
+
 @pytest.fixture
-def client(settings: Settings) -> Iterator[TestClient]:
-    with TestClient(create_app(settings)) as test_client:
-        yield test_client
+def app(settings: Settings):
+    return create_app(settings)
+
+
+@pytest.fixture
+def client(app) -> Iterator[TestClient]:
+    """Signed in (by API token) as alice, an ordinary user; the administrator is another."""
+    with TestClient(app) as admin:
+        sign_up(admin, "admin@example.com")
+        with TestClient(app) as test_client:
+            sign_up(test_client, "alice@example.com")
+            yield as_token(test_client, token_for(test_client))
 
 
 def queued_tasks(settings: Settings, queue: str) -> int:

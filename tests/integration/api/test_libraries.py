@@ -182,6 +182,7 @@ def test_an_unreachable_database_is_503_with_retry_after(tmp_path) -> None:
         broker_url=f"sqla+sqlite:///{tmp_path / 'broker.db'}",
     )
     with TestClient(create_app(settings)) as client:
-        response = client.get("/libraries")
+        assert client.get("/health").status_code == 503
+        response = client.get("/libraries", headers={"Authorization": "Bearer pct_x"})
     assert response.status_code == 503 and response.headers["retry-after"] == "5"
     assert error_of(response)["code"] == "database_unavailable"

@@ -10,6 +10,8 @@ from backend.db.models import Base
 from backend.db.session import create_engine_for
 
 TABLES = {"libraries", "photos", "collages", "collage_passes", "job_events", "targets",
+          "users", "auth_sessions", "api_tokens", "teams", "memberships", "invites",
+          "library_shares", "login_failures", "audit_log",
           "print_jobs"}
 
 

@@ -1,0 +1,97 @@
+"""Sign-up, log-in and log-out (session cookie + CSRF token), API tokens."""
+
+from __future__ import annotations
+
+from fastapi import APIRouter, Request, Response, status
+
+from backend.api.deps import SESSION_COOKIE, CurrentUser, SessionDep, SettingsDep
+from backend.api.schemas.accounts import (
+    LoginIn,
+    SessionOut,
+    SignupIn,
+    StatusOut,
+    TeamBrief,
+    TokenIn,
+    TokenOut,
+    TokenPage,
+    UserOut,
+)
+from backend.db.models import User
+from backend.services import auth
+
+router = APIRouter(tags=["accounts"])
+
+
+def _address(request: Request) -> str:
+    return request.client.host if request.client else "unknown"
+
+
+def _session_answer(session, settings, response: Response, user: User,
+                    status_code: int) -> SessionOut:
+    new = auth.start_session(session, settings, user)
+    session.commit()
+    response.status_code = status_code
+    response.set_cookie(SESSION_COOKIE, new.secret, httponly=True, samesite="lax",
+                        secure=settings.secure_cookies, path="/",
+                        max_age=settings.session_days * 86400)
+    return SessionOut(user=UserOut.of(user), csrf_token=new.csrf_token)
+
+
+@router.get("/auth/status", response_model=StatusOut)
+def auth_status(session: SessionDep, settings: SettingsDep) -> StatusOut:
+    """Public: whether anyone has signed up (the first account is the administrator)."""
+    return StatusOut(has_users=auth.user_count(session) > 0, signup=settings.signup)
+
+
+@router.post("/auth/signup", response_model=SessionOut, status_code=status.HTTP_201_CREATED)
+def signup(body: SignupIn, response: Response, session: SessionDep,
+           settings: SettingsDep) -> SessionOut:
+    user = auth.signup(session, settings, email=body.email, password=body.password,
+                       name=body.name, invite=body.invite)
+    return _session_answer(session, settings, response, user, status.HTTP_201_CREATED)
+
+
+@router.post("/auth/login", response_model=SessionOut)
+def login(body: LoginIn, request: Request, response: Response, session: SessionDep,
+          settings: SettingsDep) -> SessionOut:
+    user = auth.login(session, settings, email=body.email, password=body.password,
+                      address=_address(request))
+    return _session_answer(session, settings, response, user, status.HTTP_200_OK)
+
+
+@router.post("/auth/logout", status_code=status.HTTP_204_NO_CONTENT)
+def logout(request: Request, session: SessionDep, me: CurrentUser) -> Response:
+    secret = request.cookies.get(SESSION_COOKIE)
+    if secret:
+        auth.end_session(session, secret)
+        session.commit()
+    response = Response(status_code=status.HTTP_204_NO_CONTENT)
+    response.delete_cookie(SESSION_COOKIE, path="/")
+    return response
+
+
+@router.get("/auth/me", response_model=SessionOut)
+def me(session: SessionDep, me: CurrentUser) -> SessionOut:
+    user = session.get(User, me.user_id)
+    teams = [TeamBrief(id=t.id, name=t.name, role=role) for t, role in auth.teams_of(session, me)]
+    return SessionOut(user=UserOut.of(user), csrf_token=me.csrf_token, teams=teams)
+
+
+@router.post("/tokens", response_model=TokenOut, status_code=status.HTTP_201_CREATED)
+def create_token(body: TokenIn, session: SessionDep, me: CurrentUser) -> TokenOut:
+    row, secret = auth.create_token(session, me, name=body.name, read_only=body.read_only,
+                                    expires_in_days=body.expires_in_days)
+    session.commit()
+    return TokenOut.of(row, secret)
+
+
+@router.get("/tokens", response_model=TokenPage)
+def list_tokens(session: SessionDep, me: CurrentUser) -> TokenPage:
+    return TokenPage(items=[TokenOut.of(t) for t in auth.list_tokens(session, me)])
+
+
+@router.delete("/tokens/{token_id}", status_code=status.HTTP_204_NO_CONTENT)
+def revoke_token(token_id: str, session: SessionDep, me: CurrentUser) -> Response:
+    auth.revoke_token(session, me, token_id)
+    session.commit()
+    return Response(status_code=status.HTTP_204_NO_CONTENT)

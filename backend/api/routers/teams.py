@@ -1,0 +1,141 @@
+"""Teams, members and roles, invites, ownership, the audit log."""
+
+from __future__ import annotations
+
+from fastapi import APIRouter, Response, status
+
+from backend.api.deps import CurrentUser, SessionDep, SettingsDep
+from backend.api.schemas.accounts import (
+    AcceptOut,
+    AuditOut,
+    AuditPage,
+    InviteIn,
+    InviteOut,
+    MemberOut,
+    RoleIn,
+    TeamBrief,
+    TeamIn,
+    TeamOut,
+    TeamPage,
+    TeamUpdate,
+    TransferIn,
+    UserOut,
+)
+from backend.db.models import Role
+from backend.services import audit, auth, teams
+
+router = APIRouter(tags=["teams"])
+
+
+def _team_out(session, settings, me, team_id: str) -> TeamOut:
+    row, role = teams.team(session, me, team_id)
+    quota = teams.quota(settings, row)
+    return TeamOut(id=row.id, name=row.name, role=role,
+                   members=[MemberOut(user=UserOut.of(u), role=r)
+                            for u, r in teams.members(session, row.id)],
+                   quotas={"max_storage_bytes": quota.max_storage_bytes,
+                           "max_photos": quota.max_photos,
+                           "max_concurrent_jobs": quota.max_concurrent_jobs},
+                   usage=teams.team_usage(session, row.id))
+
+
+def _refresh(session, me):
+    """The caller's roles after a change in this request."""
+    from backend.db.models import User
+
+    return auth._principal(session, session.get(User, me.user_id), csrf_token=me.csrf_token,
+                           via=me.via)
+
+
+@router.post("/teams", response_model=TeamOut, status_code=status.HTTP_201_CREATED)
+def create_team(body: TeamIn, session: SessionDep, settings: SettingsDep,
+                me: CurrentUser) -> TeamOut:
+    row = teams.create(session, me, body.name)
+    session.commit()
+    return _team_out(session, settings, _refresh(session, me), row.id)
+
+
+@router.get("/teams", response_model=TeamPage)
+def list_teams(session: SessionDep, me: CurrentUser) -> TeamPage:
+    return TeamPage(items=[TeamBrief(id=t.id, name=t.name, role=r)
+                           for t, r in auth.teams_of(session, me)])
+
+
+@router.get("/teams/{team_id}", response_model=TeamOut)
+def get_team(team_id: str, session: SessionDep, settings: SettingsDep,
+             me: CurrentUser) -> TeamOut:
+    return _team_out(session, settings, me, team_id)
+
+
+@router.patch("/teams/{team_id}", response_model=TeamOut)
+def update_team(team_id: str, body: TeamUpdate, session: SessionDep, settings: SettingsDep,
+                me: CurrentUser) -> TeamOut:
+    quotas = body.model_dump(exclude={"name"}, exclude_unset=True)
+    if body.name is not None:
+        teams.rename(session, me, team_id, body.name)
+    if quotas:
+        teams.set_quotas(session, me, team_id, **quotas)
+    session.commit()
+    return _team_out(session, settings, me, team_id)
+
+
+@router.delete("/teams/{team_id}", status_code=status.HTTP_204_NO_CONTENT)
+def delete_team(team_id: str, session: SessionDep, me: CurrentUser) -> Response:
+    teams.delete(session, me, team_id)
+    session.commit()
+    return Response(status_code=status.HTTP_204_NO_CONTENT)
+
+
+@router.post("/teams/{team_id}/invites", response_model=InviteOut,
+             status_code=status.HTTP_201_CREATED)
+def invite(team_id: str, body: InviteIn, session: SessionDep, me: CurrentUser) -> InviteOut:
+    if body.email:
+        user, role = teams.add_member_by_email(session, me, team_id, body.email, body.role)
+        session.commit()
+        return InviteOut(member=MemberOut(user=UserOut.of(user), role=role))
+    new = teams.create_invite(session, me, team_id, body.role)
+    session.commit()
+    return InviteOut(invite={"token": new.token, "url": f"/#/invite/{new.token}",
+                             "role": new.invite.role, "expires_at": new.invite.expires_at})
+
+
+@router.post("/invites/{token}/accept", response_model=AcceptOut)
+def accept_invite(token: str, session: SessionDep, me: CurrentUser) -> AcceptOut:
+    row = teams.accept(session, me, token)
+    session.commit()
+    role = _refresh(session, me).role(row.id)
+    return AcceptOut(team=TeamBrief(id=row.id, name=row.name, role=role))
+
+
+@router.patch("/teams/{team_id}/members/{user_id}", response_model=MemberOut)
+def set_role(team_id: str, user_id: str, body: RoleIn, session: SessionDep,
+             me: CurrentUser) -> MemberOut:
+    membership = teams.set_role(session, me, team_id, user_id, body.role)
+    session.commit()
+    return MemberOut(user=UserOut.of(membership.user), role=Role(membership.role))
+
+
+@router.delete("/teams/{team_id}/members/{user_id}", status_code=status.HTTP_204_NO_CONTENT)
+def remove_member(team_id: str, user_id: str, session: SessionDep,
+                  me: CurrentUser) -> Response:
+    teams.remove_member(session, me, team_id, user_id)
+    session.commit()
+    return Response(status_code=status.HTTP_204_NO_CONTENT)
+
+
+@router.post("/teams/{team_id}/transfer", response_model=TeamOut)
+def transfer(team_id: str, body: TransferIn, session: SessionDep, settings: SettingsDep,
+             me: CurrentUser) -> TeamOut:
+    teams.transfer(session, me, team_id, body.user_id)
+    session.commit()
+    return _team_out(session, settings, _refresh(session, me), team_id)
+
+
+@router.get("/teams/{team_id}/audit", response_model=AuditPage)
+def audit_log(team_id: str, session: SessionDep, me: CurrentUser) -> AuditPage:
+    teams.team(session, me, team_id, need=Role.OWNER)
+    return AuditPage(items=[AuditOut(id=e.id, user=UserOut.of(e.user) if e.user else None,
+                                     action=e.action, subject_type=e.subject_type,
+                                     subject_id=e.subject_id, details=e.details,
+                                     created_at=e.created_at)
+                            for e in audit.entries(session, team_id)])

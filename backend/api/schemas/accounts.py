@@ -1,0 +1,141 @@
+from __future__ import annotations
+
+from datetime import datetime
+from typing import Any
+
+from pydantic import BaseModel, Field
+
+from backend.db.models import ApiToken, Role, User
+
+
+class SignupIn(BaseModel):
+    email: str = Field(max_length=320)
+    password: str = Field(max_length=1024)
+    name: str = Field("", max_length=200)
+    invite: str | None = None
+
+
+class LoginIn(BaseModel):
+    email: str = Field(max_length=320)
+    password: str = Field(max_length=1024)
+
+
+class UserOut(BaseModel):
+    id: str
+    email: str
+    name: str
+    is_admin: bool
+
+    @classmethod
+    def of(cls, user: User) -> UserOut:
+        return cls(id=user.id, email=user.email, name=user.name, is_admin=user.is_admin)
+
+
+class TeamBrief(BaseModel):
+    id: str
+    name: str
+    role: Role | None
+
+
+class SessionOut(BaseModel):
+    user: UserOut
+    csrf_token: str | None
+    teams: list[TeamBrief] = []
+
+
+class StatusOut(BaseModel):
+    has_users: bool
+    signup: str
+
+
+class TokenIn(BaseModel):
+    name: str = Field(min_length=1, max_length=200)
+    read_only: bool = False
+    expires_in_days: int | None = None
+
+
+class TokenOut(BaseModel):
+    id: str
+    name: str
+    prefix: str
+    read_only: bool
+    created_at: datetime
+    expires_at: datetime | None
+    revoked_at: datetime | None
+    last_used_at: datetime | None
+    token: str | None = Field(None, description="Only in the answer that creates it.")
+
+    @classmethod
+    def of(cls, row: ApiToken, token: str | None = None) -> TokenOut:
+        return cls(id=row.id, name=row.name, prefix=row.prefix, read_only=row.read_only,
+                   created_at=row.created_at, expires_at=row.expires_at,
+                   revoked_at=row.revoked_at, last_used_at=row.last_used_at, token=token)
+
+
+class TokenPage(BaseModel):
+    items: list[TokenOut]
+
+
+class TeamIn(BaseModel):
+    name: str = Field(min_length=1, max_length=200)
+
+
+class TeamUpdate(BaseModel):
+    name: str | None = Field(None, min_length=1, max_length=200)
+    max_storage_bytes: int | None = None
+    max_photos: int | None = None
+    max_concurrent_jobs: int | None = None
+
+
+class MemberOut(BaseModel):
+    user: UserOut
+    role: Role
+
+
+class TeamOut(BaseModel):
+    id: str
+    name: str
+    role: Role | None
+    members: list[MemberOut]
+    quotas: dict[str, int]
+    usage: dict[str, int]
+
+
+class TeamPage(BaseModel):
+    items: list[TeamBrief]
+
+
+class InviteIn(BaseModel):
+    email: str | None = None
+    role: Role = Role.VIEWER
+
+
+class InviteOut(BaseModel):
+    member: MemberOut | None = None
+    invite: dict[str, Any] | None = None
+
+
+class RoleIn(BaseModel):
+    role: Role
+
+
+class TransferIn(BaseModel):
+    user_id: str
+
+
+class AuditOut(BaseModel):
+    id: int
+    user: UserOut | None
+    action: str
+    subject_type: str
+    subject_id: str | None
+    details: dict[str, Any]
+    created_at: datetime
+
+
+class AuditPage(BaseModel):
+    items: list[AuditOut]
+
+
+class AcceptOut(BaseModel):
+    team: TeamBrief
