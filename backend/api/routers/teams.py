@@ -6,6 +6,7 @@ from fastapi import APIRouter, Response, status
 
 from backend.api.deps import CurrentUser, SessionDep, SettingsDep
 from backend.api.schemas.accounts import (
+    AcceptIn,
     AcceptOut,
     AuditOut,
     AuditPage,
@@ -99,9 +100,10 @@ def invite(team_id: str, body: InviteIn, session: SessionDep, me: CurrentUser) -
                              "role": new.invite.role, "expires_at": new.invite.expires_at})
 
 
-@router.post("/invites/{token}/accept", response_model=AcceptOut)
-def accept_invite(token: str, session: SessionDep, me: CurrentUser) -> AcceptOut:
-    row = teams.accept(session, me, token)
+@router.post("/invites/accept", response_model=AcceptOut)
+def accept_invite(body: AcceptIn, session: SessionDep, me: CurrentUser) -> AcceptOut:
+    """Join a team with an invitation link's token (in the body: paths end up in logs)."""
+    row = teams.accept(session, me, body.token)
     session.commit()
     role = _refresh(session, me).role(row.id)
     return AcceptOut(team=TeamBrief(id=row.id, name=row.name, role=role))

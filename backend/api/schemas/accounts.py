@@ -139,3 +139,7 @@ class AuditPage(BaseModel):
 
 class AcceptOut(BaseModel):
     team: TeamBrief
+
+
+class AcceptIn(BaseModel):
+    token: str = Field(min_length=8, max_length=200)

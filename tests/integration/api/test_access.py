@@ -248,7 +248,7 @@ def _transfer(w, role):
 
 
 def _accept(w, role):
-    return {"token": make_invite(w)}, {}
+    return {}, {"json": {"token": make_invite(w)}}
 
 
 def _fresh_library(w, role):
@@ -303,7 +303,7 @@ TABLE: dict[tuple[str, str], tuple[dict[str, Any], Prepare]] = {
     ("DELETE", "/teams/{team_id}"): (TEAM_OWN, _fresh_team),
     ("POST", "/teams/{team_id}/invites"): (TEAM_OWN, fixed(
         team_id="team", _options={"json": {"role": "viewer"}})),
-    ("POST", "/invites/{token}/accept"): (SIGNED_IN, _accept),
+    ("POST", "/invites/accept"): (SIGNED_IN, _accept),
     ("PATCH", "/teams/{team_id}/members/{user_id}"): (TEAM_OWN, fixed(
         team_id="team", user_id="user_viewer", _options={"json": {"role": "viewer"}})),
     ("DELETE", "/teams/{team_id}/members/{user_id}"): (TEAM_OWN, _member_of_fresh_team),
