@@ -21,7 +21,7 @@ from backend.services import jobs
 from worker.context import WorkerContext
 from worker.engine.io import ImageDecodeError, read_image
 from worker.engine.params import make_params
-from worker.engine.pipeline import iter_events
+from worker.engine.pipeline import features_key, iter_events, prepare_features
 from worker.engine.store import Library, StoreError
 from worker.fanout import PassAbandoned, SharedRunner, worker_name
 from worker.reporting import Heartbeat, JobCancelled, JobLost, Reporter
@@ -72,6 +72,30 @@ def _wait_for_index(context: WorkerContext, job: Collage, reporter: Reporter) ->
         time.sleep(0.5)
 
 
+def _cached_features(context: WorkerContext, target_key: str, target, params):
+    """The target's feature maps, from the cache when a job with the same target and
+    feature parameters ran before (a rerun with other matching or colour settings)."""
+    import os
+    import pickle
+
+    from backend.storage.base import digest_of
+
+    folder = context.settings.data_dir / "cache" / "features"
+    path = folder / f"{features_key(digest_of(target_key), params)}.pkl"
+    try:
+        with open(path, "rb") as handle:
+            return pickle.load(handle)
+    except (OSError, pickle.UnpicklingError, EOFError, AttributeError):
+        pass
+    features = prepare_features(target, params)
+    folder.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    with open(tmp, "wb") as handle:
+        pickle.dump(features, handle, protocol=pickle.HIGHEST_PROTOCOL)
+    os.replace(tmp, path)
+    return features
+
+
 def run(context: WorkerContext, job_id: str) -> str:
     """Run the job if this delivery should; return what happened. Raises
     :class:`jobs.Busy` when a live worker holds the job (retry later)."""
@@ -100,8 +124,10 @@ def run(context: WorkerContext, job_id: str) -> str:
         except StoreError:
             msg = "the library has no indexed photos yet: upload photos and wait for indexing"
             raise ValueError(msg) from None
+        features = _cached_features(context, job.target_key, target, params)
         try:
-            for event in iter_events(target, library, params, rng=job.seed, runner=runner):
+            for event in iter_events(target, library, params, rng=job.seed, runner=runner,
+                                     features=features):
                 reporter.handle(event)
         except PassAbandoned:
             reporter.check()

@@ -45,8 +45,10 @@ __all__ = [
     "Progress",
     "StageStarted",
     "TargetFeatures",
+    "features_key",
     "iter_events",
     "match_in_worker",
+    "prepare_features",
     "run",
     "target_features",
 ]
@@ -305,6 +307,7 @@ def iter_events(
     *,
     rng: np.random.Generator | int | None = None,
     runner: MatchRunner | None = None,
+    features: TargetFeatures | None = None,
 ) -> Iterator[Event]:
     """Run the whole pipeline, yielding events; see the module docstring.
 
@@ -320,6 +323,9 @@ def iter_events(
         Seeds the tilings; a seed reproduces the collage bit for bit.
     runner : callable, optional
         Runs the matching of a pass (see :func:`executor_runner`); default: here.
+    features : TargetFeatures, optional
+        The target's feature maps computed earlier for the same target and the same
+        :func:`features_key` parameters (a rerun); checked against the target's size.
     """
     params.validate()
     if len(library) < MIN_LIBRARY_PHOTOS:
@@ -345,7 +351,8 @@ def iter_events(
     shape = image.shape[:2]
     counts = tiling.tile_counts(shape, initial_tiles=params.initial_tiles,
                                 growth=params.tile_growth, levels=params.levels)
-    features = target_features(image, counts, params)
+    if features is None or features.yiq.shape[:2] != shape or len(features.edge) != len(counts):
+        features = target_features(image, counts, params)
     yiq, edge_full, salience, match_target = (features.yiq, features.edge, features.salience,
                                               features.match)
     lap("features")
@@ -438,6 +445,27 @@ class TargetFeatures:
     edge: np.ndarray
     salience: np.ndarray
     match: MatchTarget
+
+
+#: The parameters the target's feature maps depend on (with the target itself).
+FEATURE_PARAMS = ("size", "levels", "initial_tiles", "tile_growth", "edge_floor",
+                  "salience_floor")
+
+
+def features_key(target_digest: str, params: Params) -> str:
+    """A cache key for the feature maps of a target under ``params`` (section 1)."""
+    import hashlib
+
+    values = [target_digest, *(repr(getattr(params, name)) for name in FEATURE_PARAMS)]
+    return hashlib.sha256("|".join(values).encode()).hexdigest()
+
+
+def prepare_features(target: np.ndarray, params: Params) -> TargetFeatures:
+    """The feature maps :func:`iter_events` computes first, for caching between runs."""
+    image = resize_target(target, params.size)
+    counts = tiling.tile_counts(image.shape[:2], initial_tiles=params.initial_tiles,
+                                growth=params.tile_growth, levels=params.levels)
+    return target_features(image, counts, params)
 
 
 def target_features(image: np.ndarray, counts: Sequence[int], params: Params) -> TargetFeatures:

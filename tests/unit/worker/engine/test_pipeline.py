@@ -94,3 +94,22 @@ def test_a_library_too_small_fails_clearly(tmp_path, write_photos, target) -> No
     library = Library.open(tmp_path / "one")
     with pytest.raises(ValueError, match="at least 2"):
         next(pipeline.iter_events(target, library, make_params(PARAMS)))
+
+
+def test_precomputed_features_give_the_same_collage(sample_store, target) -> None:
+    from worker.engine.pipeline import features_key, prepare_features, run
+
+    library = Library.open(sample_store)
+    params = make_params({"size": 192, "levels": 2})
+    features = prepare_features(target, params)
+    plain = run(target, library, params, rng=3)
+    cached = run(target, library, params, rng=3, features=features)
+    np.testing.assert_array_equal(plain.result, cached.result)
+    # the key changes with what the features depend on, not with other settings
+    assert features_key("ab", params) != features_key("ab", params.replace(edge_floor=0.2))
+    assert features_key("ab", params) == features_key("ab", params.replace(w_chroma=1.0))
+    assert features_key("ab", params) != features_key("cd", params)
+    # features of another size are not used
+    other = prepare_features(target, params.replace(size=160))
+    np.testing.assert_array_equal(run(target, library, params, rng=3, features=other).result,
+                                  plain.result)
