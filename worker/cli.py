@@ -260,6 +260,60 @@ def _migrate_command(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _check_arguments(parser: argparse.ArgumentParser) -> None:
+    _service_arguments(parser, http=False)
+    parser.add_argument("--no-verify", action="store_true",
+                        help="do not re-hash every stored object (faster)")
+    parser.add_argument("--delete-orphans", action="store_true",
+                        help="remove stored objects that no database row refers to")
+
+
+@subcommand("check", help="compare stored files with the database: orphaned files, missing "
+            "or damaged originals, missing indexes", arguments=_check_arguments)
+def _check(args: argparse.Namespace) -> int:
+    from worker.context import context
+    from worker.maintenance import check, delete_orphans
+
+    _settings_from(args)
+    context.cache_clear()
+    report = check(context(), verify=not args.no_verify)
+    print(f"{report.objects} stored objects")
+    for pid, name, key in report.missing_originals:
+        print(f"missing original: photo {pid} ({name}), object {key}")
+    for key in report.missing_objects:
+        print(f"missing object: {key} (a collage or thumbnail refers to it)")
+    for key in report.damaged:
+        print(f"damaged object (content does not match its hash): {key}")
+    for library_id in report.missing_indexes:
+        print(f"missing index of library {library_id}: run `photocollage reindex`")
+    for key in report.orphaned:
+        print(f"orphaned object: {key}")
+    if args.delete_orphans and report.orphaned:
+        print(f"deleted {delete_orphans(context(), report)} orphaned object(s)")
+        report.orphaned = []
+    print("everything is consistent" if report.ok else "problems found")
+    return EXIT_OK if report.ok else EXIT_FAILED
+
+
+def _reindex_arguments(parser: argparse.ArgumentParser) -> None:
+    _service_arguments(parser, http=False)
+    parser.add_argument("library", nargs="*", help="library ids (default: every library)")
+
+
+@subcommand("reindex", help="rebuild the index of every library from the original photos",
+            arguments=_reindex_arguments)
+def _reindex(args: argparse.Namespace) -> int:
+    from worker.context import context
+    from worker.maintenance import reindex
+
+    _settings_from(args)
+    context.cache_clear()
+    for library_id, totals in reindex(context(), args.library or None).items():
+        print(f"library {library_id}: {totals['indexed']} photos indexed, "
+              f"{totals['rejected']} rejected")
+    return EXIT_OK
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     return engine_cli.main(argv)
 

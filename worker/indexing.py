@@ -61,12 +61,18 @@ def index_library(context: WorkerContext, library_id: str) -> dict[str, int]:
                 return totals
             rows = session.execute(sa.select(Photo.id, Photo.original_key, Photo.state)
                                    .where(Photo.library_id == library_id)).all()
-        sources = {pid: context.storage.path(key) for pid, key, _state in rows}
+        sources, missing = {}, {}
+        for pid, key, _state in rows:
+            try:
+                sources[pid] = context.storage.path(key)
+            except FileNotFoundError:
+                missing[pid] = ("the original file is missing from storage; upload it again "
+                                "(`photocollage check` lists such photos)")
         pending = {pid for pid, _key, state in rows if state == PhotoState.PENDING}
         if totals["rounds"] and not (pending - done):
             return totals
         totals["rounds"] += 1
-        rejected: dict[str, str] = {}
+        rejected: dict[str, str] = dict(missing)
         for event in update_index(sources, store, max_pixels=context.settings.max_pixels,
                                   workers=1, batch_size=SYNC_EVERY):
             if isinstance(event, FileRejected):
