@@ -194,7 +194,10 @@ def add_uploads(session: Session, storage: Storage, settings: Settings, library:
             batch.add_archive(name, stream)
         else:
             batch.add_image(name, stream)
-    library.photo_count = batch.count
+    session.flush()
+    # counted, not carried: concurrent uploads to one library must not undercount
+    library.photo_count = session.scalar(
+        sa.select(sa.func.count()).where(Photo.library_id == library.id)) or 0
     from backend.services import audit
 
     accepted = [r for r in batch.results if r.status == "accepted"]

@@ -86,3 +86,52 @@ export function progressBar(label) {
   };
   return bar;
 }
+
+/**
+ * A labelled form field with its help and an error line the server's refusal can fill:
+ * `const f = formField("Email", input); f.el` goes in the form, `f.fail("taken")` marks it.
+ * @param {string} label @param {HTMLElement} input (with an id) @param {string} [help]
+ */
+export function formField(label, input, help) {
+  const id = input.id;
+  const error = h("p", { class: "field-error", id: `${id}-error`, hidden: true });
+  const helpLine = help ? h("p", { class: "field-help", id: `${id}-help` }, help) : "";
+  input.setAttribute("aria-describedby", help ? `${id}-help ${id}-error` : `${id}-error`);
+  const el = h("div", { class: "form-field" }, h("label", { for: id }, label), input, helpLine, error);
+  return {
+    el,
+    input,
+    fail(message) {
+      error.textContent = message || "";
+      error.hidden = !message;
+      if (message) input.setAttribute("aria-invalid", "true");
+      else input.removeAttribute("aria-invalid");
+    },
+  };
+}
+
+/** Open a <dialog> as a modal (the page behind is inert), focus its first control, give
+ * the focus back to `opener` when it closes, and remove it. */
+export function openDialog(dialog, opener) {
+  document.body.append(dialog);
+  dialog.addEventListener("close", () => {
+    dialog.remove();
+    if (opener && opener.isConnected) opener.focus();
+  }, { once: true });
+  dialog.showModal();
+  const first = dialog.querySelector("[autofocus], input:not([type=hidden]), select, button:not(.dialog-close)");
+  if (first) first.focus();
+}
+
+export function roleBadge(role) {
+  return h("span", { class: `badge badge-role-${role}` }, role);
+}
+
+/** The text to show for an error, with how long to wait when the server said so. */
+export function errorText(error) {
+  if (error && error.retryAfter) {
+    const s = Math.ceil(error.retryAfter);
+    return `${error.message} (about ${s < 90 ? `${s} s` : `${Math.ceil(s / 60)} min`})`;
+  }
+  return (error && error.message) || String(error);
+}

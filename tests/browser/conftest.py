@@ -9,10 +9,13 @@ package is missing the browser tests are skipped with the reason, except under
 marker: ``pytest -m "not browser"`` leaves them out.
 
 Fixtures: ``served`` (the service in a subprocess, once per session), ``browser``,
-``page`` (desktop, 1280x860) and ``phone_page`` (390x844, touch), both with
-``base_url`` set and the console errors collected in ``.console_errors``; a
-failing test leaves ``artifacts/<test>-failure.png``; ``screenshot(name)`` saves
-``artifacts/<name>.png``.
+``admin`` (once per session: the first visitor of the fresh service signs up through the
+sign-up page and becomes the administrator; their logged-in ``storage_state`` is kept),
+``page`` (desktop, 1280x860) and ``phone_page`` (390x844, touch), both signed in as the
+administrator, with ``base_url`` set and the console errors collected in
+``.console_errors``; ``new_page(storage_state=None, phone=False)`` opens more pages in
+contexts of their own (signed out unless given a storage state); a failing test leaves
+``artifacts/<test>-failure.png``; ``screenshot(name)`` saves ``artifacts/<name>.png``.
 """
 
 from __future__ import annotations
@@ -192,21 +195,100 @@ def _close_page(request: pytest.FixtureRequest, context: Any, page: Any, suffix:
         context.close()
 
 
-@pytest.fixture
-def page(request: pytest.FixtureRequest, browser: Any, served: Served) -> Iterator[Any]:
-    """A desktop page (1280x860); ``page.goto("/docs")`` is relative to the service."""
+# -- the administrator: the first visitor of the fresh service -----------------------------
+
+@dataclass
+class Account:
+    email: str
+    password: str
+    name: str
+    storage_state: Path
+    first_visit: dict[str, Any]  # what the first visitor saw: url, heading, console errors
+
+
+ADMIN_EMAIL = "admin@example.com"
+ADMIN_PASSWORD = "correct horse battery"
+ADMIN_NAME = "Ada Admin"
+
+
+@pytest.fixture(scope="session")
+def admin(browser: Any, served: Served, tmp_path_factory: pytest.TempPathFactory) -> Account:
+    """The administrator, signed up through the page a fresh install shows its first visitor.
+
+    Whichever browser test runs first, the service is fresh (``served`` is per session):
+    the visit to ``/`` must land on ``#/signup`` titled "Create the administrator account".
+    The session cookie is saved as a Playwright ``storage_state`` for ``page``.
+    """
+    path = tmp_path_factory.mktemp("browser-admin") / "storage_state.json"
     context, page = _open_page(browser, served, viewport=DESKTOP)
+    try:
+        status = page.request.get("/auth/status").json()
+        seen: dict[str, Any] = {"has_users": status["has_users"]}
+        if not status["has_users"]:
+            page.goto("/")
+            page.wait_for_url(re.compile(r"#/signup"))
+            heading = page.get_by_role("heading", level=1)
+            heading.wait_for()
+            seen |= {"url": page.url, "heading": heading.inner_text()}
+            ARTIFACTS.mkdir(parents=True, exist_ok=True)
+            page.screenshot(path=str(ARTIFACTS / "signup-admin.png"), full_page=True)
+            page.get_by_label("Your name").fill(ADMIN_NAME)
+            page.get_by_label("E-mail").fill(ADMIN_EMAIL)
+            page.get_by_label("Password").fill(ADMIN_PASSWORD)
+            page.get_by_role("button", name="Create the administrator account").click()
+            page.locator("pc-account .account-button").wait_for()
+        else:  # a service someone signed up on already (not the fresh one of ``served``)
+            response = page.request.post("/auth/login", data={"email": ADMIN_EMAIL,
+                                                              "password": ADMIN_PASSWORD})
+            assert response.ok, response.text()
+        seen["console_errors"] = list(page.console_errors)
+        context.storage_state(path=str(path))
+    finally:
+        context.close()
+    return Account(ADMIN_EMAIL, ADMIN_PASSWORD, ADMIN_NAME, path, seen)
+
+
+@pytest.fixture
+def page(request: pytest.FixtureRequest, browser: Any, served: Served,
+         admin: Account) -> Iterator[Any]:
+    """A desktop page (1280x860) signed in as the administrator; ``page.goto("/docs")`` is
+    relative to the service."""
+    context, page = _open_page(browser, served, viewport=DESKTOP,
+                               storage_state=str(admin.storage_state))
     yield page
     _close_page(request, context, page, "")
 
 
 @pytest.fixture
-def phone_page(request: pytest.FixtureRequest, browser: Any, served: Served) -> Iterator[Any]:
-    """A phone-sized touch page (390x844, mobile viewport)."""
+def phone_page(request: pytest.FixtureRequest, browser: Any, served: Served,
+               admin: Account) -> Iterator[Any]:
+    """A phone-sized touch page (390x844, mobile viewport) signed in as the administrator."""
     context, page = _open_page(browser, served, viewport=PHONE, is_mobile=True,
-                               has_touch=True)
+                               has_touch=True, storage_state=str(admin.storage_state))
     yield page
     _close_page(request, context, page, "-phone")
+
+
+@pytest.fixture
+def new_page(request: pytest.FixtureRequest, browser: Any,
+             served: Served) -> Iterator[Callable[..., Any]]:
+    """``new_page(storage_state=None, phone=False)``: a page in a context of its own
+    (another person, or the same one in another browser), closed after the test."""
+    opened: list[tuple[Any, Any, str]] = []
+
+    def open_one(storage_state: Any = None, phone: bool = False) -> Any:
+        options: dict[str, Any] = ({"viewport": PHONE, "is_mobile": True, "has_touch": True}
+                                   if phone else {"viewport": DESKTOP})
+        if storage_state is not None:
+            options["storage_state"] = (str(storage_state) if isinstance(storage_state, Path)
+                                        else storage_state)
+        context, page = _open_page(browser, served, **options)
+        opened.append((context, page, f"-{len(opened) + 1}"))
+        return page
+
+    yield open_one
+    for context, page, suffix in opened:
+        _close_page(request, context, page, suffix)
 
 
 @pytest.fixture

@@ -1,9 +1,10 @@
 """The front-end in a real browser against a live ``photocollage serve``.
 
-One user's path through the product: create a library and upload photos through the
-file input, start a collage, watch at least two passes appear and the result, open a
-tile's source photo, change a parameter and rerun, and see an invalid value refused
-with its message. Screenshots go to tests/browser/artifacts/.
+One user's path through the product: sign up (the ``admin`` fixture: the first visitor of
+the fresh service creates the administrator account; ``page`` keeps that session), create a
+library and upload photos through the file input, start a collage, watch at least two
+passes appear and the result, open a tile's source photo, change a parameter and rerun, and
+see an invalid value refused with its message. Screenshots go to tests/browser/artifacts/.
 """
 
 from __future__ import annotations
@@ -45,8 +46,11 @@ def state() -> dict:
     return {}
 
 
-def test_create_a_library_and_upload_photos(page, screenshot, tmp_path, state) -> None:
+def test_create_a_library_and_upload_photos(admin, page, screenshot, tmp_path, state) -> None:
     page.goto("/#/libraries")
+    # signed in as the administrator who signed up on the fresh service
+    assert admin.name in page.locator("pc-account .account-button").inner_text()
+    assert page.get_by_label("Workspace").input_value() == "personal"
     page.get_by_label("New library").fill("Browser trip")
     page.get_by_role("button", name="Create").click()
     page.wait_for_url(re.compile(r"#/libraries/[\w-]+$"))
@@ -168,7 +172,7 @@ def test_history_lists_the_collages(page, state) -> None:
 
 
 def test_every_control_has_a_label(page) -> None:
-    for route in ("/#/new", "/#/libraries", "/#/history"):
+    for route in ("/#/new", "/#/libraries", "/#/history", "/#/teams", "/#/tokens"):
         page.goto(route)
         page.wait_for_load_state("networkidle")
         unlabelled = page.evaluate("""() => [...document.querySelectorAll('input, select, button')]

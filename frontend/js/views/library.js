@@ -1,13 +1,18 @@
 // One library: drop or pick photos and zips (per-file progress, what was rejected and why),
-// the thumbnail grid with each photo's indexing state, live while indexing runs.
+// the thumbnail grid with each photo's indexing state, live while indexing runs; its owner,
+// the teams it is shared with and the Share dialog. Without write permission (a team's
+// viewer, a library shared with my team) there is nothing to upload or remove.
 import { api, uploadForm } from "../api.js";
+import { openShareDialog } from "../components/share-dialog.js";
 import { formatBytes, h, mount, progressBar, toast } from "../ui.js";
+import { photoCount, sharingLine } from "./libraries.js";
 
 const PAGE = 120;
 const PARALLEL_UPLOADS = 3;
 
 export async function render(view, [libraryId]) {
   let lib = await api(`/libraries/${libraryId}`);
+  const perms = lib.permissions || { write: true, share: false, delete: true };
   let offset = 0;
   let timer = null;
   let alive = true;
@@ -27,7 +32,7 @@ export async function render(view, [libraryId]) {
 
   function setSummary() {
     const s = lib.states;
-    summary.textContent = `${lib.photo_count} photos · ${s.indexed} indexed · ${s.pending} waiting to be indexed · ${s.rejected} rejected`;
+    summary.textContent = `${photoCount(lib)} photos · ${s.indexed} indexed · ${s.pending} waiting to be indexed · ${s.rejected} rejected`;
   }
 
   async function refresh() {
@@ -49,7 +54,7 @@ export async function render(view, [libraryId]) {
       ? h("img", { src: image.thumbnail_url, alt: image.name, loading: "lazy", width: "160", height: "160" })
       : h("div", { class: `thumb-placeholder state-${image.state}`, role: "img", "aria-label": `${image.name}: ${image.state}` },
         image.state === "pending" ? "indexing…" : "✕");
-    const remove = h("button", { type: "button", class: "icon thumb-remove", "aria-label": `Remove ${image.name}`,
+    const remove = !perms.write ? "" : h("button", { type: "button", class: "icon thumb-remove", "aria-label": `Remove ${image.name}`,
       onclick: async () => {
         try {
           await api(`/libraries/${libraryId}/images/${image.id}`, { method: "DELETE" });
@@ -122,11 +127,23 @@ export async function render(view, [libraryId]) {
     if (event.dataTransfer.files.length) uploadAll(event.dataTransfer.files);
   });
 
+  const owner = h("div", { class: "owner-box" }, sharingLine(lib));
+  const share = perms.share ? h("button", { type: "button", class: "ghost", "aria-haspopup": "dialog" }, "Share") : "";
+  if (share) {
+    share.addEventListener("click", () => openShareDialog(lib, share, (changed) => {
+      lib = { ...lib, shared_with: changed.shared_with };
+      owner.replaceChildren(sharingLine(lib));
+    }));
+  }
+  const readOnly = perms.write ? "" : h("p", { class: "notice", id: "read-only-note" },
+    "You can look at this library and use it in collages; only its owner or the team's editors add or remove photos.");
+
   mount(view, lib.name,
     h("p", { class: "crumbs" }, h("a", { href: "#/libraries" }, "Libraries"), " / "),
     h("div", { class: "title-row" }, h("h1", null, lib.name),
-      h("a", { class: "button primary", href: `#/new?library=${lib.id}` }, "Make a collage")),
-    summary, drop, uploads, rejected, grid, pager);
+      h("div", { class: "card-actions" }, share,
+        h("a", { class: "button primary", href: `#/new?library=${lib.id}` }, "Make a collage"))),
+    owner, summary, readOnly, perms.write ? drop : "", uploads, rejected, grid, pager);
   setSummary();
   await refresh();
   return () => { alive = false; clearTimeout(timer); };

@@ -2,6 +2,7 @@
 // accuracy <-> discernibility slider and every engine parameter from GET /params/schema.
 import { api, paramSchema } from "../api.js";
 import { h, mount, toast } from "../ui.js";
+import { ownerText } from "./libraries.js";
 
 const PRESETS = ["discernible", "balanced", "accurate"];
 const PRESET_TEXT = {
@@ -13,6 +14,12 @@ const GROUP_TITLES = {
   output: "Output", features: "Target features", tiling: "Tiles", matching: "Matching", refinement: "Refinement",
   compositing: "Seams and blending", postprocess: "Colour correction",
 };
+
+/** " · team X" for a library that is not my own. */
+function ownedBy(lib) {
+  const who = ownerText(lib);
+  return who && who !== "you" ? ` · ${who}` : "";
+}
 
 /** Why ``raw`` is not a valid value of property ``spec`` (or null). */
 export function problem(name, spec, raw) {
@@ -73,7 +80,7 @@ export async function render(view, _match, query) {
 
   // --- library
   const librarySelect = h("select", { id: "library-select", name: "library_id", required: true },
-    ...libraries.items.map((lib) => h("option", { value: lib.id }, `${lib.name} (${lib.states.indexed} photos)`)));
+    ...libraries.items.map((lib) => h("option", { value: lib.id }, `${lib.name} (${lib.states.indexed} photos)${ownedBy(lib)}`)));
   const wanted = from ? from.library_id : query.get("library");
   if (wanted) librarySelect.value = wanted;
 
