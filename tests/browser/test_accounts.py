@@ -418,8 +418,9 @@ def test_the_owner_hands_the_team_over(page, new_page, state) -> None:
                                                                          re.I))
     # no longer an owner: no role selects, no invite form, no audit log
     expect(page.locator(".role-select")).to_have_count(0)
-    assert page.get_by_role("button", name="Create invite link").count() == 0
-    assert page.get_by_role("heading", name="Audit log").count() == 0
+    # (the page re-renders after the transfer: wait for it rather than read it at once)
+    expect(page.get_by_role("button", name="Create invite link")).to_have_count(0)
+    expect(page.get_by_role("heading", name="Audit log")).to_have_count(0)
     team = page.request.get(f"/teams/{state['team_id']}").json()
     roles = {m["user"]["email"]: m["role"] for m in team["members"]}
     assert roles[OTTO["email"]] == "owner" and team["role"] == "editor"
