@@ -7,6 +7,8 @@ session factory, the storage, the task queue client. The static front-end in
 
 from __future__ import annotations
 
+import asyncio
+import logging
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from pathlib import Path
@@ -21,7 +23,34 @@ from backend.queue import TaskQueue
 from backend.settings import Settings, get_settings
 from backend.storage import LocalStorage
 
+log = logging.getLogger(__name__)
+
 FRONTEND = Path(__file__).resolve().parent.parent / "frontend"
+
+
+async def _reconcile_forever(app: FastAPI, settings: Settings) -> None:
+    """Every ``reconcile_seconds``: re-send the tasks of jobs no worker holds."""
+    from datetime import timedelta
+
+    from starlette.concurrency import run_in_threadpool
+
+    from backend.services import jobs
+
+    def once() -> list[str]:
+        with app.state.sessions() as session:
+            return jobs.reconcile(
+                session, app.state.queue,
+                lease=timedelta(seconds=settings.job_lease_seconds),
+                requeue_after=timedelta(seconds=settings.requeue_after_seconds))
+
+    while True:
+        await asyncio.sleep(settings.reconcile_seconds)
+        try:
+            sent = await run_in_threadpool(once)
+            if sent:
+                log.warning("re-sent the tasks of %d job(s) no worker held", len(sent))
+        except Exception:  # the database or broker is down: try again next time
+            log.exception("reconciling jobs failed")
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
@@ -36,9 +65,13 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.state.sessions = session_factory(engine)
         app.state.storage = LocalStorage(config.storage_dir)
         app.state.queue = TaskQueue(config)
+        reconciler = (asyncio.create_task(_reconcile_forever(app, config))
+                      if config.reconcile_seconds > 0 else None)
         try:
             yield
         finally:
+            if reconciler is not None:
+                reconciler.cancel()
             app.state.queue.close()
             engine.dispose()
 

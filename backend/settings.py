@@ -47,6 +47,10 @@ class Settings(BaseSettings):
     quota_storage_bytes: int = Field(50 * 2**30, ge=0, description="Default per team/person.")
     quota_photos: int = Field(100_000, ge=0, description="Default per team/person.")
     quota_jobs: int = Field(4, ge=1, description="Concurrent jobs per team/person (default).")
+    reconcile_seconds: float = Field(30.0, ge=0.0, description="How often the API re-sends "
+                                     "the tasks of jobs no worker holds (0 = never).")
+    requeue_after_seconds: float = Field(300.0, ge=1.0, description="A queued job sent this "
+                                         "long ago is sent again (a broker that lost it).")
     sample_library: bool = Field(True, description="Create 'Sample photos' on first start.")
 
     @property

@@ -388,6 +388,9 @@ class Collage(Base):
     #: Renewed every few seconds by the worker running the job; a stale one means
     #: no live worker holds it (a redelivered or re-enqueued task may take it over).
     heartbeat_at: Mapped[datetime | None]
+    #: When its task was last sent to the broker (the reconciler sends it again if the
+    #: broker lost it).
+    enqueued_at: Mapped[datetime | None]
     #: ``host:pid`` of the process running the current attempt.
     worker: Mapped[str | None] = mapped_column(sa.String(255))
     created_at: Mapped[datetime] = mapped_column(default=utcnow)

@@ -21,7 +21,7 @@ from sqlalchemy.orm import Session
 
 from backend import events
 from backend.db.models import Collage, CollageState, Photo, PhotoState, PrintJob, Target
-from backend.queue import RENDER_PRINT, RUN_COLLAGE, TaskQueue
+from backend.queue import INDEX_LIBRARY, RENDER_PRINT, RUN_COLLAGE, TaskQueue
 from backend.services import access
 from backend.services.access import Action, Principal
 from backend.services.errors import Conflict, InvalidInput, NotFound, TooManyJobs
@@ -166,7 +166,7 @@ def create_collage(session: Session, principal: Principal, settings: Settings,
     seed = request.seed if request.seed is not None else random.SystemRandom().randrange(2**31)
     job = Collage(library_id=library.id, params=params, preset=request.preset, seed=seed,
                   target_key=target.key, target_id=target.id, parent_id=parent_id,
-                  created_by=principal.user_id,
+                  created_by=principal.user_id, enqueued_at=now(),
                   levels=int(params["levels"]))
     session.add(job)
     session.flush()
@@ -175,7 +175,39 @@ def create_collage(session: Session, principal: Principal, settings: Settings,
 
 
 def enqueue(queue: TaskQueue, job: Collage) -> None:
+    """Send the job's task (the caller has committed the row)."""
     queue.send(RUN_COLLAGE, [job.id])
+
+
+#: A queued job whose task was sent longer ago than this is sent again.
+REQUEUE_AFTER = timedelta(minutes=5)
+
+
+def reconcile(session: Session, queue: TaskQueue, *, lease: timedelta = LEASE,
+              requeue_after: timedelta = REQUEUE_AFTER) -> list[str]:
+    """Send again the tasks of jobs that no worker holds: running ones whose heartbeat
+    is older than the lease (their worker died), queued ones sent longer ago than
+    ``requeue_after`` (the broker may have lost the message: a Redis restart). A
+    duplicate delivery finds the job taken or finished and does nothing."""
+    stale = now() - lease
+    old = now() - requeue_after
+    query = sa.select(Collage).where(sa.or_(
+        sa.and_(Collage.state == CollageState.RUNNING,
+                sa.or_(Collage.heartbeat_at.is_(None), Collage.heartbeat_at < stale)),
+        sa.and_(Collage.state == CollageState.QUEUED,
+                sa.or_(Collage.enqueued_at.is_(None), Collage.enqueued_at < old))))
+    sent = []
+    for job in session.scalars(query):
+        enqueue(queue, job)
+        job.enqueued_at = now()
+        sent.append(job.id)
+    session.commit()
+    # photos waiting since before then: their indexing task may be lost too (idempotent)
+    waiting = session.scalars(sa.select(Photo.library_id).distinct().where(
+        Photo.state == PhotoState.PENDING, Photo.created_at < old))
+    for library_id in waiting:
+        queue.send(INDEX_LIBRARY, [library_id])
+    return sent
 
 
 def list_collages(session: Session, principal: Principal, *, offset: int = 0,

@@ -202,6 +202,7 @@ def upgrade() -> None:
     )
     with op.batch_alter_table("collages", schema=None) as batch_op:
         batch_op.add_column(sa.Column("created_by", sa.String(length=36), nullable=True))
+        batch_op.add_column(sa.Column("enqueued_at", sa.DateTime(timezone=True), nullable=True))
         batch_op.create_foreign_key(
             batch_op.f("fk_collages_created_by_users"),
             "users",
@@ -257,6 +258,7 @@ def downgrade() -> None:
     with op.batch_alter_table("collages", schema=None) as batch_op:
         batch_op.drop_constraint(batch_op.f("fk_collages_created_by_users"), type_="foreignkey")
         batch_op.drop_column("created_by")
+        batch_op.drop_column("enqueued_at")
 
     op.drop_table("library_shares")
     with op.batch_alter_table("memberships", schema=None) as batch_op:
