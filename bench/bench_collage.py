@@ -41,14 +41,16 @@ import numpy as np
 from common import (
     REPO,
     SHARED,
+    code_line,
     code_version,
+    contact_sheet,
     dump_json,
     log,
-    machine,
     machine_line,
     peak_rss_bytes,
     pool_peak_rss,
     release_memory,
+    report_header,
     reset_peak_rss,
     summary,
     timed,
@@ -57,7 +59,7 @@ from common import (
 
 from worker.engine import pipeline
 from worker.engine.index import IndexFinished, find_images, update_index
-from worker.engine.io import encode_jpeg, read_image, to_uint8, write_png
+from worker.engine.io import encode_jpeg, read_image, write_png
 from worker.engine.parallel import process_pool
 from worker.engine.params import make_params
 from worker.engine.store import Library
@@ -482,28 +484,10 @@ def bench_quality(
 # --------------------------------------------------------------------------- report
 
 
-def render_sheet(rows: list[tuple[str, list[np.ndarray]]], gap: int = 8) -> np.ndarray:
-    """Rows of (name, [target, uncorrected, corrected]) images under column titles, each row
-    captioned, each image centred in its column (columns as wide as the widest image)."""
-    font, caption = cv2.FONT_HERSHEY_SIMPLEX, 24
-    cell_w = max(im.shape[1] for _, images in rows for im in images)
-    columns = max(len(images) for _, images in rows)
-    heights = [max(im.shape[0] for im in images) for _, images in rows]
-    shape = (caption + sum(caption + h + gap for h in heights), gap + columns * (cell_w + gap), 3)
-    sheet = np.full(shape, 255, np.uint8)
-    for col, title in enumerate(("target", "uncorrected (strength 0)", "corrected")):
-        x = gap + col * (cell_w + gap)
-        cv2.putText(sheet, title, (x, 18), font, 0.55, (25, 25, 25), 1, cv2.LINE_AA)
-    y = caption
-    for (name, images), height in zip(rows, heights, strict=True):
-        text = f"{name} (balanced, {SIZE} px, seed {SEED})"
-        cv2.putText(sheet, text, (gap, y + 17), font, 0.5, (75, 75, 75), 1, cv2.LINE_AA)
-        for col, image in enumerate(images):
-            h, w = image.shape[:2]
-            left = gap + col * (cell_w + gap) + (cell_w - w) // 2
-            sheet[y + caption : y + caption + h, left : left + w] = to_uint8(image)
-        y += caption + height + gap
-    return sheet
+def render_sheet(rows: list[tuple[str, list[np.ndarray]]]) -> np.ndarray:
+    """Rows of (name, [target, uncorrected, corrected]) images (see ``contact_sheet``)."""
+    return contact_sheet(rows, ("target", "uncorrected (strength 0)", "corrected"),
+                         f"balanced, {SIZE} px, seed {SEED}")
 
 
 def _mb(value: float) -> str:
@@ -673,24 +657,17 @@ def _quality_markdown(quality: dict[str, Any]) -> list[str]:
     return lines
 
 
-def _code_line(code: Mapping[str, Any]) -> str:
-    dirty = code["uncommitted"]
-    return f"commit `{code['commit']}` ({code['subject']})" + (
-        f", uncommitted: {', '.join(f'`{d}`' for d in dirty)}" if dirty else ", clean"
-    )
-
-
 def render_markdown(report: dict[str, Any]) -> str:
     m = report["machine"]
     lines = [
         "# Collage benchmark",
         "",
         f"- Machine: {machine_line(m)}",
-        f"- Code: {_code_line(report['code_at_start'])}",
+        f"- Code: {code_line(report['code_at_start'])}",
         *(
             [
                 "- **The engine's sources changed during the run** (now "
-                f"{_code_line(report['code_at_end'])}): modules already imported kept the old "
+                f"{code_line(report['code_at_end'])}): modules already imported kept the old "
                 "code; compare with a clean rerun."
             ]
             if report.get("code_changed_during_run")
@@ -717,15 +694,7 @@ def image_files(folder: Path) -> dict[str, Path]:
 
 
 def run(args: argparse.Namespace) -> dict[str, Any] | None:
-    python = Path(sys.executable)
-    if python.is_relative_to(REPO):
-        python = python.relative_to(REPO)
-    report: dict[str, Any] = {
-        "machine": machine(),
-        "code_at_start": code_version(),
-        "quick": args.quick,
-        "command": " ".join([str(python), *sys.argv]),
-    }
+    report: dict[str, Any] = report_header(quick=args.quick)
     missing = [p for p in (args.photos, args.targets) if not p.is_dir()]
     if missing:
         log(

@@ -15,7 +15,7 @@ import statistics
 import subprocess
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -89,6 +89,14 @@ def code_version(paths: Sequence[str] = ("worker", "backend")) -> dict[str, Any]
         "uncommitted": dirty.splitlines() if dirty else [],
         "newest_source_mtime": newest,
     }
+
+
+def code_line(code: Mapping[str, Any]) -> str:
+    """The code version of a report (``code_version()``) as one markdown line."""
+    dirty = code["uncommitted"]
+    return f"commit `{code['commit']}` ({code['subject']})" + (
+        f", uncommitted: {', '.join(f'`{d}`' for d in dirty)}" if dirty else ", clean"
+    )
 
 
 def machine_line(m: dict[str, Any]) -> str:
@@ -225,3 +233,39 @@ def write_json(path: Path, report: dict[str, Any]) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     with path.open("w") as handle:
         dump_json(report, handle)
+
+
+def contact_sheet(rows: list[tuple[str, list[np.ndarray]]], titles: Sequence[str], note: str,
+                  gap: int = 8) -> np.ndarray:
+    """Rows of (name, images) under column ``titles``, each row captioned
+    "name (note)", each image centred in its column (as wide as the widest image)."""
+    from worker.engine.io import to_uint8
+
+    font, caption = cv2.FONT_HERSHEY_SIMPLEX, 24
+    cell_w = max(im.shape[1] for _, images in rows for im in images)
+    columns = max(len(titles), max(len(images) for _, images in rows))
+    heights = [max(im.shape[0] for im in images) for _, images in rows]
+    shape = (caption + sum(caption + h + gap for h in heights), gap + columns * (cell_w + gap), 3)
+    sheet = np.full(shape, 255, np.uint8)
+    for col, title in enumerate(titles):
+        x = gap + col * (cell_w + gap)
+        cv2.putText(sheet, title, (x, 18), font, 0.55, (25, 25, 25), 1, cv2.LINE_AA)
+    y = caption
+    for (name, images), height in zip(rows, heights, strict=True):
+        cv2.putText(sheet, f"{name} ({note})", (gap, y + 17), font, 0.5, (75, 75, 75), 1,
+                    cv2.LINE_AA)
+        for col, image in enumerate(images):
+            h, w = image.shape[:2]
+            left = gap + col * (cell_w + gap) + (cell_w - w) // 2
+            sheet[y + caption : y + caption + h, left : left + w] = to_uint8(image)
+        y += caption + height + gap
+    return sheet
+
+
+def report_header(*, quick: bool) -> dict[str, Any]:
+    """What every report starts with: machine, code version, mode and the command line."""
+    python = Path(sys.executable)
+    if python.is_relative_to(REPO):
+        python = python.relative_to(REPO)
+    return {"machine": machine(), "code_at_start": code_version(), "quick": quick,
+            "command": " ".join([str(python), *sys.argv])}
