@@ -273,8 +273,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--count", type=int, default=None,
                         help="number of photos (subset or replicated)")
     parser.add_argument("--repeat", type=int, default=3, help="timed runs per measurement")
+    parser.add_argument("--quick", action="store_true",
+                        help="100 photos, 1 timed run (what `make bench BENCH_ARGS=--quick` runs)")
     parser.add_argument("--json", action="store_true", help="print the report as JSON")
     args = parser.parse_args(argv)
+    if args.quick:
+        args.count, args.repeat = args.count or 100, 1
     report = run(args.photos, args.count, args.repeat)
     if args.json:
         json.dump(report, sys.stdout, indent=2)
