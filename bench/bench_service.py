@@ -108,6 +108,12 @@ def main(argv: list[str] | None = None) -> int:
                    PHOTOCOLLAGE_DATABASE_URL=settings.resolved_database_url,
                    PHOTOCOLLAGE_BROKER_URL=args.broker)
         with TestClient(create_app(settings)) as api:
+            signed = api.post("/auth/signup", json={"email": "bench@example.com",
+                                                    "password": "benchmark password"}).json()
+            token = api.post("/tokens", json={"name": "bench"},
+                             headers={"X-CSRF-Token": signed["csrf_token"]}).json()["token"]
+            api.cookies.clear()
+            api.headers["Authorization"] = f"Bearer {token}"
             library = api.post("/libraries", json={"name": "bench"}).json()["id"]
             photos = sorted(p for p in args.photos.iterdir() if p.is_file())
             for i in range(0, len(photos), 50):
