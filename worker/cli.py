@@ -98,29 +98,19 @@ def create_sample_library(settings) -> str | None:
 
 
 def requeue_orphans(settings) -> int:
-    """Enqueue again the jobs the database says are queued or running but that no
-    live worker holds (a delivery finding one taken does nothing), and the indexing of
-    libraries with photos still pending (indexing is idempotent)."""
-    import sqlalchemy as sa
-
-    from backend.db.models import Photo, PhotoState
+    """At start: send again every job the database says is queued or running but no live
+    worker holds, and the indexing of pending photos (``jobs.reconcile`` with no grace)."""
     from backend.db.session import create_engine_for, session_factory
     from backend.queue import TaskQueue
-    from backend.services import jobs, libraries
+    from backend.services import jobs
 
     engine = create_engine_for(settings.resolved_database_url)
     queue = TaskQueue(settings)
     try:
         with session_factory(engine)() as session:
-            lease = timedelta(seconds=settings.job_lease_seconds)
-            orphans = jobs.orphaned_jobs(session, lease=lease)
-            for job in orphans:
-                jobs.enqueue(queue, job)
-            pending = session.scalars(sa.select(Photo.library_id).distinct()
-                                      .where(Photo.state == PhotoState.PENDING))
-            for library_id in pending:
-                libraries.queue_index(queue, library_id)
-            return len(orphans)
+            return len(jobs.reconcile(session, queue,
+                                      lease=timedelta(seconds=settings.job_lease_seconds),
+                                      requeue_after=timedelta(0)))
     finally:
         queue.close()
         engine.dispose()

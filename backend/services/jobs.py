@@ -20,9 +20,9 @@ import sqlalchemy as sa
 from sqlalchemy.orm import Session
 
 from backend import events
-from backend.db.models import Collage, CollageState, Photo, PhotoState, PrintJob, Target
+from backend.db.models import Collage, CollageState, Photo, PhotoState, PrintJob, Target, Team
 from backend.queue import INDEX_LIBRARY, RENDER_PRINT, RUN_COLLAGE, TaskQueue
-from backend.services import access
+from backend.services import access, teams
 from backend.services.access import Action, Principal
 from backend.services.errors import Conflict, InvalidInput, NotFound, TooManyJobs
 from backend.services.images import inspect_image
@@ -146,9 +146,6 @@ def create_collage(session: Session, principal: Principal, settings: Settings,
         msg = (f"library {library.name!r} has {indexed} indexed photo(s); a collage needs at "
                f"least {MIN_PHOTOS}: upload more photos first")
         raise Conflict(msg, code="library_too_small", details={"field": "library_id"})
-    from backend.db.models import Team
-    from backend.services import teams
-
     team = session.get(Team, library.team_id) if library.team_id else None
     allowed_jobs = teams.quota(settings, team).max_concurrent_jobs
     if teams.active_jobs(session, library) >= allowed_jobs:
@@ -230,7 +227,7 @@ def cancel(session: Session, principal: Principal, collage_id: str) -> Collage:
         msg = f"the job has already {job.state.value}"
         raise Conflict(msg, code="job_finished")
     if job.state == CollageState.QUEUED:
-        _finish(session, job, CollageState.CANCELLED)
+        _finish(job, CollageState.CANCELLED)
         events.publish(session, job.id, events.CancelledEvent())
     else:
         job.cancel_requested = True
@@ -303,7 +300,7 @@ def claim(session: Session, collage_id: str, *, lease: timedelta = LEASE,
     if job is None or CollageState(job.state).finished:
         return None
     if job.cancel_requested:
-        _finish(session, job, CollageState.CANCELLED)
+        _finish(job, CollageState.CANCELLED)
         events.publish(session, job.id, events.CancelledEvent())
         session.commit()
         return None
@@ -352,7 +349,7 @@ def update_progress(session: Session, job_id: str, attempt: int, **values: Any) 
     return result.rowcount == 1
 
 
-def _finish(session: Session, job: Collage, state: CollageState, **values: Any) -> None:
+def _finish(job: Collage, state: CollageState, **values: Any) -> None:
     job.state = state
     job.finished_at = now()
     job.heartbeat_at = None
@@ -367,13 +364,3 @@ def finish(session: Session, job_id: str, attempt: int, state: CollageState,
         sa.update(Collage).where(*_owned(job_id, attempt))
         .values(state=state, finished_at=now(), heartbeat_at=None, **values))
     return result.rowcount == 1
-
-
-def orphaned_jobs(session: Session, *, lease: timedelta = LEASE) -> list[Collage]:
-    """Jobs the database says are queued or running but no live worker holds."""
-    stale = now() - lease
-    query = sa.select(Collage).where(
-        sa.or_(Collage.state == CollageState.QUEUED,
-               sa.and_(Collage.state == CollageState.RUNNING,
-                       sa.or_(Collage.heartbeat_at.is_(None), Collage.heartbeat_at < stale))))
-    return list(session.scalars(query))

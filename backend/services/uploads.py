@@ -20,9 +20,9 @@ from typing import BinaryIO, Literal
 import sqlalchemy as sa
 from sqlalchemy.orm import Session
 
-from backend.db.models import Library, Photo, Target
-from backend.services import archives
-from backend.services.errors import InvalidInput, LimitExceeded
+from backend.db.models import Library, Photo, Target, Team
+from backend.services import archives, audit, teams
+from backend.services.errors import InvalidInput
 from backend.services.images import inspect_image
 from backend.settings import Settings
 from backend.storage import ObjectTooLarge, Storage
@@ -72,9 +72,6 @@ class _Batch:
         self.seen: dict[str, str] = {}  # sha256 -> photo id, for this library
         self.count = session.scalar(
             sa.select(sa.func.count()).where(Photo.library_id == library.id)) or 0
-        from backend.db.models import Team
-        from backend.services import teams
-
         team = session.get(Team, library.team_id) if library.team_id else None
         self.quota = teams.quota(settings, team)
         self.space = "the team's" if team else "your"
@@ -198,8 +195,6 @@ def add_uploads(session: Session, storage: Storage, settings: Settings, library:
     # counted, not carried: concurrent uploads to one library must not undercount
     library.photo_count = session.scalar(
         sa.select(sa.func.count()).where(Photo.library_id == library.id)) or 0
-    from backend.services import audit
-
     accepted = [r for r in batch.results if r.status == "accepted"]
     if accepted:
         audit.record(session, library.team_id, user_id, "photos.uploaded", "library",
@@ -215,9 +210,3 @@ def _peek(stream: BinaryIO) -> bytes:
     head = stream.read(8)
     stream.seek(0)
     return head
-
-
-def check_target_upload(size: int | None, settings: Settings) -> None:
-    if size is not None and size > settings.max_image_bytes:
-        msg = f"the target is larger than the limit of {settings.max_image_bytes:,} bytes"
-        raise LimitExceeded(msg, code="target_too_large")
