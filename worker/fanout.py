@@ -58,6 +58,20 @@ def worker_name() -> str:
     return f"{socket.gethostname()}:{os.getpid()}"
 
 
+_TARGETS: dict[Path, Any] = {}
+
+
+def _job_target(workdir: Path) -> Any:
+    """The job's matching target, read once per process and job (not once per chunk)."""
+    target = _TARGETS.get(workdir)
+    if target is None:
+        with open(workdir / _TARGET, "rb") as handle:
+            target = pickle.load(handle)
+        _TARGETS.clear()  # one job at a time per process
+        _TARGETS[workdir] = target
+    return target
+
+
 def compute_chunk(pass_dir: Path, index: int) -> str | None:
     """Claim chunk ``index`` of the pass in ``pass_dir`` and match it; returns who
     computed it, or None if it was claimed already or the pass is gone."""
@@ -67,8 +81,7 @@ def compute_chunk(pass_dir: Path, index: int) -> str | None:
     try:
         with open(pass_dir / "pass.pkl", "rb") as handle:
             library_path, params = pickle.load(handle)
-        with open(pass_dir.parent / _TARGET, "rb") as handle:
-            target = pickle.load(handle)
+        target = _job_target(pass_dir.parent)
         with open(chunk, "rb") as handle:
             jobs = pickle.load(handle)
     except FileNotFoundError:  # the job finished or was cancelled meanwhile

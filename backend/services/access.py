@@ -59,8 +59,12 @@ def _hidden(noun: str, ident: str) -> NotFound:
     return NotFound(f"no {noun} with id {ident!r}", code=f"{noun}_not_found")
 
 
-def _forbidden(noun: str, action: Action) -> Forbidden:
-    return Forbidden(f"you may see this {noun} but not {action.value} it", code="forbidden")
+def _enforce(level: str | None, noun: str, ident: str, action: Action) -> None:
+    """None (invisible) -> 404; reading needs any level, everything else ``"manage"``."""
+    if level is None:
+        raise _hidden(noun, ident)
+    if action not in _READING and level != "manage":
+        raise Forbidden(f"you may see this {noun} but not {action.value} it", code="forbidden")
 
 
 # --------------------------------------------------------------------------- libraries
@@ -88,11 +92,8 @@ def library_level(session: Session, principal: Principal, library: Library) -> s
 def library(session: Session, principal: Principal, library_id: str,
             action: Action = Action.READ) -> Library:
     row = session.get(Library, library_id)
-    level = library_level(session, principal, row) if row is not None else None
-    if level is None:
-        raise _hidden("library", library_id)
-    if action not in _READING and level != "manage":
-        raise _forbidden("library", action)
+    _enforce(library_level(session, principal, row) if row else None, "library", library_id,
+             action)
     return row
 
 
@@ -132,11 +133,8 @@ def collage_level(session: Session, principal: Principal, job: Collage) -> str |
 def collage(session: Session, principal: Principal, collage_id: str,
             action: Action = Action.READ) -> Collage:
     row = session.get(Collage, collage_id)
-    level = collage_level(session, principal, row) if row is not None else None
-    if level is None:
-        raise _hidden("collage", collage_id)
-    if action not in _READING and level != "manage":
-        raise _forbidden("collage", action)
+    _enforce(collage_level(session, principal, row) if row else None, "collage", collage_id,
+             action)
     return row
 
 

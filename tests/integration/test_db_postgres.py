@@ -2,19 +2,18 @@
 
 from __future__ import annotations
 
-import uuid
 from collections.abc import Iterator
 
 import pytest
 import sqlalchemy as sa
 from alembic.autogenerate import compare_metadata
 from alembic.migration import MigrationContext
-from sqlalchemy.engine import make_url
 from sqlalchemy.orm import Session
 
 from backend.db.migrate import downgrade, upgrade
 from backend.db.models import Base
 from backend.db.session import create_engine_for, session_factory
+from tests.integration.conftest import throwaway_schema
 from tests.unit.backend.db.roundtrip import (
     check_cascading_delete,
     check_constraints,
@@ -29,17 +28,8 @@ pytestmark = pytest.mark.postgres
 @pytest.fixture(scope="module")
 def schema_url(database_url: str) -> Iterator[str]:
     """A URL whose connections use a fresh schema ``pc_test_<random>`` (dropped afterwards)."""
-    schema = f"pc_test_{uuid.uuid4().hex[:12]}"
-    admin = sa.create_engine(database_url)
-    with admin.begin() as connection:
-        connection.execute(sa.text(f'CREATE SCHEMA "{schema}"'))
-    url = make_url(database_url).update_query_dict({"options": f"-csearch_path={schema}"})
-    try:
-        yield url.render_as_string(hide_password=False)
-    finally:
-        with admin.begin() as connection:
-            connection.execute(sa.text(f'DROP SCHEMA "{schema}" CASCADE'))
-        admin.dispose()
+    with throwaway_schema(database_url) as url:
+        yield url
 
 
 @pytest.fixture(scope="module")
