@@ -24,7 +24,6 @@ import contextlib
 import os
 import re
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -35,6 +34,8 @@ from typing import Any
 
 import httpx
 import pytest
+
+from tests.integration.workers import free_port, start_serve
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent.parent
@@ -96,12 +97,6 @@ def chromium_path() -> str:
 
 # -- the service --------------------------------------------------------------------------
 
-def free_port() -> int:
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        return sock.getsockname()[1]
-
-
 @dataclass
 class Served:
     base_url: str
@@ -115,14 +110,8 @@ def served(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Served]:
     """``photocollage serve`` on a fresh data folder and a free port."""
     tmp = tmp_path_factory.mktemp("browser-serve")
     port = free_port()
-    env = {k: v for k, v in os.environ.items() if not k.startswith("PHOTOCOLLAGE_")}
-    env["PHOTOCOLLAGE_JOB_LEASE_SECONDS"] = "4"
     log_path = tmp / "serve.log"
-    with open(log_path, "wb") as out:
-        process = subprocess.Popen(
-            [sys.executable, "-m", "worker.cli", "serve", "--data-dir", str(tmp / "data"),
-             "--port", str(port)],
-            cwd=ROOT, env=env, stdout=out, stderr=subprocess.STDOUT, start_new_session=True)
+    process = start_serve(tmp / "data", port, log_path, job_lease_seconds="4")
     served = Served(f"http://127.0.0.1:{port}", tmp / "data", log_path, process)
     try:
         deadline = time.monotonic() + 90

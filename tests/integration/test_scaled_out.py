@@ -12,8 +12,7 @@ import httpx
 import pytest
 import yaml
 
-from tests.integration.test_serve import free_port
-from tests.integration.workers import wait_for
+from tests.integration.workers import free_port, wait_for
 from worker.engine.cli import build_parser
 
 REPO = Path(__file__).resolve().parents[2]

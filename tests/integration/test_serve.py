@@ -13,9 +13,7 @@ import io
 import json
 import os
 import signal
-import socket
 import subprocess
-import sys
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -25,14 +23,8 @@ import pytest
 from PIL import Image
 
 from tests.integration.api.conftest import jpeg_bytes, zip_bytes
-from tests.integration.workers import children, parse_sse, wait_for
+from tests.integration.workers import children, free_port, parse_sse, start_serve, wait_for
 from worker.engine.cli import demo_sources
-
-
-def free_port() -> int:
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        return sock.getsockname()[1]
 
 
 class Served:
@@ -51,14 +43,8 @@ class Served:
 def served(tmp_path_factory) -> Iterator[Served]:
     tmp = tmp_path_factory.mktemp("serve")
     port = free_port()
-    env = {k: v for k, v in os.environ.items() if not k.startswith("PHOTOCOLLAGE_")}
-    env["PHOTOCOLLAGE_JOB_LEASE_SECONDS"] = "4"
     log = tmp / "serve.log"
-    with open(log, "wb") as out:
-        process = subprocess.Popen(
-            [sys.executable, "-m", "worker.cli", "serve", "--data-dir", str(tmp / "data"),
-             "--port", str(port)], env=env, stdout=out, stderr=subprocess.STDOUT,
-            start_new_session=True)
+    process = start_serve(tmp / "data", port, log, job_lease_seconds="4")
     served = Served(process, f"http://127.0.0.1:{port}", log)
 
     def up():
@@ -208,13 +194,7 @@ def test_ctrl_c_stops_the_service_cleanly(served: Served) -> None:
 
 
 def test_a_killed_serve_leaves_no_worker_behind(tmp_path) -> None:
-    port = free_port()
-    env = {k: v for k, v in os.environ.items() if not k.startswith("PHOTOCOLLAGE_")}
-    env["PHOTOCOLLAGE_SAMPLE_LIBRARY"] = "false"
-    process = subprocess.Popen(
-        [sys.executable, "-m", "worker.cli", "serve", "--data-dir", str(tmp_path / "data"),
-         "--port", str(port)], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-        start_new_session=True)
+    process = start_serve(tmp_path / "data", free_port(), None, sample_library="false")
     try:
         def worker_pids():
             return [p for p in children(process.pid)

@@ -66,6 +66,31 @@ class CeleryWorker:
         self._log_file.close()
 
 
+def free_port() -> int:
+    import socket
+
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return sock.getsockname()[1]
+
+
+def start_serve(data_dir: Path, port: int, log: Path | None, **env_extra: str
+                ) -> subprocess.Popen:
+    """``photocollage serve`` in its own session, on the embedded default (no
+    PHOTOCOLLAGE_* from the caller's environment but ``env_extra``)."""
+    env = {k: v for k, v in os.environ.items() if not k.startswith("PHOTOCOLLAGE_")}
+    env.update({f"PHOTOCOLLAGE_{k.upper()}": v for k, v in env_extra.items()})
+    out = open(log, "wb") if log else subprocess.DEVNULL  # noqa: SIM115 - closed below
+    try:
+        return subprocess.Popen(
+            [sys.executable, "-m", "worker.cli", "serve", "--data-dir", str(data_dir),
+             "--port", str(port)], env=env, stdout=out, stderr=subprocess.STDOUT,
+            cwd=Path(__file__).resolve().parents[2], start_new_session=True)
+    finally:
+        if log:
+            out.close()
+
+
 def parse_sse(lines: Iterable[str], *, stop_after: int | None = None
               ) -> list[tuple[int, str, dict]]:
     """``(id, event, data)`` of each server-sent event in ``lines``."""
