@@ -96,15 +96,16 @@ def _cached_features(context: WorkerContext, target_key: str, target, params):
     return features
 
 
-def run(context: WorkerContext, job_id: str) -> str:
-    """Run the job if this delivery should; return what happened. Raises
-    :class:`jobs.Busy` when a live worker holds the job (retry later)."""
+def run(context: WorkerContext, delivered_id: str) -> str:
+    """Run the job this delivery claims (the fairest waiting one, see
+    :func:`jobs.claim`); return what happened. Raises :class:`jobs.Busy` when a
+    live worker holds the delivered job and nothing else waits (retry later)."""
     settings = context.settings
     with context.sessions() as session:
-        job = jobs.claim(session, job_id, lease=lease(settings), worker=worker_name())
+        job = jobs.claim(session, delivered_id, lease=lease(settings), worker=worker_name())
         if job is None:
             return "nothing to do"
-    attempt = job.attempts
+    job_id, attempt = job.id, job.attempts
     for old in settings.work_dir.glob(f"{job_id}-*"):
         shutil.rmtree(old, ignore_errors=True)
     heartbeat = Heartbeat(context, job_id, attempt,

@@ -13,6 +13,7 @@ is the same.
 
 from __future__ import annotations
 
+import logging
 import math
 import os
 import pickle
@@ -26,6 +27,8 @@ from typing import Any
 
 from backend.queue import MATCH_CHUNK, TaskQueue
 from worker.engine.pipeline import match_in_worker
+
+log = logging.getLogger(__name__)
 
 #: Seconds a claimed chunk may take before the job's worker computes it itself.
 CLAIM_TIMEOUT = 120.0
@@ -132,9 +135,18 @@ class SharedRunner:
         for i, part in enumerate(parts):
             _atomic_pickle(pass_dir / f"chunk{i}.pkl", list(part))
         if self.queue is not None:
-            for i in range(len(parts)):
-                self.queue.send(MATCH_CHUNK, [str(pass_dir), i])
+            self._offer(pass_dir, len(parts))
         yield from self._collect(pass_dir, len(parts))
+
+    def _offer(self, pass_dir: Path, n: int) -> None:
+        """Send one ``match_chunk`` task per chunk; with the broker down (a Redis
+        restart) this process computes the chunks nobody else claims."""
+        for i in range(n):
+            try:
+                self.queue.send(MATCH_CHUNK, [str(pass_dir), i])
+            except Exception as exc:  # kombu's OperationalError and the like
+                log.warning("the broker refused match chunks (%s); computing them here", exc)
+                return
 
     def _collect(self, pass_dir: Path, n: int) -> Iterator[list]:
         claimed_at: dict[int, float] = {}

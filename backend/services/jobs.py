@@ -3,8 +3,9 @@ and the worker's side of the job row (claim with a lease, heartbeat, finish).
 
 The job row is the truth about a job's state. A worker *claims* a job with a
 compare-and-set on ``attempts``; while it runs, it renews ``heartbeat_at``; a
-delivery that finds the job running with a fresh heartbeat is a duplicate and
-backs off, one that finds it stale takes the job over (its worker died).
+job found running with a stale heartbeat has lost its worker and is taken over.
+A delivery runs the fairest queued job (round-robin between teams), not
+necessarily its own: the queue order is the database's, not the broker's.
 """
 
 from __future__ import annotations
@@ -20,7 +21,16 @@ import sqlalchemy as sa
 from sqlalchemy.orm import Session
 
 from backend import events
-from backend.db.models import Collage, CollageState, Photo, PhotoState, PrintJob, Target, Team
+from backend.db.models import (
+    Collage,
+    CollageState,
+    Library,
+    Photo,
+    PhotoState,
+    PrintJob,
+    Target,
+    Team,
+)
 from backend.queue import INDEX_LIBRARY, RENDER_PRINT, RUN_COLLAGE, TaskQueue
 from backend.services import access, teams
 from backend.services.access import Action, Principal
@@ -290,38 +300,86 @@ def heartbeat_interval(lease: timedelta) -> float:
     return lease.total_seconds() / 5.0
 
 
+def fair_order(session: Session) -> list[Collage]:
+    """Queued jobs, the one to run next first: round-robin between quota spaces (a
+    team, or a person's own libraries). A space with fewer running jobs goes first,
+    then the one whose last job started longest ago, then the oldest job; so 5 jobs
+    from team A queued before 5 from B start A, B, A, B, ... not A x 5."""
+    space = sa.func.coalesce(Library.team_id, Library.owner_id)
+    queued = session.execute(
+        sa.select(Collage, space).join(Library, Library.id == Collage.library_id)
+        .where(Collage.state == CollageState.QUEUED, Collage.cancel_requested.is_(False))
+        .order_by(Collage.created_at, Collage.id)).all()
+    if not queued:
+        return []
+    running: dict[Any, int] = {}
+    last_start: dict[Any, datetime] = {}
+    rows = session.execute(
+        sa.select(space, Collage.state, sa.func.count(), sa.func.max(Collage.started_at))
+        .join(Library, Library.id == Collage.library_id)
+        .where(Collage.started_at.is_not(None))
+        .group_by(space, Collage.state))
+    for key, state, count, started in rows:
+        if state == CollageState.RUNNING:
+            running[key] = running.get(key, 0) + count
+        if started is not None:
+            last_start[key] = max(last_start.get(key, started), started)
+    never = datetime.min.replace(tzinfo=UTC)
+    order = sorted(range(len(queued)), key=lambda i: (
+        running.get(queued[i][1], 0), last_start.get(queued[i][1], never), i))
+    return [queued[i][0] for i in order]
+
+
+def _stale_jobs(session: Session, lease: timedelta) -> list[Collage]:
+    """Running jobs whose worker stopped renewing the lease, longest silent first."""
+    return list(session.scalars(
+        sa.select(Collage).where(Collage.state == CollageState.RUNNING,
+                                 sa.or_(Collage.heartbeat_at.is_(None),
+                                        Collage.heartbeat_at < now() - lease))
+        .order_by(Collage.heartbeat_at)))
+
+
 def claim(session: Session, collage_id: str, *, lease: timedelta = LEASE,
           worker: str | None = None) -> Collage | None:
-    """Take the job for this delivery (committed); None if there is nothing to do.
+    """Take a job for this delivery (committed); None if there is nothing to do.
 
-    Raises :class:`Busy` when another worker holds it with a fresh heartbeat.
+    A delivery is a turn of a worker, not a promise to run its own job: it takes
+    over a job whose worker died, else the fairest queued job (:func:`fair_order`),
+    which need not be ``collage_id``: every job has its own message, so the
+    message of the job run here runs another one later. Raises :class:`Busy` when
+    ``collage_id`` is held by another live worker and nothing else is waiting.
     """
+    for candidate in [*_stale_jobs(session, lease), *fair_order(session)]:
+        if candidate.cancel_requested:  # its worker died before it could stop
+            _finish(candidate, CollageState.CANCELLED)
+            events.publish(session, candidate.id, events.CancelledEvent())
+            session.commit()
+        elif _take(session, candidate, worker):
+            return candidate
     job = session.get(Collage, collage_id, populate_existing=True)
-    if job is None or CollageState(job.state).finished:
-        return None
-    if job.cancel_requested:
-        _finish(job, CollageState.CANCELLED)
-        events.publish(session, job.id, events.CancelledEvent())
-        session.commit()
-        return None
-    if (job.state == CollageState.RUNNING and job.heartbeat_at is not None
-            and now() - job.heartbeat_at < lease):
-        raise Busy(collage_id)
+    if job is not None and job.state == CollageState.RUNNING:
+        raise Busy(collage_id)  # if its worker dies, this delivery takes it over
+    return None
+
+
+def _take(session: Session, job: Collage, worker: str | None) -> bool:
+    """Compare-and-set on ``attempts``: True if this delivery now owns ``job``."""
     seen = job.attempts
     claimed = session.execute(
         sa.update(Collage)
-        .where(Collage.id == job.id, Collage.attempts == seen)
+        .where(Collage.id == job.id, Collage.attempts == seen,
+               Collage.state.in_([CollageState.QUEUED, CollageState.RUNNING]))
         .values(state=CollageState.RUNNING, attempts=seen + 1, heartbeat_at=now(),
                 started_at=job.started_at or now(), stage="starting", error=None,
                 worker=worker)
     ).rowcount
     if claimed != 1:
         session.rollback()
-        raise Busy(collage_id)
+        return False
     events.publish(session, job.id, events.StateEvent(state="running", attempt=seen + 1))
     session.commit()
     session.refresh(job)
-    return job
+    return True
 
 
 def _owned(job_id: str, attempt: int) -> list[Any]:
