@@ -43,14 +43,16 @@ def inspect_image(path: str | Path, *, max_pixels: int) -> ImageInfo:
         raise InvalidInput("empty file", code="empty")
     try:
         with warnings.catch_warnings():
-            warnings.simplefilter("error", Image.DecompressionBombWarning)
+            # Pillow warns from ~89 MP on: max_pixels, checked below, is the limit that counts
+            warnings.simplefilter("ignore", Image.DecompressionBombWarning)
             with Image.open(path) as image:
                 info = ImageInfo(image.format or "", *image.size)
     except UnidentifiedImageError:
         msg = "not an image Photocollage can read (JPEG, PNG, WebP, TIFF, BMP, GIF or HEIC)"
         raise InvalidInput(msg, code="not_an_image") from None
-    except (Image.DecompressionBombError, Image.DecompressionBombWarning):
-        msg = f"too many pixels (limit {max_pixels:,}): possibly a decompression bomb"
+    except Image.DecompressionBombError:  # over twice Pillow's limit: never opened at all
+        limit = min(max_pixels, 2 * (Image.MAX_IMAGE_PIXELS or max_pixels))
+        msg = f"too many pixels (limit {limit:,}): possibly a decompression bomb"
         raise InvalidInput(msg, code="too_many_pixels") from None
     except (OSError, SyntaxError, ValueError) as exc:
         msg = f"corrupt image header: {exc}"

@@ -54,8 +54,10 @@ IMAGE_SUFFIXES: frozenset[str] = frozenset(
 
 DEFAULT_MAX_PIXELS = 100_000_000
 
-# Exceptions Pillow's decoders raise on damaged data.
-_DECODE_ERRORS = (OSError, SyntaxError, ValueError, EOFError, IndexError, TypeError, struct.error)
+# Exceptions Pillow's decoders raise on damaged data (RuntimeError: pillow-heif passes
+# libheif's errors on so, e.g. a size in the file that libheif refuses to allocate).
+_DECODE_ERRORS = (OSError, SyntaxError, ValueError, EOFError, IndexError, TypeError, struct.error,
+                  RuntimeError)
 _BOMB_PIXELS = re.compile(r"\((\d+) pixels\)")
 _WHITE = np.float32(1.0)
 
@@ -237,6 +239,8 @@ def _apply_icc(image: Image.Image) -> Image.Image:
 
 
 def _grey_to_rgb(grey: np.ndarray) -> np.ndarray:
+    # float images (TIFF mode F) may hold NaN or infinities: NaN reads as black
+    grey = np.nan_to_num(grey, nan=0.0, posinf=1.0, neginf=0.0)
     return np.repeat(np.clip(grey, 0.0, 1.0)[:, :, None].astype(np.float32), 3, axis=2)
 
 
