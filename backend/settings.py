@@ -52,6 +52,9 @@ class Settings(BaseSettings):
     requeue_after_seconds: float = Field(300.0, ge=1.0, description="A queued job sent this "
                                          "long ago is sent again (a broker that lost it).")
     sample_library: bool = Field(True, description="Create 'Sample photos' on first start.")
+    shutdown_grace_seconds: float = Field(5.0, ge=0.0, description="On SIGTERM/Ctrl-C, how "
+                                          "long open requests and event streams may go on "
+                                          "before they are closed (clients reconnect).")
 
     @property
     def resolved_database_url(self) -> str:

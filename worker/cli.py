@@ -201,7 +201,8 @@ def _serve(args: argparse.Namespace) -> int:
                              settings)
     supervisor.start()
     config = uvicorn.Config(create_app(settings), host=settings.host, port=settings.port,
-                            log_level="info", lifespan="on")
+                            log_level="info", lifespan="on",
+                            timeout_graceful_shutdown=settings.shutdown_grace_seconds)
     server = uvicorn.Server(config)
     print(f"Photocollage is running at http://{settings.host}:{settings.port}/ "
           f"(API docs at /docs; data in {settings.data_dir}); Ctrl-C stops it", flush=True)
@@ -222,8 +223,11 @@ def _api(args: argparse.Namespace) -> int:
     import uvicorn
 
     settings = _settings_from(args)
+    # an open event stream would hold a graceful shutdown forever: close it after
+    # the grace, its client resumes from Last-Event-ID on another (or the next) API
     uvicorn.run("backend.main:create_app", factory=True, host=settings.host,
-                port=settings.port, proxy_headers=True)
+                port=settings.port, proxy_headers=True,
+                timeout_graceful_shutdown=settings.shutdown_grace_seconds)
     return EXIT_OK
 
 

@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+import itertools
 import json
 import os
 import signal
 import subprocess
 import sys
 import time
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Iterator, Mapping
 from pathlib import Path
 
 
@@ -91,10 +92,8 @@ def start_serve(data_dir: Path, port: int, log: Path | None, **env_extra: str
             out.close()
 
 
-def parse_sse(lines: Iterable[str], *, stop_after: int | None = None
-              ) -> list[tuple[int, str, dict]]:
-    """``(id, event, data)`` of each server-sent event in ``lines``."""
-    events: list[tuple[int, str, dict]] = []
+def iter_sse(lines: Iterable[str]) -> Iterator[tuple[int, str, dict]]:
+    """``(id, event, data)`` of each server-sent event in ``lines``, as they come."""
     current: dict = {}
     for line in lines:
         if line.startswith("id: "):
@@ -104,11 +103,14 @@ def parse_sse(lines: Iterable[str], *, stop_after: int | None = None
         elif line.startswith("data: "):
             current["data"] = json.loads(line[6:])
         elif not line and "id" in current:
-            events.append((current["id"], current["event"], current["data"]))
+            yield current["id"], current["event"], current["data"]
             current = {}
-            if stop_after is not None and len(events) >= stop_after:
-                break
-    return events
+
+
+def parse_sse(lines: Iterable[str], *, stop_after: int | None = None
+              ) -> list[tuple[int, str, dict]]:
+    """Every server-sent event in ``lines`` (the first ``stop_after`` of them)."""
+    return list(itertools.islice(iter_sse(lines), stop_after))
 
 
 def children(pid: int) -> list[int]:
