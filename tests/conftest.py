@@ -103,3 +103,51 @@ def sample_store(tmp_path_factory: pytest.TempPathFactory) -> Path:
     for _ in update_index(sources, store, workers=1):
         pass
     return store
+
+
+class SmallDisk:
+    """A real size-limited filesystem (tmpfs) mounted at ``path``: writes past its size
+    fail with ENOSPC, and :meth:`read_only` remounts it so that they fail with EROFS."""
+
+    def __init__(self, path: Path, size: str) -> None:
+        import subprocess
+
+        self.path = path
+        path.mkdir(parents=True, exist_ok=True)
+        mounted = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs",
+                                  str(path)], capture_output=True, text=True)
+        if mounted.returncode != 0:
+            pytest.skip(f"cannot mount a tmpfs here (needs root): {mounted.stderr.strip()}")
+
+    def _remount(self, mode: str) -> None:
+        import subprocess
+
+        subprocess.run(["mount", "-o", f"remount,{mode}", str(self.path)], check=True)
+
+    def read_only(self) -> None:
+        self._remount("ro")
+
+    def writable(self) -> None:
+        self._remount("rw")
+
+    def fill(self) -> None:
+        """Take every free byte (a file ``filler`` at the root)."""
+        with open(self.path / "filler", "wb") as out:
+            try:
+                while True:
+                    out.write(b"\0" * 65536)
+            except OSError:
+                pass
+
+    def unmount(self) -> None:
+        import subprocess
+
+        subprocess.run(["umount", "-l", str(self.path)], check=False)
+
+
+@pytest.fixture
+def small_disk(tmp_path: Path):
+    """A 2 MiB disk at ``tmp_path / "disk"`` (see :class:`SmallDisk`)."""
+    disk = SmallDisk(tmp_path / "disk", "2m")
+    yield disk
+    disk.unmount()

@@ -18,6 +18,8 @@ import sqlalchemy as sa
 from backend import events
 from backend.db.models import Collage, CollageState, Photo, PhotoState
 from backend.services import jobs
+from backend.storage import CorruptObject, StorageUnavailable
+from backend.storage.base import unwritable
 from worker.context import WorkerContext
 from worker.engine.io import ImageDecodeError, read_image
 from worker.engine.params import make_params
@@ -118,7 +120,7 @@ def run(context: WorkerContext, delivered_id: str) -> str:
     try:
         _wait_for_index(context, job, reporter)
         params = make_params(job.params)
-        target = read_image(context.storage.path(job.target_key),
+        target = read_image(context.storage.verified_path(job.target_key),
                             max_pixels=settings.max_target_pixels)
         try:
             library = Library.open(store)
@@ -139,8 +141,14 @@ def run(context: WorkerContext, delivered_id: str) -> str:
         return "cancelled"
     except JobLost:
         return "lost to another attempt"
-    except (ValueError, ImageDecodeError, StoreError, FileNotFoundError) as exc:
+    except (ValueError, ImageDecodeError, StoreError, FileNotFoundError, StorageUnavailable,
+            CorruptObject) as exc:
         _fail(context, job_id, attempt, str(exc))
+        return "failed"
+    except OSError as exc:
+        if (translated := unwritable(exc)) is None:
+            raise
+        _fail(context, job_id, attempt, str(translated))  # the work folder: disk full
         return "failed"
     except Exception as exc:
         log.exception("collage %s failed", job_id)

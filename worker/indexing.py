@@ -16,6 +16,7 @@ import sqlalchemy as sa
 
 from backend.db.models import Library as LibraryRow
 from backend.db.models import Photo, PhotoState
+from backend.storage import CorruptObject
 from worker.context import WorkerContext
 from worker.engine.index import FileRejected, IndexFinished, IndexProgress, update_index
 from worker.engine.store import Library, StoreError
@@ -62,12 +63,15 @@ def index_library(context: WorkerContext, library_id: str) -> dict[str, int]:
             rows = session.execute(sa.select(Photo.id, Photo.original_key, Photo.state)
                                    .where(Photo.library_id == library_id)).all()
         sources, missing = {}, {}
-        for pid, key, _state in rows:
-            try:
-                sources[pid] = context.storage.path(key)
+        for pid, key, state in rows:
+            try:  # a photo still to index is read whole anyway: check its hash first
+                sources[pid] = (context.storage.verified_path(key)
+                                if state == PhotoState.PENDING else context.storage.path(key))
             except FileNotFoundError:
                 missing[pid] = ("the original file is missing from storage; upload it again "
                                 "(`photocollage check` lists such photos)")
+            except CorruptObject as exc:
+                missing[pid] = str(exc)
         pending = {pid for pid, _key, state in rows if state == PhotoState.PENDING}
         if totals["rounds"] and not (pending - done):
             return totals

@@ -9,6 +9,7 @@ from datetime import UTC, datetime
 import numpy as np
 
 from backend.db.models import Collage, CollageState, PrintJob
+from backend.storage import CorruptObject, StorageUnavailable
 from worker.context import WorkerContext
 from worker.engine.io import ImageDecodeError, encode_png, read_image
 from worker.engine.render import render
@@ -28,10 +29,8 @@ def render_print(context: WorkerContext, print_id: str) -> str:
                                                   collage.library_id, job.size)
     storage = context.storage
     try:
-        with storage.open(plan_key) as handle:
-            plan = json.load(handle)
-        with storage.open(layers_key) as handle:
-            layers = np.load(io.BytesIO(handle.read()))
+        plan = json.loads(storage.read_bytes(plan_key))
+        with np.load(io.BytesIO(storage.read_bytes(layers_key))) as layers:
             labels = layers["labels"].astype(np.int32)
             correction = layers["correction"].astype(np.float32)
             strength = layers["strength"].astype(np.float32)
@@ -50,7 +49,7 @@ def render_print(context: WorkerContext, print_id: str) -> str:
         image = render(plan, labels, correction, strength, load_photo, size=size)
         key = storage.put_bytes(encode_png(image), suffix=".png")
         state, values = CollageState.SUCCEEDED, {"result_key": key, "error": None}
-    except (OSError, KeyError, ValueError) as exc:
+    except (OSError, KeyError, ValueError, StorageUnavailable, CorruptObject) as exc:
         state, values = CollageState.FAILED, {"error": f"the print render failed: {exc}"}
     with context.sessions() as session:
         job = session.get(PrintJob, print_id)

@@ -12,6 +12,7 @@ from sqlalchemy.exc import OperationalError
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from backend.services.errors import ServiceError
+from backend.storage import CorruptObject, StorageUnavailable
 
 log = logging.getLogger(__name__)
 
@@ -58,6 +59,17 @@ def install(app: FastAPI) -> None:
         return error_response(503, "database_unavailable",
                               "the database is not answering; try again shortly",
                               headers={"Retry-After": "5"})
+
+    @app.exception_handler(StorageUnavailable)
+    async def _storage(_request: Request, exc: StorageUnavailable) -> JSONResponse:
+        log.error("storage unavailable: %s", exc)
+        return error_response(507, "storage_unavailable", str(exc),
+                              headers={"Retry-After": "60"})
+
+    @app.exception_handler(CorruptObject)
+    async def _corrupt(_request: Request, exc: CorruptObject) -> JSONResponse:
+        log.error("%s", exc)
+        return error_response(500, "corrupt_object", str(exc))
 
     @app.exception_handler(Exception)
     async def _unexpected(_request: Request, exc: Exception) -> JSONResponse:

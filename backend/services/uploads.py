@@ -25,8 +25,8 @@ from backend.services import archives, audit, teams
 from backend.services.errors import InvalidInput
 from backend.services.images import inspect_image
 from backend.settings import Settings
-from backend.storage import ObjectTooLarge, Storage
-from backend.storage.base import digest_of
+from backend.storage import ObjectTooLarge, Storage, StorageUnavailable
+from backend.storage.base import digest_of, unwritable
 
 Status = Literal["accepted", "duplicate", "rejected"]
 _EXT = re.compile(r"\.[a-z0-9]{1,8}$")
@@ -88,6 +88,9 @@ class _Batch:
         except ObjectTooLarge:
             self.reject(name, f"larger than the limit of {self.settings.max_image_bytes:,} bytes")
             return
+        except StorageUnavailable as exc:  # disk full or read-only: this file only
+            self.reject(name, str(exc))
+            return
         except archives.ArchiveError as exc:
             self.reject(name, str(exc))
             return
@@ -129,11 +132,19 @@ class _Batch:
 
     def add_archive(self, name: str, stream: BinaryIO) -> None:
         tmp_dir = self.settings.data_dir / "tmp"
-        tmp_dir.mkdir(parents=True, exist_ok=True)
-        handle, tmp_name = tempfile.mkstemp(dir=tmp_dir, prefix="upload-", suffix=".zip")
         try:
-            with os.fdopen(handle, "wb") as out:
-                copied = _copy_limited(stream, out, self.settings.max_upload_bytes)
+            tmp_dir.mkdir(parents=True, exist_ok=True)
+            handle, tmp_name = tempfile.mkstemp(dir=tmp_dir, prefix="upload-", suffix=".zip")
+        except OSError as exc:
+            self._reject_unwritable(name, exc)
+            return
+        try:
+            try:
+                with os.fdopen(handle, "wb") as out:
+                    copied = _copy_limited(stream, out, self.settings.max_upload_bytes)
+            except OSError as exc:
+                self._reject_unwritable(name, exc)
+                return
             if copied is None:
                 self.reject(name, f"larger than the upload limit of "
                             f"{self.settings.max_upload_bytes:,} bytes")
@@ -154,6 +165,12 @@ class _Batch:
                 self.reject(name, str(exc))
         finally:
             os.unlink(tmp_name)
+
+    def _reject_unwritable(self, name: str, exc: OSError) -> None:
+        translated = unwritable(exc)
+        if translated is None:
+            raise exc
+        self.reject(name, str(translated))
 
     def _archive_limits(self) -> archives.ArchiveLimits:
         return archives.ArchiveLimits(max_member_bytes=self.settings.max_image_bytes,

@@ -8,6 +8,7 @@ the database; they never build paths from them.
 
 from __future__ import annotations
 
+import errno
 import re
 from pathlib import Path
 from typing import BinaryIO, Protocol, runtime_checkable
@@ -27,6 +28,30 @@ class InvalidKey(ValueError):
 
 class ObjectTooLarge(ValueError):
     """A stream longer than the ``max_bytes`` allowed; nothing was stored."""
+
+
+class StorageUnavailable(Exception):
+    """The storage is full or not writable (ENOSPC, EDQUOT, EROFS, EACCES); nothing
+    was stored. The message says which, for the person whose upload or job failed."""
+
+
+class CorruptObject(Exception):
+    """An object whose bytes no longer hash to its key (bit rot, a hand-edited file)."""
+
+
+#: ``errno`` values that mean "the storage cannot take writes", not "this input is bad".
+UNWRITABLE = {errno.ENOSPC: "full", errno.EDQUOT: "over its disk quota",
+              errno.EROFS: "read-only", errno.EACCES: "not writable",
+              errno.EPERM: "not writable"}
+
+
+def unwritable(exc: OSError) -> StorageUnavailable | None:
+    """The :class:`StorageUnavailable` an ``OSError`` from a write means, if any."""
+    what = UNWRITABLE.get(exc.errno or 0)
+    if what is None:
+        return None
+    return StorageUnavailable(f"the server's storage is {what} ({exc.strerror}); nothing "
+                              "was stored: try again later or tell the administrator")
 
 
 def key_for(digest: str, suffix: str) -> str:
@@ -81,6 +106,15 @@ class Storage(Protocol):
     def path(self, key: str) -> Path:
         """A local filesystem path holding the object (to pass to the engine).
         Read it, never write it. A remote backend would return a cached copy."""
+        ...
+
+    def verified_path(self, key: str) -> Path:
+        """:meth:`path`, after checking that the bytes still hash to ``key``;
+        :class:`CorruptObject` if not."""
+        ...
+
+    def read_bytes(self, key: str) -> bytes:
+        """The whole object, its hash checked (:class:`CorruptObject`)."""
         ...
 
     def exists(self, key: str) -> bool: ...

@@ -19,11 +19,14 @@ from typing import BinaryIO
 
 from backend.storage.base import (
     CHUNK_SIZE,
+    CorruptObject,
     InvalidKey,
     ObjectTooLarge,
     check_key,
     check_suffix,
+    digest_of,
     key_for,
+    unwritable,
 )
 
 TMP_DIR = ".tmp"
@@ -54,6 +57,14 @@ class LocalStorage:
         if max_bytes is not None and max_bytes < 0:
             msg = f"max_bytes must be >= 0, got {max_bytes}"
             raise ValueError(msg)
+        try:
+            return self._put(stream, suffix, max_bytes)
+        except OSError as exc:
+            if (translated := unwritable(exc)) is not None:
+                raise translated from exc
+            raise
+
+    def _put(self, stream: BinaryIO, suffix: str, max_bytes: int | None) -> str:
         tmp_dir = self.root / TMP_DIR
         tmp_dir.mkdir(parents=True, exist_ok=True)
         handle, tmp_name = tempfile.mkstemp(dir=tmp_dir, prefix="put-")
@@ -97,6 +108,20 @@ class LocalStorage:
             raise FileNotFoundError(msg)
         return target
 
+    def verified_path(self, key: str) -> Path:
+        target = self.path(key)
+        digest = hashlib.sha256()
+        with open(target, "rb") as handle:
+            while chunk := handle.read(CHUNK_SIZE):
+                digest.update(chunk)
+        _check_digest(key, digest.hexdigest())
+        return target
+
+    def read_bytes(self, key: str) -> bytes:
+        data = self.path(key).read_bytes()
+        _check_digest(key, hashlib.sha256(data).hexdigest())
+        return data
+
     def exists(self, key: str) -> bool:
         return self._resolve(key).is_file()
 
@@ -116,6 +141,13 @@ class LocalStorage:
             msg = f"storage key {key!r} resolves outside the storage root"
             raise InvalidKey(msg)
         return target
+
+
+def _check_digest(key: str, actual: str) -> None:
+    if actual != digest_of(key):
+        msg = (f"stored object {key} is damaged (its bytes hash to {actual[:12]}...): "
+               "restore it from a backup, or run `photocollage check`")
+        raise CorruptObject(msg)
 
 
 def _fsync_dir(directory: Path) -> None:

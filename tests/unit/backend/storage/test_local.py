@@ -8,7 +8,14 @@ from pathlib import Path
 
 import pytest
 
-from backend.storage import InvalidKey, LocalStorage, ObjectTooLarge, Storage
+from backend.storage import (
+    CorruptObject,
+    InvalidKey,
+    LocalStorage,
+    ObjectTooLarge,
+    Storage,
+    StorageUnavailable,
+)
 from backend.storage.base import CHUNK_SIZE, digest_of
 
 
@@ -189,3 +196,39 @@ def test_put_file_streams_a_large_file(storage: LocalStorage, tmp_path: Path) ->
     assert digest_of(key) == expected.hexdigest()
     assert storage.size(key) == size
     assert peak < 4 * CHUNK_SIZE, f"peak {peak} bytes: the file was not streamed"
+
+
+def test_a_damaged_object_is_caught_on_a_verified_read(storage: LocalStorage) -> None:
+    key = storage.put_bytes(b"the original bytes", suffix=".jpg")
+    assert storage.read_bytes(key) == b"the original bytes"
+    assert storage.verified_path(key) == storage.path(key)
+    path = storage.path(key)
+    path.chmod(0o644)
+    path.write_bytes(b"the original bytez")  # one byte of bit rot
+    with pytest.raises(CorruptObject, match="damaged"):
+        storage.read_bytes(key)
+    with pytest.raises(CorruptObject):
+        storage.verified_path(key)
+    with pytest.raises(FileNotFoundError):
+        storage.verified_path(key.replace(key[:2], "00", 1))
+
+
+def test_a_full_disk_is_storage_unavailable_and_leaves_nothing(small_disk) -> None:
+    storage = LocalStorage(small_disk.path / "objects")
+    kept = storage.put_bytes(b"small and early")
+    with pytest.raises(StorageUnavailable, match="storage is full"):
+        storage.put_bytes(os.urandom(3 * 2**20))  # 3 MiB on a 2 MiB disk
+    assert list((storage.root / ".tmp").iterdir()) == []
+    assert storage.read_bytes(kept) == b"small and early"
+
+
+def test_a_read_only_disk_is_storage_unavailable(small_disk) -> None:
+    storage = LocalStorage(small_disk.path / "objects")
+    kept = storage.put_bytes(b"written before")
+    small_disk.read_only()
+    try:
+        with pytest.raises(StorageUnavailable, match="read-only"):
+            storage.put_bytes(b"written after")
+        assert storage.read_bytes(kept) == b"written before"
+    finally:
+        small_disk.writable()
