@@ -308,6 +308,43 @@ def _reindex(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _backup_arguments(parser: argparse.ArgumentParser) -> None:
+    _service_arguments(parser, http=False)
+    parser.add_argument("folder", type=Path, help="the backup folder (new or empty / to read)")
+
+
+@subcommand("backup", help="copy the database and the stored files into a folder "
+            "(safe while the service runs)", arguments=_backup_arguments)
+def _backup(args: argparse.Namespace) -> int:
+    from worker.backup import BackupError, backup
+
+    settings = _settings_from(args)
+    try:
+        manifest = backup(settings, args.folder)
+    except BackupError as exc:
+        print(f"photocollage backup: {exc}", file=sys.stderr)
+        return EXIT_FAILED
+    rows = ", ".join(f"{n} {t}" for t, n in manifest["rows"].items())
+    print(f"backed up {rows} and {manifest['files']} stored files to {args.folder}")
+    return EXIT_OK
+
+
+@subcommand("restore", help="put a backup into an empty installation (then run migrate)",
+            arguments=_backup_arguments)
+def _restore(args: argparse.Namespace) -> int:
+    from worker.backup import BackupError, restore
+
+    settings = _settings_from(args)
+    try:
+        manifest = restore(settings, args.folder)
+    except BackupError as exc:
+        print(f"photocollage restore: {exc}", file=sys.stderr)
+        return EXIT_FAILED
+    _migrate(settings)  # a backup from an older release: bring its schema up to date
+    print(f"restored the backup of {manifest['created_at']} from {args.folder}")
+    return EXIT_OK
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     return engine_cli.main(argv)
 
