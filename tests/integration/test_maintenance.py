@@ -78,13 +78,16 @@ def test_check_finds_orphans_missing_and_damaged_objects(data) -> None:
     assert report.missing_indexes == [library]
     assert not report.ok
     assert delete_orphans(context, report) == 1 and not storage.exists(orphan)
-    # reindex rebuilds the index from the originals; the missing one is rejected by name
+    # reindex rebuilds the index from the originals; the missing and the damaged one are
+    # rejected by name
     reindex(context)
     assert (context.settings.stores_dir / library / "manifest.json").exists()
     with context.sessions() as session:
         gone = session.get(Photo, missing.id)
         assert gone.state == PhotoState.REJECTED and "missing" in gone.reason
-    assert states(context, library).count("indexed") >= 2
+        rotten = session.get(Photo, damaged.id)  # its hash is checked before it is decoded
+        assert rotten.state == PhotoState.REJECTED and "damaged" in rotten.reason
+    assert states(context, library) == ["indexed", "indexed", "rejected", "rejected"]
 
 
 def test_the_commands_exit_non_zero_on_problems(data) -> None:
