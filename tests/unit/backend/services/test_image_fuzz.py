@@ -33,6 +33,7 @@ from PIL import Image
 from backend.services.errors import InvalidInput
 from backend.services.images import inspect_image
 from tests.conftest import synthetic_photo
+from tests.unit.worker.engine.test_io import _png_header_only
 from worker.engine.io import ImageDecodeError, read_image
 
 MAX_PIXELS = 1_000_000
@@ -200,6 +201,7 @@ def test_every_format_has_a_seed_whose_size_can_be_patched() -> None:
             assert len(SIZE_FIELDS[suffix](data)) == 2, name
 
 
+@pytest.mark.filterwarnings("ignore::UserWarning")  # Pillow on damaged EXIF, TIFF tags
 @settings(max_examples=EXAMPLES, deadline=timedelta(seconds=5), derandomize=True,
           database=None, suppress_health_check=[HealthCheck.too_slow])
 @given(damaged_files(), st.sampled_from([None, 8]))
@@ -227,17 +229,6 @@ def test_damaged_files_fail_only_with_the_documented_errors(
 
 
 # -------------------------------------------------------------- what the fuzzer found
-
-def _png_header_only(width: int, height: int) -> bytes:
-    """A PNG whose header declares ``width x height``, with a few bytes of junk pixel data."""
-
-    def chunk(kind: bytes, data: bytes) -> bytes:
-        crc = zlib.crc32(kind + data) & 0xFFFFFFFF
-        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", crc)
-
-    ihdr = struct.pack(">IIBBBBB", width, height, 8, 2, 0, 0, 0)
-    return b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) + chunk(b"IDAT", b"junk")
-
 
 def test_a_heic_size_libheif_refuses_is_a_decode_error() -> None:
     if "photo.heic" not in SEEDS:
