@@ -7,19 +7,21 @@ import hmac
 from collections.abc import Iterator
 from typing import Annotated
 
-from fastapi import Depends, Request
+from fastapi import Depends, Query, Request
 from sqlalchemy.orm import Session
 
 from backend.queue import TaskQueue
 from backend.services import auth
 from backend.services.access import Principal
-from backend.services.errors import Forbidden, NotAuthenticated
+from backend.services.errors import Forbidden, InvalidInput, NotAuthenticated
 from backend.settings import Settings
 from backend.storage import Storage
 
 SESSION_COOKIE = "pc_session"
 CSRF_HEADER = "X-CSRF-Token"
 SAFE_METHODS = frozenset({"GET", "HEAD", "OPTIONS"})
+#: Largest offset or id a query may name: every database's integer columns hold it.
+MAX_INT = 2**31 - 1
 
 
 def _session(request: Request) -> Iterator[Session]:
@@ -39,10 +41,23 @@ def _settings(request: Request) -> Settings:
     return request.app.state.settings
 
 
+def _plain_text(request: Request) -> None:
+    """No path or query parameter may hold a NUL character (PostgreSQL cannot store one,
+    no id or name has one); request bodies are checked by their models' RequestModel."""
+    for name, value in (*request.path_params.items(), *request.query_params.multi_items()):
+        if isinstance(value, str) and "\x00" in value:
+            raise InvalidInput(f"{name}: must not contain NUL characters", code="invalid",
+                               details={"field": name})
+
+
 SessionDep = Annotated[Session, Depends(_session)]
 StorageDep = Annotated[Storage, Depends(_storage)]
 QueueDep = Annotated[TaskQueue, Depends(_queue)]
 SettingsDep = Annotated[Settings, Depends(_settings)]
+#: In every router's ``dependencies``.
+PlainText = Depends(_plain_text)
+#: The ``offset`` query parameter of a paged list.
+Offset = Annotated[int, Query(ge=0, le=MAX_INT, description="Items to skip.")]
 
 
 def _principal(request: Request, session: SessionDep) -> Principal:

@@ -42,6 +42,14 @@ class FileResult:
     image_id: str | None = None
 
 
+def client_file_name(name: str | None, default: str = "unnamed") -> str:
+    """A file name as a client sent it, made fit to store and show: its last path part
+    (backslashes taken for slashes), unprintable characters (NUL, controls) replaced by
+    U+FFFD, at most 255 characters (the end kept, for the extension)."""
+    base = PurePosixPath((name or "").replace("\\", "/")).name
+    return "".join(char if char.isprintable() else "\ufffd" for char in base)[-255:] or default
+
+
 def _suffix(name: str) -> str:
     match = _EXT.search(name.lower())
     return match.group(0) if match else ""
@@ -202,7 +210,7 @@ def add_uploads(session: Session, storage: Storage, settings: Settings, library:
     """
     batch = _Batch(session, storage, settings, library)
     for name, stream in files:
-        name = PurePosixPath((name or "unnamed").replace("\\", "/")).name or "unnamed"
+        name = client_file_name(name)
         head = _peek(stream)
         if _is_archive(name, head):
             batch.add_archive(name, stream)

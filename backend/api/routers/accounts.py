@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from fastapi import APIRouter, Request, Response, status
 
-from backend.api.deps import SESSION_COOKIE, CurrentUser, SessionDep, SettingsDep
+from backend.api.deps import SESSION_COOKIE, CurrentUser, PlainText, SessionDep, SettingsDep
 from backend.api.schemas.accounts import (
     LoginIn,
     SessionOut,
@@ -16,10 +16,12 @@ from backend.api.schemas.accounts import (
     TokenPage,
     UserOut,
 )
+from backend.api.schemas.errors import ERROR_RESPONSES
 from backend.db.models import User
 from backend.services import auth
 
-router = APIRouter(tags=["accounts"])
+router = APIRouter(tags=["accounts"], responses=ERROR_RESPONSES,
+                   dependencies=[PlainText])
 
 
 def _address(request: Request) -> str:

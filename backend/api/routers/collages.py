@@ -8,7 +8,15 @@ from fastapi import APIRouter, File, Query, Request, Response, UploadFile, statu
 from fastapi.responses import JSONResponse
 from starlette.datastructures import UploadFile as StarletteUpload
 
-from backend.api.deps import CurrentUser, QueueDep, SessionDep, SettingsDep, StorageDep
+from backend.api.deps import (
+    CurrentUser,
+    Offset,
+    PlainText,
+    QueueDep,
+    SessionDep,
+    SettingsDep,
+    StorageDep,
+)
 from backend.api.routers.files import IMMUTABLE, stored_file
 from backend.api.schemas.collages import (
     CollageCreate,
@@ -19,12 +27,14 @@ from backend.api.schemas.collages import (
     TargetOut,
     TargetPage,
 )
+from backend.api.schemas.errors import ERROR_RESPONSES
 from backend.db.models import CollagePass, CollageState
-from backend.services import access, jobs
+from backend.services import access, jobs, uploads
 from backend.services.access import Action
 from backend.services.errors import Conflict, InvalidInput, NotFound
 
-router = APIRouter(tags=["collages"])
+router = APIRouter(tags=["collages"], responses=ERROR_RESPONSES,
+                   dependencies=[PlainText])
 
 _CREATE_BODY = {
     "requestBody": {
@@ -93,8 +103,8 @@ async def create_collage(request: Request, me: CurrentUser) -> JSONResponse:
         with state.sessions() as session:
             if upload is not None:
                 target = jobs.add_target(session, state.storage, state.settings,
-                                         upload.filename or "target", upload.file,
-                                         owner_id=me.user_id)
+                                         uploads.client_file_name(upload.filename, "target"),
+                                         upload.file, owner_id=me.user_id)
             else:
                 target = access.target(session, me, body.target_id, Action.READ)
             request_ = jobs.JobRequest(library_id=body.library_id, params=body.params,
@@ -111,7 +121,7 @@ async def create_collage(request: Request, me: CurrentUser) -> JSONResponse:
 
 @router.get("/collages", response_model=CollagePage)
 def list_collages(session: SessionDep, me: CurrentUser,
-                  offset: Annotated[int, Query(ge=0)] = 0,
+                  offset: Offset = 0,
                   limit: Annotated[int, Query(ge=1, le=200)] = 50,
                   library_id: str | None = None) -> CollagePage:
     rows, total = jobs.list_collages(session, me, offset=offset, limit=limit,
@@ -226,7 +236,8 @@ def print_render(collage_id: str, session: SessionDep, storage: StorageDep,
 def upload_target(file: Annotated[UploadFile, File(description="The target image")],
                   session: SessionDep, storage: StorageDep,
                   settings: SettingsDep, me: CurrentUser) -> TargetOut:
-    target = jobs.add_target(session, storage, settings, file.filename or "target", file.file,
+    target = jobs.add_target(session, storage, settings,
+                             uploads.client_file_name(file.filename, "target"), file.file,
                              owner_id=me.user_id)
     session.commit()
     return TargetOut.of(target)
@@ -234,7 +245,7 @@ def upload_target(file: Annotated[UploadFile, File(description="The target image
 
 @router.get("/targets", response_model=TargetPage, tags=["targets"])
 def list_targets(session: SessionDep, me: CurrentUser,
-                 offset: Annotated[int, Query(ge=0)] = 0,
+                 offset: Offset = 0,
                  limit: Annotated[int, Query(ge=1, le=200)] = 50) -> TargetPage:
     rows, total = jobs.list_targets(session, me, offset=offset, limit=limit)
     return TargetPage(items=[TargetOut.of(t) for t in rows], total=total, offset=offset,

@@ -20,11 +20,13 @@ from fastapi.responses import StreamingResponse
 from starlette.concurrency import run_in_threadpool
 
 from backend import events
-from backend.api.deps import CurrentUser, SessionDep
+from backend.api.deps import MAX_INT, CurrentUser, PlainText, SessionDep
+from backend.api.schemas.errors import ERROR_RESPONSES
 from backend.services import access
 from backend.services.access import Action
 
-router = APIRouter(tags=["collages"])
+router = APIRouter(tags=["collages"], responses=ERROR_RESPONSES,
+                   dependencies=[PlainText])
 
 POLL_SECONDS = 0.25
 KEEPALIVE_SECONDS = 10.0
@@ -74,12 +76,13 @@ def collage_events(
     session: SessionDep,
     me: CurrentUser,
     last_event_id: Annotated[str | None, Header(alias="Last-Event-ID")] = None,
-    since: Annotated[int | None, Query(alias="last_event_id", ge=0)] = None,
+    since: Annotated[int | None, Query(alias="last_event_id", ge=0, le=MAX_INT)] = None,
 ) -> StreamingResponse:
     access.collage(session, me, collage_id, Action.READ)  # authorised once, at subscribe
     after = since or 0
-    if last_event_id and last_event_id.strip().isdigit():
-        after = int(last_event_id.strip())
+    header = (last_event_id or "").strip()
+    if header.isascii() and header.isdigit() and int(header) <= MAX_INT:  # else: not ours
+        after = int(header)
     return StreamingResponse(_stream(request, collage_id, after),
                              media_type="text/event-stream",
                              headers={"Cache-Control": "no-cache", "X-Accel-Buffering": "no"})

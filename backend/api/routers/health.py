@@ -5,9 +5,11 @@ from typing import Any
 import sqlalchemy as sa
 from fastapi import APIRouter
 
-from backend.api.deps import SessionDep
+from backend.api.deps import PlainText, SessionDep
+from backend.api.schemas.errors import ERROR_RESPONSES
 
-router = APIRouter(tags=["health"])
+router = APIRouter(tags=["health"], responses=ERROR_RESPONSES,
+                   dependencies=[PlainText])
 
 
 @router.get("/health")

@@ -5,8 +5,17 @@ from typing import Annotated
 
 from fastapi import APIRouter, File, Query, Response, UploadFile, status
 
-from backend.api.deps import CurrentUser, QueueDep, SessionDep, SettingsDep, StorageDep
+from backend.api.deps import (
+    CurrentUser,
+    Offset,
+    PlainText,
+    QueueDep,
+    SessionDep,
+    SettingsDep,
+    StorageDep,
+)
 from backend.api.routers.files import stored_file
+from backend.api.schemas.errors import ERROR_RESPONSES
 from backend.api.schemas.libraries import (
     FileResultOut,
     ImageOut,
@@ -23,7 +32,9 @@ from backend.services import access, libraries, teams, uploads
 from backend.services.access import Action
 from backend.services.errors import NotFound
 
-router = APIRouter(prefix="/libraries", tags=["libraries"])
+router = APIRouter(prefix="/libraries", tags=["libraries"],
+                   responses=ERROR_RESPONSES,
+                   dependencies=[PlainText])
 
 
 def _out(session, principal, library) -> LibraryOut:
@@ -40,7 +51,7 @@ def create_library(body: LibraryCreate, session: SessionDep, me: CurrentUser) ->
 
 @router.get("", response_model=LibraryPage)
 def list_libraries(session: SessionDep, me: CurrentUser,
-                   offset: Annotated[int, Query(ge=0)] = 0,
+                   offset: Offset = 0,
                    limit: Annotated[int, Query(ge=1, le=200)] = 50,
                    team_id: str | None = None) -> LibraryPage:
     page = libraries.list_libraries(session, me, offset=offset, limit=limit, team_id=team_id)
@@ -92,7 +103,7 @@ def upload_images(library_id: str, session: SessionDep, storage: StorageDep,
 
 @router.get("/{library_id}/images", response_model=ImagePage)
 def list_images(library_id: str, session: SessionDep, me: CurrentUser,
-                offset: Annotated[int, Query(ge=0)] = 0,
+                offset: Offset = 0,
                 limit: Annotated[int, Query(ge=1, le=500)] = 100,
                 state: PhotoState | None = None) -> ImagePage:
     page = libraries.list_photos(session, me, library_id, offset=offset, limit=limit,

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from fastapi import APIRouter, Response, status
 
-from backend.api.deps import CurrentUser, SessionDep, SettingsDep
+from backend.api.deps import CurrentUser, PlainText, SessionDep, SettingsDep
 from backend.api.schemas.accounts import (
     AcceptIn,
     AcceptOut,
@@ -22,10 +22,12 @@ from backend.api.schemas.accounts import (
     TransferIn,
     UserOut,
 )
+from backend.api.schemas.errors import ERROR_RESPONSES
 from backend.db.models import Role
 from backend.services import audit, auth, teams
 
-router = APIRouter(tags=["teams"])
+router = APIRouter(tags=["teams"], responses=ERROR_RESPONSES,
+                   dependencies=[PlainText])
 
 
 def _team_out(session, settings, me, team_id: str) -> TeamOut:

@@ -5,17 +5,18 @@ from typing import Any
 
 from pydantic import BaseModel, Field
 
+from backend.api.schemas.base import RequestModel
 from backend.db.models import ApiToken, Role, User
 
 
-class SignupIn(BaseModel):
+class SignupIn(RequestModel):
     email: str = Field(max_length=320)
     password: str = Field(max_length=1024)
     name: str = Field("", max_length=200)
     invite: str | None = None
 
 
-class LoginIn(BaseModel):
+class LoginIn(RequestModel):
     email: str = Field(max_length=320)
     password: str = Field(max_length=1024)
 
@@ -48,7 +49,7 @@ class StatusOut(BaseModel):
     signup: str
 
 
-class TokenIn(BaseModel):
+class TokenIn(RequestModel):
     name: str = Field(min_length=1, max_length=200)
     read_only: bool = False
     expires_in_days: int | None = None
@@ -76,15 +77,15 @@ class TokenPage(BaseModel):
     items: list[TokenOut]
 
 
-class TeamIn(BaseModel):
+class TeamIn(RequestModel):
     name: str = Field(min_length=1, max_length=200)
 
 
-class TeamUpdate(BaseModel):
+class TeamUpdate(RequestModel):
     name: str | None = Field(None, min_length=1, max_length=200)
-    max_storage_bytes: int | None = None
-    max_photos: int | None = None
-    max_concurrent_jobs: int | None = None
+    max_storage_bytes: int | None = Field(None, ge=0, le=2**63 - 1)
+    max_photos: int | None = Field(None, ge=0, le=2**31 - 1)
+    max_concurrent_jobs: int | None = Field(None, ge=0, le=2**31 - 1)
 
 
 class MemberOut(BaseModel):
@@ -105,7 +106,7 @@ class TeamPage(BaseModel):
     items: list[TeamBrief]
 
 
-class InviteIn(BaseModel):
+class InviteIn(RequestModel):
     email: str | None = None
     role: Role = Role.VIEWER
 
@@ -115,11 +116,11 @@ class InviteOut(BaseModel):
     invite: dict[str, Any] | None = None
 
 
-class RoleIn(BaseModel):
+class RoleIn(RequestModel):
     role: Role
 
 
-class TransferIn(BaseModel):
+class TransferIn(RequestModel):
     user_id: str
 
 
@@ -141,5 +142,5 @@ class AcceptOut(BaseModel):
     team: TeamBrief
 
 
-class AcceptIn(BaseModel):
+class AcceptIn(RequestModel):
     token: str = Field(min_length=8, max_length=200)

@@ -6,10 +6,11 @@ from typing import Any
 from pydantic import BaseModel, Field
 
 from backend import events
+from backend.api.schemas.base import RequestModel
 from backend.db.models import Collage, CollageState, PrintJob, Target
 
 
-class CollageCreate(BaseModel):
+class CollageCreate(RequestModel):
     """JSON form of ``POST /collages`` (the multipart form has the same fields,
     ``params`` as a JSON string, plus an optional ``target`` file)."""
 
@@ -20,7 +21,7 @@ class CollageCreate(BaseModel):
     seed: int | None = None
 
 
-class RerunRequest(BaseModel):
+class RerunRequest(RequestModel):
     params: dict[str, Any] = Field(default_factory=dict)
     preset: str | None = Field(None, description="Start from this preset instead of the job's "
                                                  "own parameters.")

@@ -5,19 +5,20 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, Field
 
+from backend.api.schemas.base import RequestModel
 from backend.db.models import Library, Photo, PhotoState
 
 
-class LibraryCreate(BaseModel):
+class LibraryCreate(RequestModel):
     name: str = Field(min_length=1, max_length=200)
     team_id: str | None = Field(None, description="A team library (editors); none = yours.")
 
 
-class ShareCreate(BaseModel):
+class ShareCreate(RequestModel):
     team_id: str
 
 
-class LibraryUpdate(BaseModel):
+class LibraryUpdate(RequestModel):
     name: str = Field(min_length=1, max_length=200)
 
 
