@@ -7,6 +7,7 @@ the indexer, and a photo it cannot decode is marked rejected with the reason.
 
 from __future__ import annotations
 
+import struct
 import warnings
 from dataclasses import dataclass
 from functools import cache
@@ -36,6 +37,20 @@ def _register_heif() -> None:
     pillow_heif.register_heif_opener()
 
 
+def _signature(path: str | Path) -> str | None:
+    """The supported format whose signature the file starts with (Pillow's own test)."""
+    with open(path, "rb") as handle:
+        head = handle.read(16)
+    for name in sorted(FORMATS & Image.OPEN.keys()):
+        accept = Image.OPEN[name][1]
+        try:
+            if accept is not None and accept(head):
+                return name
+        except (struct.error, IndexError, ValueError):  # too short for this format's test
+            continue
+    return None
+
+
 def inspect_image(path: str | Path, *, max_pixels: int) -> ImageInfo:
     """Format and size from the header; :class:`InvalidInput` with the reason otherwise."""
     _register_heif()
@@ -48,6 +63,9 @@ def inspect_image(path: str | Path, *, max_pixels: int) -> ImageInfo:
             with Image.open(path) as image:
                 info = ImageInfo(image.format or "", *image.size)
     except UnidentifiedImageError:
+        kind = _signature(path)
+        if kind is not None:  # it starts like one, but its header is damaged (or 0 wide)
+            raise InvalidInput(f"corrupt {kind} header: unreadable", code="corrupt") from None
         msg = "not an image Photocollage can read (JPEG, PNG, WebP, TIFF, BMP, GIF or HEIC)"
         raise InvalidInput(msg, code="not_an_image") from None
     except Image.DecompressionBombError:  # over twice Pillow's limit: never opened at all
