@@ -8,8 +8,9 @@ the new size reaches the size checks). Whatever comes out:
 
 - ``backend.services.images.inspect_image`` (the upload's header check) either
   returns a size within the pixel limit or raises ``InvalidInput``;
-- ``worker.engine.io.read_image`` (the indexer's full decode) either returns a
-  finite ``(M, N, 3)`` float32 image in [0, 1] or raises ``ImageDecodeError``.
+- ``worker.engine.io.read_image`` (targets, print renders) either returns a
+  finite ``(M, N, 3)`` float32 image in [0, 1] or raises ``ImageDecodeError``, and
+  so does ``decode_image(..., as_uint8=True)`` (the indexer's decode) with uint8.
 
 Nothing else may escape and nothing may hang (the deadline). The examples are
 derandomized, so CI runs the same ones every time.
@@ -34,7 +35,7 @@ from backend.services.errors import InvalidInput
 from backend.services.images import inspect_image
 from tests.conftest import synthetic_photo
 from tests.unit.worker.engine.test_io import _png_header_only
-from worker.engine.io import ImageDecodeError, read_image
+from worker.engine.io import ImageDecodeError, decode_image, read_image
 
 MAX_PIXELS = 1_000_000
 #: Damaged files tried per run (a few ms each).
@@ -226,6 +227,14 @@ def test_damaged_files_fail_only_with_the_documented_errors(
         assert pixels.shape[0] * pixels.shape[1] <= MAX_PIXELS
         assert np.isfinite(pixels).all(), f"{name}: non-finite pixels"
         assert pixels.min() >= 0.0 and pixels.max() <= 1.0, f"{name}: out of [0, 1]"
+    try:  # the indexer's own path: 8-bit pixels
+        decoded = decode_image(data, max_pixels=MAX_PIXELS, min_long_side=min_long_side,
+                               as_uint8=True)
+    except ImageDecodeError as exc:
+        assert str(exc)
+    else:
+        assert decoded.pixels.dtype == np.uint8 and decoded.pixels.shape[2] == 3
+        assert decoded.height >= 1 and decoded.width >= 1
 
 
 # -------------------------------------------------------------- what the fuzzer found
