@@ -2,7 +2,7 @@
 
 Every operation of ``/openapi.json`` gets requests that fit its schema and
 requests that do not, sent as an ordinary user with a Bearer token who owns a
-library with photos, a target, a queued collage and a team: half the time a
+library with photos, a target, a (cancelled) collage and a team: half the time a
 path parameter names one of them, so the routes behind the 404s run too. The
 property: no 5xx, and every response is one the schema declares (status code,
 content type, body schema, headers). Derandomized, so CI runs the same
@@ -12,7 +12,6 @@ requests every time; the regression tests below pin what the fuzzer found.
 from __future__ import annotations
 
 import json
-from collections.abc import Iterator
 from datetime import timedelta
 
 import pytest
@@ -34,12 +33,10 @@ EXAMPLES = 600
 CHECKS = [checks.not_a_server_error, checks.status_code_conformance,
           checks.content_type_conformance, checks.response_schema_conformance,
           checks.response_headers_conformance]
-#: The event stream of a job no worker runs never ends: the client reads it this long.
-STREAM_SECONDS = 0.5
 
 
 @pytest.fixture
-def real_ids(app) -> Iterator[dict[str, str | int]]:
+def real_ids(app) -> dict[str, str | int]:
     """What alice owns, by the name of the path parameter that addresses it; her token."""
     with TestClient(app) as admin:
         sign_up(admin, "admin@example.com")
@@ -50,11 +47,13 @@ def real_ids(app) -> Iterator[dict[str, str | int]]:
         files = [("files", (f"p{i}.jpg", jpeg_bytes(i), "image/jpeg")) for i in range(3)]
         uploaded = client.post(f"/libraries/{library}/images", files=files).json()
         collage = post_collage(client, library).json()
+        # cancelled: no worker runs here, and the event stream of a job ends with the job
+        assert client.post(collage["urls"]["cancel"]).status_code == 200
         team = client.post("/teams", json={"name": "Fuzzers"}).json()["id"]
-        yield {"library_id": library, "image_id": uploaded["files"][0]["image_id"],
-               "collage_id": collage["id"], "target_id": collage["target_id"],
-               "team_id": team, "user_id": alice["user"]["id"], "level": 1,
-               "kind": "collage", "authorization": client.headers["Authorization"]}
+    return {"library_id": library, "image_id": uploaded["files"][0]["image_id"],
+            "collage_id": collage["id"], "target_id": collage["target_id"],
+            "team_id": team, "user_id": alice["user"]["id"], "level": 1,
+            "kind": "collage", "authorization": client.headers["Authorization"]}
 
 
 @pytest.fixture
@@ -82,8 +81,7 @@ def test_no_request_makes_a_server_error_or_an_undeclared_response(
               database=None, suppress_health_check=list(HealthCheck))
     @given(case=requests)
     def fuzz(case: schemathesis.Case) -> None:
-        stream = {"timeout": STREAM_SECONDS} if case.path.endswith("/events") else {}
-        case.call_and_validate(checks=CHECKS, **stream)
+        case.call_and_validate(checks=CHECKS)
 
     fuzz()
 
