@@ -43,6 +43,9 @@ bench: $(STAMP)
 	$(PY) bench/bench_collage.py $(BENCH_ARGS)
 	$(PY) bench/bench_quality.py $(BENCH_ARGS)
 	$(PY) bench/bench_service.py $(BENCH_ARGS)
+	$(PY) bench/load_jobs.py $(BENCH_ARGS)
+	$(PY) bench/load_api.py $(BENCH_ARGS)
+	$(PY) bench/load_upload.py $(BENCH_ARGS)
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .
