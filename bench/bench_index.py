@@ -34,7 +34,7 @@ from typing import Any
 
 import cv2
 import numpy as np
-from common import machine, timed
+from common import machine, timed, write_json
 from PIL import Image
 
 from worker.engine.index import IndexFinished, IndexSummary, find_images, update_index
@@ -96,7 +96,8 @@ def index_once(sources: dict[str, Path], store: Path, workers: int) -> IndexSumm
     return summary
 
 
-def bench_throughput(sources: dict[str, Path], work: Path, repeat: int) -> dict[str, Any]:
+def bench_throughput(sources: dict[str, Path], work: Path, repeat: int,
+                     warmup: int = 1) -> dict[str, Any]:
     mp = [megapixels(p) for p in sources.values()]
     result: dict[str, Any] = {
         "photos": len(sources),
@@ -106,7 +107,8 @@ def bench_throughput(sources: dict[str, Path], work: Path, repeat: int) -> dict[
     }
     for workers in (2, 1):
         store = work / f"store-w{workers}"
-        timing = timed(lambda w=workers, s=store: index_once(sources, s, w), repeat)
+        timing = timed(lambda w=workers, s=store: index_once(sources, s, w), repeat,
+                       warmup=warmup)
         timing["photos_per_s"] = len(sources) / timing["median"]
         result[f"workers_{workers}"] = timing
     result["speed_up_2_vs_1"] = (result["workers_2"]["photos_per_s"]
@@ -202,8 +204,11 @@ def bench_open(store: Path, work: Path, repeat: int) -> dict[str, Any]:
     return timing
 
 
-def run(photos: Path | None, count: int | None, repeat: int) -> dict[str, Any]:
-    report: dict[str, Any] = {"machine": machine(), "targets": TARGETS}
+def run(photos: Path | None, count: int | None, repeat: int, *, large_count: int = 100,
+        warmup: int = 1) -> dict[str, Any]:
+    """Every measurement; ``large_count``: the 1-2.5 MP photos are replicated to that many;
+    ``warmup``: untimed runs before each indexing measurement."""
+    report: dict[str, Any] = {"machine": machine(), "targets": TARGETS, "warmup": warmup}
     with tempfile.TemporaryDirectory(prefix="bench-index-") as tmp:
         work = Path(tmp)
         if photos is not None and photos.is_dir():
@@ -215,11 +220,12 @@ def run(photos: Path | None, count: int | None, repeat: int) -> dict[str, Any]:
         if count is not None and count != len(sources):
             sources = replicate(sources, count, work / "replicated")
             report["photos_source"] += f" (replicated to {count})"
-        report["throughput_all"] = bench_throughput(sources, work / "all", repeat)
+        report["throughput_all"] = bench_throughput(sources, work / "all", repeat, warmup)
         large = {n: p for n, p in sources.items() if 1.0 <= megapixels(p) <= 2.5}
         if large and len(large) < len(sources):
-            large = replicate(large, max(100, len(large)), work / "large-photos")
-            report["throughput_1_to_2.5_mp"] = bench_throughput(large, work / "large", repeat)
+            large = replicate(large, max(large_count, len(large)), work / "large-photos")
+            report["throughput_1_to_2.5_mp"] = bench_throughput(large, work / "large", repeat,
+                                                                warmup)
         store = work / "all" / "store-w2"
         report["store_bytes"] = store_bytes(store, len(Library.open(store)))
         report["reindex_1000_unchanged"] = bench_reindex(sources, work, repeat)
@@ -227,41 +233,45 @@ def run(photos: Path | None, count: int | None, repeat: int) -> dict[str, Any]:
     return report
 
 
-def print_report(report: dict[str, Any]) -> None:
+def report_text(report: dict[str, Any]) -> str:
+    """The report as plain text lines (what the script prints)."""
+    lines: list[str] = []
+    add = lines.append
     m = report["machine"]
-    print(f"machine: {m['cpu_count']} CPUs, {m['platform']}, Python {m['python']}, "
-          f"numpy {m['numpy']}, OpenCV {m['opencv']}, Pillow {m['pillow']}, "
-          f"load average at start {m['load_average']}")
-    print(f"photos: {report['photos_source']}")
+    add(f"machine: {m['cpu_count']} CPUs, {m['platform']}, Python {m['python']}, "
+        f"numpy {m['numpy']}, OpenCV {m['opencv']}, Pillow {m['pillow']}, "
+        f"load average at start {m['load_average']}")
+    add(f"photos: {report['photos_source']}")
     for key in ("throughput_all", "throughput_1_to_2.5_mp"):
         if key not in report:
             continue
         t = report[key]
-        print(f"\nindexing {key.removeprefix('throughput_')}: {t['photos']} photos, "
-              f"{t['megapixels_mean']:.2f} MP mean ({t['megapixels_median']:.2f} median), "
-              f"{t['bytes_mean'] / 1e3:.0f} kB mean")
+        add(f"\nindexing {key.removeprefix('throughput_')}: {t['photos']} photos, "
+            f"{t['megapixels_mean']:.2f} MP mean ({t['megapixels_median']:.2f} median), "
+            f"{t['bytes_mean'] / 1e3:.0f} kB mean")
         for workers in (2, 1):
             w = t[f"workers_{workers}"]
-            print(f"  workers={workers}: {w['photos_per_s']:6.1f} photos/s  (median "
-                  f"{w['median']:.2f} s, min {w['min']:.2f}, max {w['max']:.2f}, "
-                  f"{w['runs']} runs)")
-        print(f"  speed-up 2 vs 1 workers: {t['speed_up_2_vs_1']:.2f}x   "
-              f"(target >= {TARGETS['photos_per_s_2_workers']:.0f} photos/s with 2)")
+            add(f"  workers={workers}: {w['photos_per_s']:6.1f} photos/s  (median "
+                f"{w['median']:.2f} s, min {w['min']:.2f}, max {w['max']:.2f}, "
+                f"{w['runs']} runs)")
+        add(f"  speed-up 2 vs 1 workers: {t['speed_up_2_vs_1']:.2f}x   "
+            f"(target >= {TARGETS['photos_per_s_2_workers']:.0f} photos/s with 2)")
     b = report["store_bytes"]
-    print(f"\nstore bytes per photo: {b['total_per_photo'] / 1e3:.0f} kB "
-          f"(segments {b['segments_per_photo'] / 1e3:.0f} kB, previews "
-          f"{b['previews_per_photo'] / 1e3:.0f} kB, thumbnails "
-          f"{b['thumbnails_per_photo'] / 1e3:.0f} kB, manifest {b['manifest_per_photo']:.0f} B)")
+    add(f"\nstore bytes per photo: {b['total_per_photo'] / 1e3:.0f} kB "
+        f"(segments {b['segments_per_photo'] / 1e3:.0f} kB, previews "
+        f"{b['previews_per_photo'] / 1e3:.0f} kB, thumbnails "
+        f"{b['thumbnails_per_photo'] / 1e3:.0f} kB, manifest {b['manifest_per_photo']:.0f} B)")
     r = report["reindex_1000_unchanged"]
-    print(f"re-index of 1,000 unchanged files: {r['median'] * 1e3:.1f} ms median "
-          f"(min {r['min'] * 1e3:.1f}, max {r['max'] * 1e3:.1f}; "
-          f"target < {TARGETS['reindex_1000_s'] * 1e3:.0f} ms)")
+    add(f"re-index of 1,000 unchanged files: {r['median'] * 1e3:.1f} ms median "
+        f"(min {r['min'] * 1e3:.1f}, max {r['max'] * 1e3:.1f}; "
+        f"target < {TARGETS['reindex_1000_s'] * 1e3:.0f} ms)")
     o = report["open_10000"]
-    print(f"Library.open of {o['photos']:,} photos: {o['median'] * 1e3:.1f} ms median "
-          f"(min {o['min'] * 1e3:.1f}, max {o['max'] * 1e3:.1f}; target < "
-          f"{TARGETS['open_10000_s'] * 1e3:.0f} ms); manifest {o['manifest_bytes'] / 1e6:.1f} MB;"
-          f" features(i, 1) {o['features_level1_ms']:.3f} ms")
-    print(f"  ({o['how']})")
+    add(f"Library.open of {o['photos']:,} photos: {o['median'] * 1e3:.1f} ms median "
+        f"(min {o['min'] * 1e3:.1f}, max {o['max'] * 1e3:.1f}; target < "
+        f"{TARGETS['open_10000_s'] * 1e3:.0f} ms); manifest {o['manifest_bytes'] / 1e6:.1f} MB;"
+        f" features(i, 1) {o['features_level1_ms']:.3f} ms")
+    add(f"  ({o['how']})")
+    return "\n".join(lines)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -274,17 +284,25 @@ def main(argv: list[str] | None = None) -> int:
                         help="number of photos (subset or replicated)")
     parser.add_argument("--repeat", type=int, default=3, help="timed runs per measurement")
     parser.add_argument("--quick", action="store_true",
-                        help="100 photos, 1 timed run (what `make bench BENCH_ARGS=--quick` runs)")
+                        help="50 photos (and 50 of 1-2.5 MP), no warm-up, 1 timed run")
     parser.add_argument("--json", action="store_true", help="print the report as JSON")
+    parser.add_argument("--out", type=Path, default=REPO / "bench" / "report",
+                        help="report folder (index.json, index.md)")
     args = parser.parse_args(argv)
+    large_count, warmup = 100, 1
     if args.quick:
-        args.count, args.repeat = args.count or 100, 1
-    report = run(args.photos, args.count, args.repeat)
+        args.count, args.repeat, large_count, warmup = args.count or 50, 1, 50, 0
+    report = run(args.photos, args.count, args.repeat, large_count=large_count, warmup=warmup)
+    report["command"] = " ".join(["python", *sys.argv])
+    text = report_text(report)
+    write_json(args.out / "index.json", report)
+    (args.out / "index.md").write_text(
+        f"# Indexing benchmark\n\nCommand: `{report['command']}`\n\n```\n{text}\n```\n")
     if args.json:
         json.dump(report, sys.stdout, indent=2)
         print()
     else:
-        print_report(report)
+        print(text)
     return 0
 
 
