@@ -41,6 +41,7 @@ browser-deps:
 bench: $(STAMP)
 	$(PY) bench/bench_index.py $(BENCH_ARGS)
 	$(PY) bench/bench_collage.py $(BENCH_ARGS)
+	$(PY) bench/bench_size.py $(BENCH_ARGS)
 	$(PY) bench/bench_quality.py $(BENCH_ARGS)
 	$(PY) bench/bench_service.py $(BENCH_ARGS)
 	$(PY) bench/load_jobs.py $(BENCH_ARGS)

@@ -9,9 +9,11 @@ target overlay, built on the same photo store the engine uses.
   call colour adjustment (alpha 0.3 here).
 - :func:`cell_side_for_count`: the square cell side whose cell count is closest to a given
   tile count (to compare with a collage at the same number of tiles).
+- :func:`nearest_repeat_cells`: how close two cells showing the same photo come, in cells.
 
 Everything is vectorised: the mosaic is one fancy-indexing of the resized photo squares, no
-Python loop over pixels or cells. Public engine API only (``worker.engine.store.Library``).
+Python loop over pixels or cells. Public engine API only (``worker.engine.store.Library``,
+``worker.engine.metrics``).
 """
 
 from __future__ import annotations
@@ -23,6 +25,8 @@ import cv2
 import numpy as np
 from scipy.spatial import cKDTree
 from skimage.color import rgb2lab
+
+from worker.engine.metrics import tile_statistics
 
 #: Side (px) the photo squares are kept at in memory; cells larger than that are upsampled.
 SQUARE_SIDE = 384
@@ -153,6 +157,16 @@ def grid_mosaic(target: np.ndarray, photos: PhotoSquares, *, side: int) -> Mosai
     full = tiles.reshape(rows, cols, side, side, 3).transpose(0, 2, 1, 3, 4)
     image = full.reshape(rows * side, cols * side, 3)[:h, :w]
     return Mosaic(np.ascontiguousarray(image), labels, ids, side)
+
+
+def nearest_repeat_cells(mosaic: Mosaic) -> float | None:
+    """The smallest distance between two cells of ``mosaic`` showing the same photo, in
+    cells of the grid (1: side by side, 1.41: diagonal neighbours); None if no photo
+    repeats. The engine's ``tile_statistics`` on the cell map at one pixel per cell, so
+    cells cut by the border count as whole cells."""
+    cols = int(mosaic.labels[0, -1]) + 1
+    cells = np.arange(mosaic.photo_ids.size, dtype=np.int32).reshape(-1, cols)
+    return tile_statistics(cells, mosaic.photo_ids)["nearest_repeat_px"]
 
 
 def overlay(mosaic: np.ndarray, target: np.ndarray, alpha: float = OVERLAY_ALPHA) -> np.ndarray:

@@ -17,7 +17,7 @@ Run on demand, never by the tests::
 3. ``--out`` (default ``bench/report``): ``collage.md``, ``collage.json`` and
    ``collage_sheet.png`` (per target: target | uncorrected | corrected, balanced preset).
 
-``--quick``: libraries of 100 and 1,000 only, 1 timed run after the warm-up, 2 targets,
+``--quick``: libraries of 100 and 300 only, 512 px, no warm-up, 1 timed run, 1 target,
 balanced only. Seeds are pinned: a run reproduces the same collages. Progress goes to
 stderr; stdout gets the markdown report, or with ``--json`` all numbers as JSON.
 """
@@ -40,11 +40,12 @@ import cv2
 import numpy as np
 from common import (
     REPO,
-    SHARED,
     code_line,
     code_version,
     contact_sheet,
-    dump_json,
+    dev_inputs,
+    dev_parser,
+    emit,
     log,
     machine_line,
     peak_rss_bytes,
@@ -64,16 +65,14 @@ from worker.engine.parallel import process_pool
 from worker.engine.params import make_params
 from worker.engine.store import Library
 
-DEFAULT_PHOTOS = SHARED / "data" / "dev" / "library"
-DEFAULT_TARGETS = SHARED / "data" / "dev" / "targets"
-DEFAULT_OUT = REPO / "bench" / "report"
 CACHE = REPO / "bench" / ".cache"
 
 SPEED_TARGET = "skimage__astronaut.png"
-SPEED_SIZES = (100, 1_000, 10_000)
-QUICK_SIZES = (100, 1_000)
+SPEED_LIBRARIES = (100, 1_000, 10_000)
+QUICK_LIBRARIES = (100, 300)
 PRESETS = ("discernible", "balanced", "accurate")
 SIZE = 1024
+QUICK_SIZE = 512  # --quick: collages at 512 px, a quarter of the pixels
 SEED = 0  # the collages' rng
 WORKERS = 2
 STAGES = ("features", "tiling", "matching", "compositing", "metrics", "postprocess")
@@ -222,10 +221,11 @@ def speed_library(sources: Mapping[str, Path], count: int) -> dict[str, Any]:
 # --------------------------------------------------------------------------- one collage
 
 
-def collage(target: np.ndarray, library: Library, preset: str, runner: Any = None):
-    """One collage at SIZE px; returns (done event, wall seconds, peak RSS of this process
-    during the run, RSS at its start)."""
-    params = make_params({"size": SIZE}, preset=preset)
+def collage(target: np.ndarray, library: Library, preset: str, runner: Any = None, *,
+            size: int = SIZE):
+    """One collage at ``size`` px; returns (done event, wall seconds, peak RSS of this
+    process during the run, RSS at its start)."""
+    params = make_params({"size": size}, preset=preset)
     release_memory()
     reset_peak_rss()
     baseline = peak_rss_bytes()
@@ -238,7 +238,7 @@ def collage(target: np.ndarray, library: Library, preset: str, runner: Any = Non
 def digest(done: pipeline.Finished) -> str:
     """Hash of what the seed must reproduce: the label map and every tile's photo,
     size and translation (the pixels may differ in the last float bit, see
-    :func:`bench_size`)."""
+    :func:`bench_library`)."""
     placements = [(t["photo"]["sha256"], t["size"], t["translation"]) for t in done.plan["tiles"]]
     hasher = hashlib.sha1(np.ascontiguousarray(done.labels).tobytes())
     hasher.update(json.dumps(placements).encode())
@@ -248,8 +248,10 @@ def digest(done: pipeline.Finished) -> str:
 # --------------------------------------------------------------------------- speed and scale
 
 
-def bench_size(target: np.ndarray, store: Path, runs: int) -> dict[str, Any]:
-    """1 process and 2 processes, a warm-up of each, then ``runs`` rounds interleaving them.
+def bench_library(target: np.ndarray, store: Path, runs: int, *, size: int = SIZE,
+                  warmup: bool = True) -> dict[str, Any]:
+    """1 process and 2 processes at ``size`` px, a warm-up of each (if ``warmup``), then
+    ``runs`` rounds interleaving them.
 
     Every run has the same seed: the placements must be identical (``identical_placements``);
     ``result_max_abs_diff`` is the largest pixel difference from the first timed run.
@@ -262,9 +264,10 @@ def bench_size(target: np.ndarray, store: Path, runs: int) -> dict[str, Any]:
         records: dict[int, list[dict[str, Any]]] = {k: [] for k in runners}
         first: np.ndarray | None = None
         pixel_diff = 0.0
-        for rnd in range(-1, runs):  # -1: the warm-up
+        for rnd in range(-1 if warmup else 0, runs):  # -1: the warm-up
             for processes, runner in runners.items():
-                done, wall, peak, baseline = collage(target, library, "balanced", runner)
+                done, wall, peak, baseline = collage(target, library, "balanced", runner,
+                                                     size=size)
                 tag = "warm-up" if rnd < 0 else f"run {rnd + 1}/{runs}"
                 log(f"  {len(library):>6} photos, {processes} process(es), {tag}: {wall:.1f} s")
                 if rnd >= 0:
@@ -313,21 +316,22 @@ def bench_size(target: np.ndarray, store: Path, runs: int) -> dict[str, Any]:
     }
 
 
-def bench_speed(sources, targets, sizes, runs) -> dict[str, Any]:
+def bench_speed(sources, targets, counts, runs, *, size: int = SIZE,
+                warmup: bool = True) -> dict[str, Any]:
     name = SPEED_TARGET if SPEED_TARGET in targets else sorted(targets)[0]
     target = read_image(targets[name])
     out: dict[str, Any] = {
         "target": name,
-        "size": SIZE,
+        "size": size,
         "preset": "balanced",
         "seed": SEED,
         "runs": runs,
-        "warmup": 1,
+        "warmup": int(warmup),
         "libraries": {},
         "results": {},
         "errors": {},
     }
-    for count in sizes:
+    for count in counts:
         log(f"[speed] library of {count:,} photos")
         try:
             out["libraries"][count] = info = speed_library(sources, count)
@@ -335,23 +339,24 @@ def bench_speed(sources, targets, sizes, runs) -> dict[str, Any]:
                 f"  store-{count}: {info['photos']} photos ({info['added']} added, "
                 f"{info['unchanged']} unchanged, {info['index_s']:.1f} s)"
             )
-            out["results"][count] = bench_size(target, info["store"], runs)
+            out["results"][count] = bench_library(target, info["store"], runs, size=size,
+                                                  warmup=warmup)
         except Exception as exc:  # keep the other sizes: a benchmark reports, it does not stop
             log(traceback.format_exc())
             out["errors"][count] = f"{type(exc).__name__}: {exc}"
         gc.collect()
     results = out["results"]
     growth = {}
-    for big, small in ((10_000, 1_000), (1_000, 100)):
-        if big in results and small in results:
-            growth[f"{big}/{small}"] = {
-                f"{p}_process": results[big]["processes"][p]["wall_s"]["median"]
-                / results[small]["processes"][p]["wall_s"]["median"]
-                for p in (1, WORKERS)
-            } | {
-                "matching_1_process": results[big]["processes"][1]["stages_s"]["matching"]["median"]
-                / results[small]["processes"][1]["stages_s"]["matching"]["median"]
-            }
+    measured = sorted(results)
+    for small, big in zip(measured, measured[1:], strict=False):  # consecutive library sizes
+        more, fewer = results[big]["processes"], results[small]["processes"]
+        growth[f"{big}/{small}"] = {
+            f"{p}_process": more[p]["wall_s"]["median"] / fewer[p]["wall_s"]["median"]
+            for p in (1, WORKERS)
+        } | {
+            "matching_1_process": more[1]["stages_s"]["matching"]["median"]
+            / fewer[1]["stages_s"]["matching"]["median"]
+        }
     out["growth"] = growth
     return out
 
@@ -421,14 +426,16 @@ def thumb(image: np.ndarray, box: tuple[int, int]) -> np.ndarray:
 
 
 def bench_quality(
-    photos: Path, targets: Mapping[str, Path], presets, names, sheet_box: tuple[int, int]
+    photos: Path, targets: Mapping[str, Path], presets, names, sheet_box: tuple[int, int], *,
+    size: int = SIZE, warmup: bool = True
 ) -> dict[str, Any]:
     log(f"[quality] indexing the dev library into {CACHE / 'store-dev'} ...")
     info = ensure_store(find_images(photos), CACHE / "store-dev")
     library = Library.open(info["store"])
     out: dict[str, Any] = {
         "library": info,
-        "size": SIZE,
+        "size": size,
+        "warmup": warmup,
         "seed": SEED,
         "processes": WORKERS,
         "presets": list(presets),
@@ -442,14 +449,14 @@ def bench_quality(
     pool = process_pool(WORKERS, preload=["worker.engine.pipeline"])
     try:
         runner = pipeline.executor_runner(pool, str(library.root))
-        warm = read_image(targets[names[0]])
-        collage(warm, library, "discernible", runner)  # warm-up: worker start, library open
+        if warmup:  # worker start, library open
+            collage(read_image(targets[names[0]]), library, "discernible", runner, size=size)
         for name in names:
             target = read_image(targets[name])
             for preset in presets:
                 key = f"{name}/{preset}"
                 try:
-                    done, wall, _, _ = collage(target, library, preset, runner)
+                    done, wall, _, _ = collage(target, library, preset, runner, size=size)
                 except Exception as exc:
                     log(traceback.format_exc())
                     out["errors"][key] = f"{type(exc).__name__}: {exc}"
@@ -484,10 +491,10 @@ def bench_quality(
 # --------------------------------------------------------------------------- report
 
 
-def render_sheet(rows: list[tuple[str, list[np.ndarray]]]) -> np.ndarray:
+def render_sheet(rows: list[tuple[str, list[np.ndarray]]], size: int = SIZE) -> np.ndarray:
     """Rows of (name, [target, uncorrected, corrected]) images (see ``contact_sheet``)."""
     return contact_sheet(rows, ("target", "uncorrected (strength 0)", "corrected"),
-                         f"balanced, {SIZE} px, seed {SEED}")
+                         f"balanced, {size} px, seed {SEED}")
 
 
 def _mb(value: float) -> str:
@@ -508,8 +515,10 @@ def _speed_markdown(speed: dict[str, Any]) -> list[str]:
         "## 1. Speed and scale",
         "",
         f"Target `{speed['target']}`, {speed['size']} px, preset `{speed['preset']}` (3 levels), "
-        f"seed {speed['seed']}. Seconds: median (min-max) of {runs} run(s) after one warm-up of "
-        f"each mode; the 1- and {WORKERS}-process runs alternate, so the ratio is measured "
+        f"seed {speed['seed']}. Seconds: median (min-max) of {runs} run(s) "
+        + ("after one warm-up of each mode" if speed["warmup"] else "**without a warm-up** "
+           "(the first collages include the pool's start and a cold page cache)")
+        + f"; the 1- and {WORKERS}-process runs alternate, so the ratio is measured "
         "under the same load. With 2 processes only the matching runs in the pool (one "
         "chunked job list per pass); features, tiling, compositing and metrics stay in the "
         "main process.",
@@ -564,7 +573,7 @@ def _speed_markdown(speed: dict[str, Any]) -> list[str]:
         "",
         "Peak memory: peak RSS (`VmHWM` of `/proc/self/status`, reset before every "
         "collage through `/proc/self/clear_refs`) of the main process, the largest over "
-        "the timed runs; pool workers report their own lifetime `ru_maxrss` (warm-up "
+        "the timed runs; pool workers report their own lifetime peak (`VmHWM`, warm-up "
         "included), summed. RSS counts the memory-mapped store pages the run touched; "
         "'at start' is the main process's RSS when the collage began, after `gc.collect()` "
         "and glibc `malloc_trim(0)` (without them glibc keeps ~0.4 GB of freed heap between "
@@ -605,7 +614,9 @@ def _quality_markdown(quality: dict[str, Any]) -> list[str]:
         "",
         f"Every target x preset at {quality['size']} px with the whole dev library "
         f"({info['photos']} photos, `{info['store'].relative_to(REPO)}`), seed {quality['seed']}, "
-        f"{quality['processes']} processes, one run each after a warm-up. Accuracy at viewing "
+        f"{quality['processes']} processes, one run each"
+        f"{' after a warm-up' if quality.get('warmup', True) else ' (no warm-up)'}. "
+        "Accuracy at viewing "
         "distance: luminance PSNR after a Gaussian blur of sigma = 1% / 2% / 4% of the "
         "diagonal, CIEDE2000 at 2%. Tile areas relative to a 32x32 px cell (the reference "
         "grid's); the area-weighted median is the area of the tile holding the median pixel. "
@@ -613,7 +624,10 @@ def _quality_markdown(quality: dict[str, Any]) -> list[str]:
         "detail with the uncorrected one (how much of each photo survives the correction).",
         "",
         "Means over targets per preset, beside the reference figures of "
-        "`../shared/data/dev/README.md` (mean of 7 targets at 1024 px):",
+        "`../shared/data/dev/README.md` (mean of 7 targets at 1024 px"
+        + (f"; **not comparable** with this {quality['size']} px run" if quality["size"] != 1024
+           else "")
+        + "):",
         "",
         "| preset " + _ROW_HEAD,
         "|---" * 12 + "|",
@@ -689,39 +703,26 @@ def render_markdown(report: dict[str, Any]) -> str:
 # --------------------------------------------------------------------------- main
 
 
-def image_files(folder: Path) -> dict[str, Path]:
-    return {Path(name).name: path for name, path in sorted(find_images(folder).items())}
-
-
 def run(args: argparse.Namespace) -> dict[str, Any] | None:
     report: dict[str, Any] = report_header(quick=args.quick)
-    missing = [p for p in (args.photos, args.targets) if not p.is_dir()]
-    if missing:
-        log(
-            f"bench_collage: skipped, no folder {', '.join(map(str, missing))} "
-            "(the dev photo set lives in ../shared/data/dev next to the repository)"
-        )
-        return None
-    sources = find_images(args.photos)
-    targets = image_files(args.targets)
-    if len(sources) < pipeline.MIN_LIBRARY_PHOTOS or not targets:
-        log(
-            f"bench_collage: skipped, {len(sources)} photos in {args.photos} and "
-            f"{len(targets)} targets in {args.targets}"
-        )
+    sources, targets = dev_inputs(args, "bench_collage")
+    if not targets:
         return None
     report["photos"] = {"folder": args.photos, "count": len(sources)}
     report["targets_folder"] = args.targets
     start = time.perf_counter()
-    sizes = QUICK_SIZES if args.quick else SPEED_SIZES
-    report["speed"] = bench_speed(sources, targets, sizes, 1 if args.quick else 3)
+    quick = args.quick
+    size, warmup = (QUICK_SIZE, False) if quick else (SIZE, True)
+    counts = QUICK_LIBRARIES if quick else SPEED_LIBRARIES
+    report["speed"] = bench_speed(sources, targets, counts, 1 if quick else 3, size=size,
+                                  warmup=warmup)
     write_json(args.out / "collage.json", report)  # a checkpoint: the quality part is long
     names = sorted(targets)
-    if args.quick:
-        first = [SPEED_TARGET] if SPEED_TARGET in targets else []
-        names = (first + [n for n in names if n not in first])[:2]
-    presets = ("balanced",) if args.quick else PRESETS
-    report["quality"] = bench_quality(args.photos, targets, presets, names, (320, 420))
+    if quick:
+        names = [SPEED_TARGET] if SPEED_TARGET in targets else names[:1]
+    presets = ("balanced",) if quick else PRESETS
+    report["quality"] = bench_quality(args.photos, targets, presets, names, (320, 420),
+                                      size=size, warmup=warmup)
     report["elapsed_s"] = time.perf_counter() - start
     report["code_at_end"] = end = code_version()
     report["code_changed_during_run"] = end != report["code_at_start"]
@@ -729,51 +730,24 @@ def run(args: argparse.Namespace) -> dict[str, Any] | None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument(
-        "--photos",
-        type=Path,
-        default=DEFAULT_PHOTOS,
-        help=f"library photos (default {DEFAULT_PHOTOS})",
-    )
-    parser.add_argument(
-        "--targets",
-        type=Path,
-        default=DEFAULT_TARGETS,
-        help=f"target images (default {DEFAULT_TARGETS})",
-    )
-    parser.add_argument(
-        "--quick",
-        action="store_true",
-        help="100 and 1,000 photos, 1 timed run, 2 targets, balanced only",
-    )
-    parser.add_argument("--json", action="store_true", help="print all numbers as JSON")
-    parser.add_argument(
-        "--out", type=Path, default=DEFAULT_OUT, help=f"report folder (default {DEFAULT_OUT})"
-    )
-    args = parser.parse_args(argv)
+    quick = f"100 and 300 photos, {QUICK_SIZE} px, no warm-up, 1 run, 1 target, balanced only"
+    args = dev_parser(__doc__, quick).parse_args(argv)
     report = run(args)
     if report is None:
-        if args.json:
-            dump_json({"skipped": True})
-        return 0
+        return emit(None, "", as_json=args.json)
     sheet = report["quality"].pop("sheet")
     if sheet:
         report["quality"]["sheet_png"] = args.out / "collage_sheet.png"
     write_json(args.out / "collage.json", report)
     if sheet:
-        write_png(args.out / "collage_sheet.png", render_sheet(sheet))
+        write_png(args.out / "collage_sheet.png", render_sheet(sheet, report["quality"]["size"]))
     markdown = render_markdown(report)
     (args.out / "collage.md").write_text(markdown)
     log(
         f"wrote {args.out / 'collage.md'}, collage.json, collage_sheet.png "
         f"in {report['elapsed_s'] / 60:.1f} min"
     )
-    if args.json:
-        dump_json(report)
-    else:
-        print(markdown)
-    return 0
+    return emit(report, markdown, as_json=args.json)
 
 
 if __name__ == "__main__":

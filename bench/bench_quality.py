@@ -18,7 +18,8 @@ Every system is scored with ``worker.engine.metrics``: PSNR-Y at 1/2/4% of the d
 CIEDE2000 at 2%, tile statistics, and the per-tile correlation of the output's detail with
 the photos' own (for a grid: labels = the cell map, the photos' own = the plain mosaic).
 Writes ``quality.json``, ``quality.md``, ``quality_scatter.png`` and ``quality_sheet.png``
-to ``--out`` (default ``bench/report``). ``--quick``: 2 targets, balanced only.
+to ``--out`` (default ``bench/report``). ``--quick``: 1 target, balanced only, 512 px, no
+warm-up (the aims are set at 1024 px: a quick run checks the script, not the aims).
 """
 
 from __future__ import annotations
@@ -37,31 +38,33 @@ import cv2
 import numpy as np
 from baselines import (
     OVERLAY_ALPHA,
+    Mosaic,
     cell_side_for_count,
     grid_mosaic,
+    nearest_repeat_cells,
     overlay,
     photo_squares,
 )
 from bench_collage import (
     CACHE,
-    DEFAULT_PHOTOS,
-    DEFAULT_TARGETS,
     PRESETS,
+    QUICK_SIZE,
     SEED,
     SIZE,
     SPEED_TARGET,
     WORKERS,
     area_weighted_median,
     ensure_store,
-    image_files,
     thumb,
 )
+from charts import FONT, GREY, INK, dashed, marker
 from common import (
-    REPO,
     code_line,
     code_version,
     contact_sheet,
-    dump_json,
+    dev_inputs,
+    dev_parser,
+    emit,
     log,
     machine_line,
     report_header,
@@ -76,7 +79,6 @@ from worker.engine.parallel import process_pool
 from worker.engine.params import make_params
 from worker.engine.store import Library
 
-DEFAULT_OUT = REPO / "bench" / "report"
 TEN_X = 10
 GRID_32 = 32
 #: The aims of issue #8, against ../shared/data/dev/README.md (Metapixel, 32 px cells).
@@ -96,20 +98,36 @@ ANY_PRESET = "-"  # the 32 px grid does not depend on the preset
 # --------------------------------------------------------------------------- measuring
 
 
+def nearest_repeat(tiles: Mapping[str, Any], grid: Mosaic | None) -> tuple[Any, Any]:
+    """(px, tile units) between the two closest tiles showing the same photo, or Nones.
+
+    Ours: the distance between the tiles' centroids (``tile_statistics``) and that over the
+    side of the median tile (the square root of its area). A grid: the distance in cells
+    on the grid's cell map (1 = side by side) and that times the cell side."""
+    if grid is not None:
+        cells = nearest_repeat_cells(grid)
+        return (None, None) if cells is None else (cells * grid.side, cells)
+    px = tiles["nearest_repeat_px"]
+    return (None, None) if px is None else (px, px / math.sqrt(tiles["area_px"]["median"]))
+
+
 def score(
     image: np.ndarray,
     target: np.ndarray,
     labels: np.ndarray,
     photo_ids: np.ndarray,
     own: np.ndarray,
+    grid: Mosaic | None = None,
 ) -> dict[str, Any]:
     """Every measure of one output; ``own`` is each tile's photo as placed (the detail
-    reference of :func:`detail_correlation`)."""
+    reference of :func:`detail_correlation`); ``grid``: the mosaic, when the output is a
+    grid (for :func:`nearest_repeat`)."""
     acc = accuracy_at_distance(image, target)
     tiles = tile_statistics(labels, photo_ids)
     correlation = detail_correlation(image, own, labels)
     correlation = correlation[np.isfinite(correlation)]
     weighted = area_weighted_median(labels)
+    nearest_px, nearest_tiles = nearest_repeat(tiles, grid)
     return {
         "psnr_y_1pct": acc["psnr_y"]["0.01"],
         "psnr_y_2pct": acc["psnr_y"]["0.02"],
@@ -120,13 +138,15 @@ def score(
         "weighted_median_area_cells": weighted / (32 * 32),
         "distinct_photos": tiles["distinct_photos"],
         "repeats": tiles["repeats"],
+        "nearest_repeat_px": nearest_px,
+        "nearest_repeat_tiles": nearest_tiles,
         "detail_correlation_median": float(np.median(correlation)),
         "detail_correlation_p10": float(np.percentile(correlation, 10)),
     }
 
 
-def ours(target, library, preset, runner) -> tuple[pipeline.Finished, float]:
-    params = make_params({"size": SIZE}, preset=preset)
+def ours(target, library, preset, runner, size: int = SIZE) -> tuple[pipeline.Finished, float]:
+    params = make_params({"size": size}, preset=preset)
     start = time.perf_counter()
     done = pipeline.run(target, library, params, rng=SEED, runner=runner)
     return done, time.perf_counter() - start
@@ -137,12 +157,12 @@ def grid_rows(target, squares, side: int, label: str) -> tuple[dict[str, Any], A
     start = time.perf_counter()
     mosaic = grid_mosaic(target, squares, side=side)
     wall = time.perf_counter() - start
-    plain = score(mosaic.image, target, mosaic.labels, mosaic.photo_ids, mosaic.image)
+    plain = score(mosaic.image, target, mosaic.labels, mosaic.photo_ids, mosaic.image, mosaic)
     plain.update(cell_side_px=side, wall_s=wall)
     start = time.perf_counter()
     blended = overlay(mosaic.image, target, OVERLAY_ALPHA)
     wall_blend = wall + time.perf_counter() - start
-    over = score(blended, target, mosaic.labels, mosaic.photo_ids, mosaic.image)
+    over = score(blended, target, mosaic.labels, mosaic.photo_ids, mosaic.image, mosaic)
     over.update(cell_side_px=side, wall_s=wall_blend)
     log(
         f"    {label}: {side} px cells, {plain['tile_count']} cells, PSNR-Y 2% "
@@ -152,7 +172,8 @@ def grid_rows(target, squares, side: int, label: str) -> tuple[dict[str, Any], A
     return {"plain": plain, "overlay": over}, mosaic.image, blended
 
 
-def bench(photos: Path, targets: Mapping[str, Path], presets, names) -> dict[str, Any]:
+def bench(photos: Path, targets: Mapping[str, Path], presets, names, *, size: int = SIZE,
+          warmup: bool = True) -> dict[str, Any]:
     log(f"[quality] indexing the dev library into {CACHE / 'store-dev'} ...")
     info = ensure_store(find_images(photos), CACHE / "store-dev")
     library = Library.open(info["store"])
@@ -161,7 +182,8 @@ def bench(photos: Path, targets: Mapping[str, Path], presets, names) -> dict[str
     log(f"  {len(squares)} photo squares and Lab means in {time.perf_counter() - start:.1f} s")
     out: dict[str, Any] = {
         "library": info,
-        "size": SIZE,
+        "size": size,
+        "warmup": warmup,
         "seed": SEED,
         "processes": WORKERS,
         "overlay_alpha": OVERLAY_ALPHA,
@@ -175,15 +197,16 @@ def bench(photos: Path, targets: Mapping[str, Path], presets, names) -> dict[str
     pool = process_pool(WORKERS, preload=["worker.engine.pipeline"])
     try:
         runner = pipeline.executor_runner(pool, str(library.root))
-        ours(read_image(targets[names[0]]), library, "discernible", runner)  # warm-up
+        if warmup:
+            ours(read_image(targets[names[0]]), library, "discernible", runner, size)
         for name in names:
-            target = pipeline.resize_target(read_image(targets[name]), SIZE)
+            target = pipeline.resize_target(read_image(targets[name]), size)
             ref, _, _ = grid_rows(target, squares, GRID_32, "32 px grid")
             out["rows"][f"{name}/{ANY_PRESET}/{GRID_REF}"] = ref["plain"]
             for preset in presets:
                 key = f"{name}/{preset}"
                 try:
-                    done, wall = ours(target, library, preset, runner)
+                    done, wall = ours(target, library, preset, runner, size)
                 except Exception as exc:
                     log(traceback.format_exc())
                     out["errors"][key] = f"{type(exc).__name__}: {exc}"
@@ -227,25 +250,30 @@ def bench(photos: Path, targets: Mapping[str, Path], presets, names) -> dict[str
     return out
 
 
+def _mean(values: Sequence[float | None]) -> float | None:
+    """The mean of the values that are not None (None if there are none)."""
+    present = [v for v in values if v is not None]
+    return statistics.fmean(present) if present else None
+
+
 def means(rows: Mapping[str, Mapping[str, Any]], presets: Sequence[str]) -> dict[str, Any]:
-    """Means over the targets per preset and system: ``{preset: {system: {...}}}``."""
+    """Means over the targets per preset and system: ``{preset: {system: {...}}}``; a
+    measure that is None for a target (no repeat) is left out of its mean."""
     out: dict[str, Any] = {}
     for preset in presets:
         for system in SYSTEMS:
             chosen = [r for k, r in rows.items() if k.split("/")[1:] == [preset, system]]
             if not chosen:
                 continue
-            mean = {k: statistics.fmean(r[k] for r in chosen) for k in chosen[0]}
+            mean = {k: _mean([r[k] for r in chosen]) for k in chosen[0]}
             mean["targets"] = len(chosen)
+            mean["targets_with_repeats"] = sum(r["nearest_repeat_px"] is not None for r in chosen)
             out.setdefault(preset, {})[system] = mean
     return out
 
 
 # --------------------------------------------------------------------------- pictures
 
-INK = (30, 30, 30)
-GREY = (150, 150, 150)
-FONT = cv2.FONT_HERSHEY_SIMPLEX
 #: RGB per system; presets are told apart by the marker.
 COLOURS = {
     OURS: (214, 39, 40),
@@ -259,39 +287,7 @@ COLOURS = {
 MARKERS = {"discernible": "circle", "balanced": "square", "accurate": "triangle", "-": "diamond"}
 
 
-def _marker(canvas, centre, shape: str, colour, size: int = 7) -> None:
-    x, y = centre
-    if shape == "circle":
-        cv2.circle(canvas, centre, size, colour, -1, cv2.LINE_AA)
-        cv2.circle(canvas, centre, size, INK, 1, cv2.LINE_AA)
-        return
-    if shape == "square":
-        points = [
-            (x - size, y - size),
-            (x + size, y - size),
-            (x + size, y + size),
-            (x - size, y + size),
-        ]
-    elif shape == "triangle":
-        points = [(x, y - size - 1), (x + size + 1, y + size), (x - size - 1, y + size)]
-    else:
-        points = [(x, y - size - 1), (x + size + 1, y), (x, y + size + 1), (x - size - 1, y)]
-    polygon = np.array(points, np.int32)
-    cv2.fillPoly(canvas, [polygon], colour, cv2.LINE_AA)
-    cv2.polylines(canvas, [polygon], True, INK, 1, cv2.LINE_AA)
-
-
-def _dashed(canvas, start, end, colour, dash: int = 8) -> None:
-    (x0, y0), (x1, y1) = start, end
-    length = math.hypot(x1 - x0, y1 - y0)
-    for i in range(0, int(length), 2 * dash):
-        a, b = i / length, min(i + dash, length) / length
-        p = (round(x0 + a * (x1 - x0)), round(y0 + a * (y1 - y0)))
-        q = (round(x0 + b * (x1 - x0)), round(y0 + b * (y1 - y0)))
-        cv2.line(canvas, p, q, colour, 1, cv2.LINE_AA)
-
-
-def render_scatter(means_: Mapping[str, Mapping[str, Any]]) -> np.ndarray:
+def render_scatter(means_: Mapping[str, Mapping[str, Any]], size: int = SIZE) -> np.ndarray:
     """x = median tile area in 32 px cells (log), y = PSNR-Y at 2%: one point per system and
     preset (means over the targets), the 22.1 dB reference and the 40-cell aim dashed."""
     points = [
@@ -346,8 +342,8 @@ def render_scatter(means_: Mapping[str, Mapping[str, Any]]) -> np.ndarray:
     shade = canvas.copy()
     cv2.rectangle(shade, (ax, y1), (x1, ay), (200, 235, 200), -1)
     canvas[:] = cv2.addWeighted(shade, 0.35, canvas, 0.65, 0)
-    _dashed(canvas, (x0, ay), (x1, ay), GREY)
-    _dashed(canvas, (ax, y0), (ax, y1), GREY)
+    dashed(canvas, (x0, ay), (x1, ay), GREY)
+    dashed(canvas, (ax, y0), (ax, y1), GREY)
     cv2.putText(
         canvas, "Metapixel 32 px grid, 22.1 dB", (x0 + 6, ay - 6), FONT, 0.42, GREY, 1, cv2.LINE_AA
     )
@@ -357,15 +353,15 @@ def render_scatter(means_: Mapping[str, Mapping[str, Any]]) -> np.ndarray:
         hollow, [p for p in points if p[1] in (OURS, OURS_RAW)], strict=True
     ):
         centre = to_px(cells, db)
-        _dashed(canvas, to_px(by_count, db), centre, COLOURS[system], 4)
-        _marker(canvas, centre, MARKERS.get(preset, "diamond"), (255, 255, 255))
+        dashed(canvas, to_px(by_count, db), centre, COLOURS[system], 4)
+        marker(canvas, centre, MARKERS.get(preset, "diamond"), (255, 255, 255))
         cv2.putText(
             canvas, preset[0], (centre[0] + 9, centre[1] - 6), FONT, 0.45, INK, 1, cv2.LINE_AA
         )
     # the points, each labelled with its preset's initial
     for preset, system, cells, db in points:
         centre = to_px(cells, db)
-        _marker(canvas, centre, MARKERS.get(preset, "diamond"), COLOURS[system])
+        marker(canvas, centre, MARKERS.get(preset, "diamond"), COLOURS[system])
         if preset != ANY_PRESET:
             cv2.putText(
                 canvas, preset[0], (centre[0] + 9, centre[1] - 6), FONT, 0.45, INK, 1, cv2.LINE_AA
@@ -388,7 +384,7 @@ def render_scatter(means_: Mapping[str, Mapping[str, Any]]) -> np.ndarray:
     canvas[top_y : top_y + 300, 8:32] = rotated
     cv2.putText(
         canvas,
-        "Quality vs tile size: means over the targets, 1024 px, seed 0",
+        f"Quality vs tile size: means over the targets, {size} px, seed {SEED}",
         (x0, 30),
         FONT,
         0.6,
@@ -400,14 +396,14 @@ def render_scatter(means_: Mapping[str, Mapping[str, Any]]) -> np.ndarray:
     for system in SYSTEMS:
         if not any(p[1] == system for p in points):
             continue
-        _marker(canvas, (lx + 8, ly), "circle", COLOURS[system], 6)
+        marker(canvas, (lx + 8, ly), "circle", COLOURS[system], 6)
         cv2.putText(canvas, system, (lx + 22, ly + 5), FONT, 0.42, INK, 1, cv2.LINE_AA)
         ly += 24
     ly += 12
     for preset, shape in MARKERS.items():
         if not any(p[0] == preset for p in points):
             continue
-        _marker(canvas, (lx + 8, ly), shape, (255, 255, 255), 6)
+        marker(canvas, (lx + 8, ly), shape, (255, 255, 255), 6)
         text = "32 px grid (any preset)" if preset == ANY_PRESET else f"{preset} ({preset[0]})"
         cv2.putText(canvas, text, (lx + 22, ly + 5), FONT, 0.42, INK, 1, cv2.LINE_AA)
         ly += 24
@@ -427,10 +423,10 @@ SHEET_COLUMNS = (
 )
 
 
-def render_sheet(rows: list[tuple[str, list[np.ndarray]]]) -> np.ndarray:
+def render_sheet(rows: list[tuple[str, list[np.ndarray]]], size: int = SIZE) -> np.ndarray:
     """A row per target: target | ours | grid | grid 10x | grid + overlay (RGB uint8)."""
     return contact_sheet(rows, SHEET_COLUMNS,
-                         f"balanced, {SIZE} px, seed {SEED}; grids at the collage's tile count")
+                         f"balanced, {size} px, seed {SEED}; grids at the collage's tile count")
 
 
 # --------------------------------------------------------------------------- report
@@ -442,9 +438,9 @@ def _f(value: float | None, spec: str = ".1f") -> str:
 
 _HEAD = (
     "| preset | system | PSNR-Y 1% | PSNR-Y 2% | PSNR-Y 4% | CIEDE2000 2% | tiles | "
-    "median tile (32 px cells): by count / area-weighted | distinct photos | "
-    "detail corr. (median) |",
-    "|---|---|---|---|---|---|---|---|---|---|",
+    "median tile (32 px cells): by count / area-weighted | distinct photos | repeats | "
+    "nearest repeat: px (tiles) | detail corr. (median) |",
+    "|---|---|---|---|---|---|---|---|---|---|---|---|",
 )
 
 
@@ -457,7 +453,9 @@ def _table(means_: Mapping[str, Mapping[str, Any]]) -> list[str]:
                 f"{_f(m['psnr_y_4pct'])} | {_f(m['ciede2000_2pct'])} | "
                 f"{_f(m['tile_count'], '.0f')} | {_f(m['median_area_cells'], '.2f')} / "
                 f"{_f(m['weighted_median_area_cells'], '.1f')} | "
-                f"{_f(m['distinct_photos'], '.0f')} | "
+                f"{_f(m['distinct_photos'], '.0f')} | {_f(m['repeats'], '.0f')} | "
+                f"{_f(m['nearest_repeat_px'], '.0f')} ({_f(m['nearest_repeat_tiles'], '.2f')})"
+                f"{_of(m['targets_with_repeats'], m['targets'])} | "
                 f"{_f(m['detail_correlation_median'], '.3f')} |"
             )
     return lines
@@ -482,6 +480,11 @@ def _per_target(q: Mapping[str, Any]) -> list[str]:
                 f"{_f(ref['psnr_y_2pct']) if ref else '-'} |"
             )
     return lines
+
+
+def _of(part: int, whole: int) -> str:
+    """``", 5 of 7 targets"`` when not all of them, else nothing."""
+    return "" if part == whole else f", {part} of {whole} targets"
 
 
 def _yes(ok: bool) -> str:
@@ -616,9 +619,20 @@ def render_markdown(report: dict[str, Any]) -> str:
         "the collage's tile count (or 10x). Overlay: 0.7 x mosaic + 0.3 x target. For a "
         "grid the detail correlation is of the output against the plain mosaic (1 for the "
         "plain grid by construction).",
+        "- Repeats: tiles whose photo is also placed in another tile. Nearest repeat: how "
+        "close two tiles showing the same photo come, mean over the targets that have a "
+        "repeat; ours: between the tiles' centroids, in px and in sides of the median tile "
+        "(square root of its area); a grid: on its cell map, in cells (1 = side by side, "
+        "1.41 = diagonal) and px (cells x cell side).",
         "- PSNR of luminance after a Gaussian blur of sigma = 1/2/4% of the diagonal; CIEDE2000 "
         "after the 2% blur; means over the targets.",
         "",
+        *(
+            [f"**Quick run at {q['size']} px**: the aims and Metapixel's figure are for "
+             "1024 px, so the verdicts below are not comparable.", ""]
+            if q["size"] != SIZE
+            else []
+        ),
         *aims(report),
         "",
         "## Means per system",
@@ -647,21 +661,17 @@ def render_markdown(report: dict[str, Any]) -> str:
 
 def run(args: argparse.Namespace) -> dict[str, Any] | None:
     report: dict[str, Any] = report_header(quick=args.quick)
-    missing = [p for p in (args.photos, args.targets) if not p.is_dir()]
-    if missing:
-        log(f"bench_quality: skipped, no folder {', '.join(map(str, missing))}")
-        return None
-    targets = image_files(args.targets)
-    if len(find_images(args.photos)) < pipeline.MIN_LIBRARY_PHOTOS or not targets:
-        log(f"bench_quality: skipped, too few photos in {args.photos} or no targets")
+    _, targets = dev_inputs(args, "bench_quality")
+    if not targets:
         return None
     names = sorted(targets)
     if args.quick:
-        first = [SPEED_TARGET] if SPEED_TARGET in targets else []
-        names = (first + [n for n in names if n not in first])[:2]
+        names = [SPEED_TARGET] if SPEED_TARGET in targets else names[:1]
     presets = ("balanced",) if args.quick else PRESETS
+    size = QUICK_SIZE if args.quick else SIZE
     start = time.perf_counter()
-    report["quality"] = bench(args.photos, targets, presets, names)
+    report["quality"] = bench(args.photos, targets, presets, names, size=size,
+                              warmup=not args.quick)
     report["elapsed_s"] = time.perf_counter() - start
     report["code_at_end"] = end = code_version()
     report["code_changed_during_run"] = end != report["code_at_start"]
@@ -669,31 +679,21 @@ def run(args: argparse.Namespace) -> dict[str, Any] | None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--photos", type=Path, default=DEFAULT_PHOTOS, help="library photos")
-    parser.add_argument("--targets", type=Path, default=DEFAULT_TARGETS, help="target images")
-    parser.add_argument("--quick", action="store_true", help="2 targets, balanced only")
-    parser.add_argument("--json", action="store_true", help="print all numbers as JSON")
-    parser.add_argument("--out", type=Path, default=DEFAULT_OUT, help="report folder")
-    args = parser.parse_args(argv)
+    quick = f"1 target, balanced only, {QUICK_SIZE} px, no warm-up"
+    args = dev_parser(__doc__, quick).parse_args(argv)
     report = run(args)
     if report is None:
-        if args.json:
-            dump_json({"skipped": True})
-        return 0
+        return emit(None, "", as_json=args.json)
     sheet = report["quality"].pop("sheet")
     write_json(args.out / "quality.json", report)
-    write_png(args.out / "quality_scatter.png", render_scatter(report["quality"]["means"]))
+    size = report["quality"]["size"]
+    write_png(args.out / "quality_scatter.png", render_scatter(report["quality"]["means"], size))
     if sheet:
-        write_png(args.out / "quality_sheet.png", render_sheet(sheet))
+        write_png(args.out / "quality_sheet.png", render_sheet(sheet, size))
     markdown = render_markdown(report)
     (args.out / "quality.md").write_text(markdown)
     log(f"wrote {args.out / 'quality.md'} in {report['elapsed_s'] / 60:.1f} min")
-    if args.json:
-        dump_json(report)
-    else:
-        print(markdown)
-    return 0
+    return emit(report, markdown, as_json=args.json)
 
 
 if __name__ == "__main__":

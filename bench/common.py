@@ -4,6 +4,7 @@ peak memory, JSON output. Public engine API only; nothing here is imported by th
 
 from __future__ import annotations
 
+import argparse
 import contextlib
 import ctypes
 import gc
@@ -25,6 +26,9 @@ import PIL
 
 REPO = Path(__file__).resolve().parent.parent
 SHARED = REPO.parent / "shared"
+DEFAULT_PHOTOS = SHARED / "data" / "dev" / "library"
+DEFAULT_TARGETS = SHARED / "data" / "dev" / "targets"
+DEFAULT_OUT = REPO / "bench" / "report"
 
 
 def cpu_model() -> str:
@@ -182,10 +186,18 @@ def _maxrss_bytes(value: int) -> int:
 
 
 def worker_peak_rss(pause_s: float = 0.3) -> tuple[int, int]:
-    """``(pid, lifetime peak RSS in bytes)`` of the calling process; meant to be submitted
-    to a process pool (a few times over, so every worker answers: each call pauses)."""
+    """``(pid, peak RSS in bytes)`` of the calling process (:func:`peak_rss_bytes`: since
+    it started or since :func:`worker_reset_peak_rss`); meant to be submitted to a process
+    pool (a few times over, so every worker answers: each call pauses)."""
     time.sleep(pause_s)
-    return os.getpid(), _maxrss_bytes(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
+    return os.getpid(), peak_rss_bytes()
+
+
+def worker_reset_peak_rss(pause_s: float = 0.3) -> int:
+    """:func:`reset_peak_rss` in the calling process (a pool worker); returns its pid."""
+    time.sleep(pause_s)
+    reset_peak_rss()
+    return os.getpid()
 
 
 def pool_peak_rss(pool: Any, workers: int) -> dict[int, int]:
@@ -197,6 +209,13 @@ def pool_peak_rss(pool: Any, workers: int) -> dict[int, int]:
         pid, peak = future.result()
         peaks[pid] = max(peak, peaks.get(pid, 0))
     return peaks
+
+
+def pool_reset_peak_rss(pool: Any, workers: int) -> set[int]:
+    """Reset the peak RSS of the processes of ``pool`` (as :func:`pool_peak_rss` reaches
+    them); returns the pids reset."""
+    futures = [pool.submit(worker_reset_peak_rss) for _ in range(3 * workers)]
+    return {future.result() for future in futures}
 
 
 # --------------------------------------------------------------------------- output
@@ -269,3 +288,62 @@ def report_header(*, quick: bool) -> dict[str, Any]:
         python = python.relative_to(REPO)
     return {"machine": machine(), "code_at_start": code_version(), "quick": quick,
             "command": " ".join([str(python), *sys.argv])}
+
+
+# --------------------------------------------------------------------------- command line
+
+
+def dev_parser(doc: str, quick_help: str) -> argparse.ArgumentParser:
+    """The options of the scripts that run on the dev photo set: ``--photos``,
+    ``--targets``, ``--quick``, ``--json`` and ``--out``."""
+    parser = argparse.ArgumentParser(description=doc.split("\n\n")[0])
+    parser.add_argument("--photos", type=Path, default=DEFAULT_PHOTOS,
+                        help=f"library photos (default {DEFAULT_PHOTOS})")
+    parser.add_argument("--targets", type=Path, default=DEFAULT_TARGETS,
+                        help=f"target images (default {DEFAULT_TARGETS})")
+    parser.add_argument("--quick", action="store_true", help=quick_help)
+    parser.add_argument("--json", action="store_true", help="print all numbers as JSON")
+    parser.add_argument("--out", type=Path, default=DEFAULT_OUT,
+                        help=f"report folder (default {DEFAULT_OUT})")
+    return parser
+
+
+def image_files(folder: Path) -> dict[str, Path]:
+    """The images of ``folder`` by file name, sorted."""
+    from worker.engine.index import find_images
+
+    return {Path(name).name: path for name, path in sorted(find_images(folder).items())}
+
+
+def dev_inputs(args: argparse.Namespace, script: str) -> tuple[dict[str, Path], dict[str, Path]]:
+    """(library photos by relative name, targets by file name) from ``args.photos`` and
+    ``args.targets``; both empty, with a line on stderr, when they are missing or too few
+    (the benchmark is then skipped, not failed)."""
+    from worker.engine.index import find_images
+    from worker.engine.pipeline import MIN_LIBRARY_PHOTOS
+
+    missing = [str(p) for p in (args.photos, args.targets) if not p.is_dir()]
+    if missing:
+        log(f"{script}: skipped, no folder {', '.join(missing)} (the dev photo set lives in "
+            "../shared/data/dev next to the repository)")
+        return {}, {}
+    photos, targets = find_images(args.photos), image_files(args.targets)
+    if len(photos) < MIN_LIBRARY_PHOTOS or not targets:
+        log(f"{script}: skipped, {len(photos)} photos in {args.photos} and {len(targets)} "
+            f"targets in {args.targets}")
+        return {}, {}
+    return photos, targets
+
+
+def emit(report: dict[str, Any] | None, markdown: str, *, as_json: bool) -> int:
+    """Print the report (JSON with ``as_json``, else ``markdown``; ``{"skipped": true}``
+    for None); returns the exit status."""
+    if report is None:
+        if as_json:
+            dump_json({"skipped": True})
+        return 0
+    if as_json:
+        dump_json(report)
+    else:
+        print(markdown)
+    return 0
