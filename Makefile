@@ -4,7 +4,7 @@ VENV   ?= .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: run test browser-deps lint bench clean
+.PHONY: run test browser-deps lint bench bench-load clean
 
 $(PY):
 	$(PYTHON) -m venv $(VENV)
@@ -44,8 +44,11 @@ bench: $(STAMP)
 	$(PY) bench/bench_size.py $(BENCH_ARGS)
 	$(PY) bench/bench_quality.py $(BENCH_ARGS)
 	$(PY) bench/bench_service.py $(BENCH_ARGS)
+
+## make bench-load: the load scripts of bench/ (the service under load; minutes, not seconds)
+bench-load: $(STAMP)
 	$(PY) bench/load_jobs.py $(BENCH_ARGS)
-	$(PY) bench/load_api.py $(BENCH_ARGS)
+	$(PY) bench/load_api.py --api-workers 2 $(BENCH_ARGS)
 	$(PY) bench/load_upload.py $(BENCH_ARGS)
 
 lint: $(STAMP)

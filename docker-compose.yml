@@ -49,6 +49,9 @@ services:
   api:
     <<: *photocollage
     command: ["api", "--host", "0.0.0.0", "--port", "8000"]
+    environment:
+      <<: *env
+      PHOTOCOLLAGE_API_WORKERS: "2"  # uvicorn processes: one core each (bench/load_api.py)
     ports:
       - "8000:8000"
     depends_on:

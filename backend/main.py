@@ -13,12 +13,17 @@ from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from pathlib import Path
 
-from fastapi import FastAPI, Request
+import anyio
+import anyio.to_thread
+from fastapi import FastAPI
 from fastapi.staticfiles import StaticFiles
+from starlette.datastructures import Headers
+from starlette.types import ASGIApp, Receive, Scope, Send
 
 from backend.api import errors
 from backend.api.routers import accounts, collages, events, health, libraries, teams
 from backend.db.session import create_engine_for, session_factory
+from backend.event_hub import EventHub
 from backend.queue import TaskQueue
 from backend.settings import Settings, get_settings
 from backend.storage import LocalStorage
@@ -53,18 +58,47 @@ async def _reconcile_forever(app: FastAPI, settings: Settings) -> None:
             log.exception("reconciling jobs failed")
 
 
+class BodyLimit:
+    """413 before reading a body whose Content-Length is over ``max_upload_bytes``
+    (plain ASGI: it does not wrap every response in a stream, as ``@app.middleware``
+    would, so event streams and files pass through untouched)."""
+
+    def __init__(self, app: ASGIApp) -> None:
+        self.app = app
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] == "http":
+            length = Headers(scope=scope).get("content-length", "")
+            limit = scope["app"].state.settings.max_upload_bytes
+            if length.isdigit() and int(length) > limit:
+                response = errors.error_response(
+                    413, "too_large", f"the request is larger than {limit:,} bytes")
+                await response(scope, receive, send)
+                return
+        await self.app(scope, receive, send)
+
+
 def create_app(settings: Settings | None = None) -> FastAPI:
     """The API for ``settings`` (default: from the environment)."""
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         config = settings or get_settings()
-        engine = create_engine_for(config.resolved_database_url)
+        # sync routes run on this many threads, each may hold one database connection
+        # Sync routes run on api_threads threads; at most api_threads - 4 requests hold
+        # a database session at once (backend.api.deps.session_slot); the pool has a
+        # connection for every thread (the event hub and the reconciler use the rest).
+        threads = config.api_threads
+        anyio.to_thread.current_default_thread_limiter().total_tokens = threads
+        app.state.session_slots = anyio.Semaphore(threads - 4)
+        app.state.closers = anyio.CapacityLimiter(4)  # request sessions close on these
+        engine = create_engine_for(config.resolved_database_url, threads=threads + 4)
         app.state.settings = config
         app.state.engine = engine
         app.state.sessions = session_factory(engine)
         app.state.storage = LocalStorage(config.storage_dir)
         app.state.queue = TaskQueue(config)
+        app.state.event_hub = EventHub(app.state.sessions)
         reconciler = (asyncio.create_task(_reconcile_forever(app, config))
                       if config.reconcile_seconds > 0 else None)
         try:
@@ -72,6 +106,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         finally:
             if reconciler is not None:
                 reconciler.cancel()
+            await app.state.event_hub.close()
             app.state.queue.close()
             engine.dispose()
 
@@ -79,14 +114,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                   description="Photocollages from a target image and a library of photos.")
     errors.install(app)
 
-    @app.middleware("http")
-    async def limit_body(request: Request, call_next):
-        length = request.headers.get("content-length")
-        limit = request.app.state.settings.max_upload_bytes
-        if length and length.isdigit() and int(length) > limit:
-            return errors.error_response(413, "too_large",
-                                         f"the request is larger than {limit:,} bytes")
-        return await call_next(request)
+    app.add_middleware(BodyLimit)
 
     for module in (health, accounts, teams, libraries, collages, events):
         app.include_router(module.router)

@@ -52,6 +52,11 @@ class Settings(BaseSettings):
     requeue_after_seconds: float = Field(300.0, ge=1.0, description="A queued job sent this "
                                          "long ago is sent again (a broker that lost it).")
     sample_library: bool = Field(True, description="Create 'Sample photos' on first start.")
+    api_workers: int = Field(1, ge=1, le=64, description="HTTP processes of `photocollage "
+                             "api` (one core each; every one has its own threads and pool).")
+    api_threads: int = Field(32, ge=5, le=1000, description="Threads serving requests in "
+                             "one API process; 4 fewer requests hold a database session at "
+                             "once, the others wait without a thread.")
     shutdown_grace_seconds: float = Field(5.0, ge=0.0, description="On SIGTERM/Ctrl-C, how "
                                           "long open requests and event streams may go on "
                                           "before they are closed (clients reconnect).")

@@ -170,7 +170,7 @@ def markdown(report: dict[str, Any]) -> list[str]:
     errors = ", ".join(f"{k}: {v}" for k, v in streams["errors"].items()) or "none"
     return [
         "# Load: API latency with open event streams", "", *header_lines(report),
-        "Service: `photocollage api` (uvicorn, 1 process) + "
+        f"Service: `photocollage api` (uvicorn, {setup.get('api_workers', 1)} process(es)) + "
         + (f"`photocollage worker --concurrency 2` running {setup['jobs']} collage jobs "
            f"({setup['size']} px, balanced, 3 levels; {setup['running_at_end']} still running "
            "or queued at the end)" if setup["with_jobs"]
@@ -210,6 +210,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--library-photos", type=int, default=100)
     parser.add_argument("--no-jobs", action="store_true",
                         help="no worker: the jobs stay queued")
+    parser.add_argument("--api-workers", type=int, default=1,
+                        help="HTTP processes of `photocollage api` (PHOTOCOLLAGE_API_WORKERS)")
     args = parser.parse_args(argv)
     if args.quick:
         args.duration, args.warmup = 10.0, 1.0
@@ -219,7 +221,8 @@ def main(argv: list[str] | None = None) -> int:
     report: dict[str, Any] = report_header(quick=args.quick)
     workers = 0 if args.no_jobs else 2
     with running_service(args, workers=workers, quota_jobs=str(args.jobs),
-                         max_concurrent_jobs=str(args.jobs)) as service:
+                         max_concurrent_jobs=str(args.jobs),
+                         api_workers=str(args.api_workers)) as service:
         photos, target, about = photo_set(args.photos, service.root)
         photos = photos[:args.library_photos]
         headers = account(service.url, "load@example.com")
@@ -246,6 +249,7 @@ def main(argv: list[str] | None = None) -> int:
                      "setup": {"photos": about, "target": target.name,
                                "library_photos": len(photos),
                                "jobs": args.jobs, "size": args.size,
+                               "api_workers": args.api_workers,
                                "with_jobs": bool(workers), "job_states_at_end": states,
                                "running_at_end": sum(s in ("queued", "running")
                                                      for s in states)}}

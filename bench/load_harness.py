@@ -473,7 +473,8 @@ class CpuMeter:
 
     def _now(self) -> dict[str, float]:
         own = os.times()
-        ours = {"api": cpu_seconds(self.service.api.pid),
+        api = self.service.api.pid
+        ours = {"api": sum(cpu_seconds(p) for p in (api, *children(api))),  # + its workers
                 "workers": sum(cpu_seconds(p) for p in self.service.worker_pids()),
                 "load generator": own.user + own.system}
         return {"wall": time.monotonic(), **ours,

@@ -226,7 +226,7 @@ def _api(args: argparse.Namespace) -> int:
     # an open event stream would hold a graceful shutdown forever: close it after
     # the grace, its client resumes from Last-Event-ID on another (or the next) API
     uvicorn.run("backend.main:create_app", factory=True, host=settings.host,
-                port=settings.port, proxy_headers=True,
+                port=settings.port, proxy_headers=True, workers=settings.api_workers,
                 timeout_graceful_shutdown=settings.shutdown_grace_seconds)
     return EXIT_OK
 

@@ -4,9 +4,11 @@ the caller (:data:`CurrentUser`: a session cookie with its CSRF token, or a Bear
 from __future__ import annotations
 
 import hmac
-from collections.abc import Iterator
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
 from typing import Annotated
 
+import anyio.to_thread
 from fastapi import Depends, Query, Request
 from sqlalchemy.orm import Session
 
@@ -24,33 +26,62 @@ SAFE_METHODS = frozenset({"GET", "HEAD", "OPTIONS"})
 MAX_INT = 2**31 - 1
 
 
-def _session(request: Request) -> Iterator[Session]:
-    with request.app.state.sessions() as session:
+@asynccontextmanager
+async def session_slot(request: Request) -> AsyncIterator[Session]:
+    """A database session for this request, once one of ``app.state.session_slots``
+    is free.
+
+    Waiting for a slot takes no thread, and there are fewer slots than threads and
+    than pooled connections (see :func:`backend.main.create_app`), so a request that
+    has a session always gets its connection and its threads: without the slots a
+    burst of requests holds every connection while waiting for threads held by
+    requests that wait for a connection (a deadlock seen under load). The session
+    connects lazily and is closed on threads of its own (``app.state.closers``).
+    """
+    slots = request.app.state.session_slots
+    await slots.acquire()
+    session = request.app.state.sessions()
+    try:
+        yield session
+    finally:
+        try:
+            await anyio.to_thread.run_sync(session.close, limiter=request.app.state.closers)
+        finally:
+            slots.release()
+
+
+async def _session(request: Request) -> AsyncIterator[Session]:
+    async with session_slot(request) as session:
         yield session
 
 
-def _storage(request: Request) -> Storage:
+async def _storage(request: Request) -> Storage:
     return request.app.state.storage
 
 
-def _queue(request: Request) -> TaskQueue:
+async def _queue(request: Request) -> TaskQueue:
     return request.app.state.queue
 
 
-def _settings(request: Request) -> Settings:
+async def _settings(request: Request) -> Settings:
     return request.app.state.settings
 
 
-def _plain_text(request: Request) -> None:
+async def _plain_text(request: Request) -> None:
     """No path or query parameter may hold a NUL character (PostgreSQL cannot store one,
-    no id or name has one); request bodies are checked by their models' RequestModel."""
+    no id or name has one); request bodies are checked by their models' RequestModel.
+    (This and the other trivial dependencies are ``async``: they run on the event loop,
+    not on a thread of their own per request.)"""
     for name, value in (*request.path_params.items(), *request.query_params.multi_items()):
         if isinstance(value, str) and "\x00" in value:
             raise InvalidInput(f"{name}: must not contain NUL characters", code="invalid",
                                details={"field": name})
 
 
-SessionDep = Annotated[Session, Depends(_session)]
+#: Closed when the route function returns, before the response is sent: a request
+#: holds a database connection only while its code runs (an event stream or a slow
+#: client holds none), so connections never wait for threads that wait for them.
+SessionDep = Annotated[Session, Depends(_session, scope="function")]
 StorageDep = Annotated[Storage, Depends(_storage)]
 QueueDep = Annotated[TaskQueue, Depends(_queue)]
 SettingsDep = Annotated[Settings, Depends(_settings)]
@@ -60,7 +91,8 @@ PlainText = Depends(_plain_text)
 Offset = Annotated[int, Query(ge=0, le=MAX_INT, description="Items to skip.")]
 
 
-def _principal(request: Request, session: SessionDep) -> Principal:
+def principal_of(request: Request, session: SessionDep) -> Principal:
+    """Who is asking: a Bearer token, or the session cookie (with CSRF on writes)."""
     header = request.headers.get("authorization", "")
     if header.lower().startswith("bearer "):
         principal = auth.from_token(session, header[7:].strip())
@@ -82,4 +114,4 @@ def _principal(request: Request, session: SessionDep) -> Principal:
     return principal
 
 
-CurrentUser = Annotated[Principal, Depends(_principal)]
+CurrentUser = Annotated[Principal, Depends(principal_of)]

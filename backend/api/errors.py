@@ -9,6 +9,7 @@ from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from sqlalchemy.exc import OperationalError
+from sqlalchemy.exc import TimeoutError as PoolTimeout
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from backend.services.errors import ServiceError
@@ -59,6 +60,12 @@ def install(app: FastAPI) -> None:
         return error_response(503, "database_unavailable",
                               "the database is not answering; try again shortly",
                               headers={"Retry-After": "5"})
+
+    @app.exception_handler(PoolTimeout)
+    async def _busy(_request: Request, exc: PoolTimeout) -> JSONResponse:
+        log.warning("no database connection free: %s", exc)
+        return error_response(503, "busy", "the server is too busy to answer; try again "
+                              "shortly", headers={"Retry-After": "1"})
 
     @app.exception_handler(StorageUnavailable)
     async def _storage(_request: Request, exc: StorageUnavailable) -> JSONResponse:

@@ -41,13 +41,21 @@ def _sqlite_on_connect(dbapi_connection: Any, _connection_record: Any) -> None:
         cursor.close()
 
 
-def create_engine_for(url: str | sa.URL, **kwargs: Any) -> Engine:
+def create_engine_for(url: str | sa.URL, *, threads: int | None = None,
+                      **kwargs: Any) -> Engine:
     """An engine for ``url`` set up for its backend (see the module docstring).
 
+    ``threads``: how many threads may use it at once (the API's thread pool); the
+    pool then has a connection for each, so a thread never waits for a connection
+    held by a request that waits for a thread, and a checkout that still waits
+    gives up after 10 s (``sqlalchemy.exc.TimeoutError``: a 503) instead of 30.
     Extra keyword arguments go to :func:`sqlalchemy.create_engine` and win over
     the defaults chosen here. Creating the engine does not connect.
     """
     url = make_url(url)
+    if threads is not None and not _is_memory(url):
+        kwargs = {"pool_size": min(threads, 10), "max_overflow": max(threads - 10, 0),
+                  "pool_timeout": 10} | kwargs
     if url.get_backend_name() == "sqlite":
         connect_args = {"check_same_thread": False, "timeout": SQLITE_BUSY_TIMEOUT}
         connect_args.update(kwargs.pop("connect_args", {}))

@@ -190,11 +190,12 @@ def from_session(session: Session, secret: str) -> Principal | None:
 
 
 def from_token(session: Session, token: str) -> Principal | None:
-    row = session.scalar(sa.select(ApiToken).where(ApiToken.token_hash == digest(token)))
-    if row is None or row.revoked_at is not None or (row.expires_at and row.expires_at < now()):
+    found = session.execute(sa.select(ApiToken, User).join(User, User.id == ApiToken.user_id)
+                            .where(ApiToken.token_hash == digest(token))).first()
+    if found is None:
         return None
-    user = session.get(User, row.user_id)
-    if user is None:
+    row, user = found
+    if row.revoked_at is not None or (row.expires_at and row.expires_at < now()):
         return None
     if row.last_used_at is None or now() - row.last_used_at > timedelta(minutes=1):
         row.last_used_at = now()

@@ -12,7 +12,6 @@ requests every time; the regression tests below pin what the fuzzer found.
 from __future__ import annotations
 
 import json
-from datetime import timedelta
 
 import pytest
 import schemathesis
@@ -77,7 +76,8 @@ def test_no_request_makes_a_server_error_or_an_undeclared_response(
 ) -> None:
     requests = st.one_of(api_schema.as_strategy(mode) for mode in schemathesis.GenerationMode)
 
-    @settings(max_examples=EXAMPLES, deadline=timedelta(seconds=5), derandomize=True,
+    # no deadline: a loaded machine is slow, not wrong (pytest-timeout catches a hang)
+    @settings(max_examples=EXAMPLES, deadline=None, derandomize=True,
               database=None, suppress_health_check=list(HealthCheck))
     @given(case=requests)
     def fuzz(case: schemathesis.Case) -> None:
