@@ -32,6 +32,9 @@ class Settings(BaseSettings):
     max_concurrent_jobs: int = Field(20, ge=1, description="Queued plus running collage jobs.")
     max_print_size: int = Field(16_000, ge=256, description="Long side of a print render (px).")
     worker_concurrency: int = Field(2, ge=1, description="Worker processes of `serve`.")
+    worker_nice: int = Field(10, ge=0, le=19, description="Niceness of the Celery workers "
+                             "`serve` and `worker` start: collage work yields the CPU to the "
+                             "API on a shared machine (0 = same priority).")
     match_chunks: int = Field(12, ge=1, description="Pieces a matching pass is split into.")
     visibility_timeout: int = Field(6 * 3600, ge=60, description="Seconds before redelivery.")
     job_lease_seconds: float = Field(20.0, ge=2.0, description="A running job whose worker "

@@ -11,6 +11,7 @@ import argparse
 import contextlib
 import logging
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -120,7 +121,10 @@ def worker_command(settings, *, concurrency: int | None = None,
                    name: str | None = None) -> list[str]:
     from backend.queue import ALL_QUEUES
 
-    return [sys.executable, "-m", "celery", "-A", "worker.celery_app", "worker",
+    # niced: collage work yields the CPU to the API on a shared machine (nice 0 = off)
+    nice_path = shutil.which("nice") if settings.worker_nice else None
+    nice = [nice_path, "-n", str(settings.worker_nice)] if nice_path else []
+    return [*nice, sys.executable, "-m", "celery", "-A", "worker.celery_app", "worker",
             "-Q", ",".join(ALL_QUEUES), "-c", str(concurrency or settings.worker_concurrency),
             "--loglevel", "INFO", "-n", name or f"worker-{os.getpid()}@%h",
             "--without-gossip", "--without-mingle"]

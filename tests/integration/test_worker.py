@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import io
 import json
+import os
 from collections.abc import Iterator
 
 import numpy as np
@@ -23,7 +24,7 @@ from backend.main import create_app
 from backend.settings import Settings
 from tests.integration.api.conftest import as_token, sign_up, token_for
 from tests.integration.api.test_collages import read_events
-from tests.integration.workers import CeleryWorker, service_env, wait_for
+from tests.integration.workers import CeleryWorker, children, service_env, wait_for
 from worker.engine.cli import DEMO_TARGET, demo_library, demo_sources
 
 pytestmark = [pytest.mark.redis, pytest.mark.postgres]
@@ -259,3 +260,11 @@ def test_label_map_matches_the_plan(stack, finished_job):
         assert (labels[r0:r1, c0:c1] == tile["id"]).sum() == tile["area"]
     targets = api.get("/targets").json()
     assert finished_job["target_id"] in {t["id"] for t in targets["items"]}
+
+
+def test_the_worker_runs_niced_so_the_api_keeps_the_cpu(stack) -> None:
+    worker = stack["worker"]
+    pids = [worker.process.pid, *children(worker.process.pid)]
+    ours = os.getpriority(os.PRIO_PROCESS, 0)
+    assert {os.getpriority(os.PRIO_PROCESS, pid) - ours for pid in pids} == {
+        min(stack["settings"].worker_nice, 19 - ours)}
