@@ -120,7 +120,6 @@ def _sqlite_backup(source: Path, target: Path) -> None:
 
 def _archive_data(data_dir: Path, tar_path: Path) -> int:
     """Archive the kept folders of ``data_dir``; the number of files archived."""
-    count = 0
     with tarfile.open(tar_path, "w") as archive:
         for name in KEPT:
             root = data_dir / name
@@ -132,8 +131,7 @@ def _archive_data(data_dir: Path, tar_path: Path) -> int:
                         archive.add(child, arcname=f"{name}/{child.name}")
                 elif child.name != ".tmp":  # writes in progress
                     archive.add(child, arcname=f"{name}/{child.name}")
-            count += sum(1 for p in root.rglob("*") if p.is_file())
-    return count
+        return sum(1 for member in archive.getmembers() if member.isfile())
 
 
 @contextmanager

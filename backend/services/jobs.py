@@ -317,7 +317,8 @@ def fair_order(session: Session) -> list[Collage]:
     rows = session.execute(
         sa.select(space, Collage.state, sa.func.count(), sa.func.max(Collage.started_at))
         .join(Library, Library.id == Collage.library_id)
-        .where(Collage.started_at.is_not(None))
+        .where(Collage.started_at.is_not(None),
+               space.in_({key for _job, key in queued}))  # only the spaces waiting
         .group_by(space, Collage.state))
     for key, state, count, started in rows:
         if state == CollageState.RUNNING:
