@@ -10,7 +10,9 @@ never re-reads the full-size photos (thesis chapters 4.4, 7.1):
   :data:`HIST_WINDOWS` of the long side (on the smallest level), the data of
   the library reduction of matching (eq 4.7: an image scores the height of
   its bin containing the tile's mean);
-- a thumbnail JPEG for the UI and a preview JPEG used for compositing.
+- a thumbnail JPEG for the UI and a preview JPEG used for compositing;
+- a content map and face boxes (:mod:`worker.engine.content`): where the
+  photo's recognisable subject is, for matching that keeps it (issue 14).
 
 :func:`describe_file` and :func:`describe_image` return them as a
 :class:`PhotoDescriptor`; :mod:`worker.engine.index` stores them.
@@ -26,6 +28,7 @@ import cv2
 import numpy as np
 
 from worker.engine.color import IQ_BOUND, rgb_to_yiq
+from worker.engine.content import content_map, detect_faces
 from worker.engine.features import texture_contrast
 from worker.engine.io import DEFAULT_MAX_PIXELS, decode_image, encode_jpeg, to_uint8
 from worker.engine.store import TAU_GAIN, quantise
@@ -85,6 +88,10 @@ class PhotoDescriptor:
         JPEG files.
     height, width : int
         Upright size of the original.
+    content : (h, w) uint8 ndarray
+        The content map (:func:`worker.engine.content.content_map`).
+    faces : (K, 4) float32 ndarray
+        Face boxes (r0, c0, r1, c1) in fractions of the photo's height and width.
     """
 
     pyramid: tuple[np.ndarray, ...]
@@ -93,6 +100,8 @@ class PhotoDescriptor:
     preview: bytes
     height: int
     width: int
+    content: np.ndarray
+    faces: np.ndarray
 
 
 def scaled_shape(height: int, width: int, long_side: int) -> tuple[int, int]:
@@ -234,6 +243,7 @@ def describe_image(rgb: np.ndarray, *, height: int | None = None,
     top = resize_long_side(preview, PYRAMID_SIDES[0])
     levels = pyramid(top)
     thumb = top if PYRAMID_SIDES[0] == THUMB_SIDE else resize_long_side(preview, THUMB_SIDE)
+    faces = detect_faces(preview)
     return PhotoDescriptor(
         pyramid=tuple(quantise(level) for level in levels),
         hist=local_mean_histograms(levels[-1]),
@@ -241,6 +251,8 @@ def describe_image(rgb: np.ndarray, *, height: int | None = None,
         preview=encode_jpeg(preview, PREVIEW_QUALITY),
         height=int(rgb.shape[0] if height is None else height),
         width=int(rgb.shape[1] if width is None else width),
+        content=content_map(preview, faces),
+        faces=faces,
     )
 
 

@@ -20,12 +20,16 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal, TypeVar
 
+from worker.engine.content import CONTENT_VERSION, content_map, detect_faces
 from worker.engine.descriptors import HIST_WINDOWS, PYRAMID_SIDES, describe_file
 from worker.engine.io import (
     DEFAULT_MAX_PIXELS,
     ImageDecodeError,
     atomic_write_bytes,
+    encode_png,
     is_image_name,
+    read_image,
+    to_uint8,
 )
 from worker.engine.parallel import process_pool
 from worker.engine.store import PhotoRecord, StoreWriter, photo_file
@@ -158,15 +162,41 @@ def _describe_task(path: str, sha256: str, store: str, max_pixels: int) -> _Desc
     except MemoryError:
         return _Described(sha256, None, "out of memory while decoding")
     root = Path(store)
-    for kind, payload in (("thumb", descriptor.thumbnail), ("preview", descriptor.preview)):
+    for kind, payload in (("thumb", descriptor.thumbnail), ("preview", descriptor.preview),
+                          ("content", encode_png(descriptor.content))):
         target = photo_file(root, sha256, kind)
         if not target.parent.is_dir():  # a stat is much cheaper than mkdir(exist_ok=True)
             target.parent.mkdir(parents=True, exist_ok=True)
         # The data is fsync'ed here; the directory entry is committed with the manifest.
         atomic_write_bytes(target, payload, sync_dir=False)
     record = PhotoRecord(sha256, descriptor.pyramid, descriptor.hist,
-                         descriptor.height, descriptor.width)
+                         descriptor.height, descriptor.width, content=CONTENT_VERSION,
+                         faces=tuple(tuple(map(float, box)) for box in descriptor.faces))
     return _Described(sha256, record, None)
+
+
+def _content_task(sha256: str, store: str) -> tuple[str, list[list[float]] | None]:
+    """Content map and faces of a stored photo from its preview (store upgrade);
+    ``None`` faces when the preview cannot be read."""
+    root = Path(store)
+    try:
+        preview = to_uint8(read_image(photo_file(root, sha256, "preview")))
+    except (OSError, ImageDecodeError, ValueError):
+        return sha256, None
+    faces = detect_faces(preview)
+    atomic_write_bytes(photo_file(root, sha256, "content"),
+                       encode_png(content_map(preview, faces)), sync_dir=False)
+    return sha256, faces.tolist()
+
+
+def _upgrade_content(writer: StoreWriter, executor: Executor | None, workers: int) -> None:
+    """Give every photo indexed before content maps (or with an older one) its map,
+    from the stored preview; committed with the rest of the update."""
+    missing = writer.missing_content(CONTENT_VERSION)
+    jobs = ((sha, str(writer.root)) for sha in missing)
+    for sha, faces in _ordered_map(executor, _content_task, jobs, window=4 * workers):
+        if faces is not None:
+            writer.set_content(sha, CONTENT_VERSION, faces)
 
 
 def _make_pool(workers: int) -> ProcessPoolExecutor:
@@ -310,10 +340,13 @@ def _update(
         yield IndexStarted(total=len(sources), to_process=len(candidates))
         yield from cached_rejections
 
-        executor = _make_pool(workers) if workers > 1 and candidates else None
+        upgrade = bool(writer.missing_content(CONTENT_VERSION))
+        executor = _make_pool(workers) if workers > 1 and (candidates or upgrade) else None
         try:
             yield from _process(candidates, writer, executor, rejected, counts,
                                 max_pixels=max_pixels, workers=workers, batch_size=batch_size)
+            if upgrade:
+                _upgrade_content(writer, executor, workers)
         except BaseException:
             if executor is not None:
                 executor.shutdown(wait=False, cancel_futures=True)

@@ -43,6 +43,8 @@ __all__ = [
     "Candidate",
     "FeatureCache",
     "channel_weights",
+    "content_gain",
+    "face_fractions",
     "MatchTarget",
     "TileJob",
     "library_reduction",
@@ -164,8 +166,10 @@ class FeatureCache:
     :meth:`planes` holds each (photo, size) once, ready for the FFT: the
     channels with a non-zero weight as QUANTISED values in float32 (the affine
     dequantisation is folded into the target and the weights by
-    :func:`_score_pass`, which saves a pass over every array), plus their
-    weighted sum of squares. ``max_bytes`` bounds the memory (oldest evicted).
+    :func:`_score_pass`, which saves a pass over every array), their
+    weighted sum of squares and, when the library has content maps
+    (:meth:`worker.engine.store.Library.content`), the content in [0, 1].
+    ``max_bytes`` bounds the memory (oldest evicted).
     """
 
     def __init__(self, library, channel_weights: np.ndarray | None = None, *,
@@ -178,6 +182,7 @@ class FeatureCache:
         self.max_bytes = max_bytes
         self.bytes = 0
         self.items: dict[tuple[int, int, int], np.ndarray] = {}
+        self.with_content = callable(getattr(library, "content", None))
 
     def quantised(self, photo: int, size: tuple[int, int]) -> np.ndarray:
         """(h, w, 4) uint8 features of ``photo`` resized to ``size`` from the smallest
@@ -197,16 +202,26 @@ class FeatureCache:
         """Dequantised (h, w, 4) Y, I, Q, tau of ``photo`` at ``size``."""
         return self.quantised(photo, size).astype(np.float32) * QUANT_STEP - QUANT_OFFSET
 
+    def content(self, photo: int, size: tuple[int, int]) -> np.ndarray:
+        """(h, w) float32 content map of ``photo`` in [0, 1] resized to ``size``."""
+        stored = self.library.content(photo)
+        resized = cv2.resize(stored, (size[1], size[0]), interpolation=cv2.INTER_LINEAR)
+        return resized.astype(np.float32) * np.float32(1.0 / 255.0)
+
     def planes(self, photo: int, size: tuple[int, int]) -> np.ndarray:
-        """(C + 1, h, w) float32: the active quantised channels and ``sum_n w_n q_n^2``."""
+        """(C + 1 [+ 1], h, w) float32: the active quantised channels, ``sum_n w_n q_n^2``
+        and, with content maps, the content."""
         key = (photo, size[0], size[1])
         found = self.items.get(key)
         if found is not None:
             return found
         channels = self.quantised(photo, size)[..., self.active].astype(np.float32)
-        planes = np.empty((len(self.active) + 1, size[0], size[1]), np.float32)
-        planes[:-1] = channels.transpose(2, 0, 1)
-        planes[-1] = (channels * channels) @ self.weights
+        c = len(self.active)
+        planes = np.empty((c + 1 + self.with_content, size[0], size[1]), np.float32)
+        planes[:c] = channels.transpose(2, 0, 1)
+        planes[c] = (channels * channels) @ self.weights
+        if self.with_content:
+            planes[c + 1] = self.content(photo, size)
         while self.items and self.bytes + planes.nbytes > self.max_bytes:
             evicted = self.items.pop(next(iter(self.items)))
             self.bytes -= evicted.nbytes
@@ -246,6 +261,7 @@ def _score_pass(
     centre_bias: float,
     *,
     regions: np.ndarray | None = None,
+    content: tuple[np.ndarray, float] | None = None,
     batch: int = 32,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Best energy and offset (window position inside the photo) of each photo.
@@ -257,9 +273,14 @@ def _score_pass(
     zero-padded canvas: one batched real FFT of their channels and of
     ``sum_n w_n I_n^2`` gives the energy of every translation; offsets where the
     window leaves a photo (or its region) are excluded.
+
+    ``content = (mask, gain)`` adds the content term ``gain * (1 - mean_mask(K))``
+    (:func:`content_gain`) to the energy, ``K`` the photo's content map: the
+    same FFT correlates it with the tile's mask.
     """
     th, tw = weight.shape
     active, cw = cache.active, cache.weights
+    planes_n = len(active) + 1 + cache.with_content
     wsum = float(weight.sum())
     if wsum <= 0:
         weight = np.ones_like(weight)
@@ -281,20 +302,26 @@ def _score_pass(
             chunk = members[start:start + batch]
             hc, wc = size_array[chunk].max(axis=0)
             fh, fw = fft.next_fast_len(int(hc), real=True), fft.next_fast_len(int(wc), real=True)
-            stack = np.zeros((len(chunk), len(active) + 1, fh, fw), dtype=np.float32)
+            stack = np.zeros((len(chunk), planes_n, fh, fw), dtype=np.float32)
             for j, i in enumerate(chunk):
                 r0, c0, r1, c1 = regions[i]
                 planes = cache.planes(int(photos[i]), (int(full[i, 0]), int(full[i, 1])))
                 stack[j, :, :r1 - r0, :c1 - c0] = planes[:, r0:r1, c0:c1]
-            kernels = np.zeros((len(active) + 1, fh, fw), dtype=np.float32)
-            kernels[:-1, :th, :tw] = np.moveaxis(-2.0 * cw * weight[..., None] * window, -1, 0)
-            kernels[-1, :th, :tw] = weight
+            kernels = np.zeros((planes_n, fh, fw), dtype=np.float32)
+            kernels[:len(active), :th, :tw] = np.moveaxis(
+                -2.0 * cw * weight[..., None] * window, -1, 0)
+            kernels[len(active), :th, :tw] = weight
+            if content is not None and cache.with_content:
+                mask, gain = content
+                kernels[-1, :th, :tw] = -gain * wsum * mask / max(float(mask.sum()), 1e-6)
             kernel_spectrum = np.conj(fft.rfft2(kernels, axes=(-2, -1)))
             spectrum = fft.rfft2(stack, axes=(-2, -1))
             corr = fft.irfft2(np.einsum("bcij,cij->bij", spectrum, kernel_spectrum),
                               s=(fh, fw), axes=(-2, -1))
             out_shape = (int(hc) - th + 1, int(wc) - tw + 1)
             energy = (corr[:, : out_shape[0], : out_shape[1]] + const) / wsum
+            if content is not None and cache.with_content:
+                energy += content[1]  # E + gain (1 - mean K) >= 0, for the centre factor
             if centre_bias:
                 energy = energy * _centre_factor(full[chunk] - (th - 1, tw - 1), origin[chunk],
                                                  out_shape, centre_bias)
@@ -366,6 +393,7 @@ def match_tile(
     keep_fine = min(keep_coarse, params.max_candidates_fine,
                     max(1, math.ceil(params.reduction_fine * n)))
     photos = library_reduction(library, tile_mean, params, keep=keep_coarse)
+    gain = content_gain(params) if cache.with_content else 0.0
 
     fine_box = _pass_window(job.bbox, FINE_FACTOR, target.fine.shape[:2])
     fine_window = (fine_box[2] - fine_box[0], fine_box[3] - fine_box[1])
@@ -378,12 +406,13 @@ def match_tile(
     if target.coarsest is not None and keep_mid < len(photos):
         box = _pass_window(job.bbox, COARSEST_FACTOR, target.coarsest.shape[:2])
         if min(box[2] - box[0], box[3] - box[1]) >= COARSEST_MIN_WINDOW:
-            t_first, w_first, _ = _window(target.coarsest, target.edge_coarsest[job.level],
-                                          job.mask, box)
+            t_first, w_first, m_first = _window(target.coarsest,
+                                                target.edge_coarsest[job.level], job.mask, box)
             step = COARSEST_FACTOR // FINE_FACTOR
             th, tw = t_first.shape[:2]
             sizes = [(max(th, round(h / step)), max(tw, round(w / step))) for h, w in fine_sizes]
-            energy, _ = _score_pass(cache, photos, sizes, t_first, w_first, params.centre_bias)
+            energy, _ = _score_pass(cache, photos, sizes, t_first, w_first, params.centre_bias,
+                                    content=_content(m_first, gain))
             chosen = np.sort(np.lexsort((np.arange(len(photos)), energy))[:keep_mid])
             photos = photos[chosen]
             fine_sizes = [fine_sizes[i] for i in chosen]
@@ -392,7 +421,8 @@ def match_tile(
         coarse_sizes = [(max(coarse_window[0], round(h / 2)), max(coarse_window[1], round(w / 2)))
                         for h, w in fine_sizes]
         energy, coarse_offsets = _score_pass(cache, photos, coarse_sizes, t_coarse, w_coarse,
-                                             params.centre_bias)
+                                             params.centre_bias,
+                                             content=_content(m_coarse, gain))
         chosen = np.sort(np.lexsort((np.arange(len(photos)), energy))[:keep_fine])
         photos = photos[chosen]
         fine_sizes = [fine_sizes[i] for i in chosen]
@@ -400,22 +430,83 @@ def match_tile(
     else:
         coarse_offsets = None
 
-    t_fine, w_fine, _ = _window(target.fine, target.edge_fine[job.level], job.mask, fine_box)
+    t_fine, w_fine, m_fine = _window(target.fine, target.edge_fine[job.level], job.mask,
+                                     fine_box)
     regions = None
     if coarse_offsets is not None and params.fine_radius > 0:
         regions = _fine_regions(coarse_offsets, coarse_box, fine_box, fine_sizes, fine_window,
                                 params.fine_radius)
     energy, offsets = _score_pass(cache, photos, fine_sizes, t_fine, w_fine, params.centre_bias,
-                                  regions=regions)
-    order = np.lexsort((np.arange(len(photos)), energy))[:keep]
+                                  regions=regions, content=_content(m_fine, gain))
     result = []
-    for i in order:
+    for i in range(len(photos)):
         h, w = (v * FINE_FACTOR for v in fine_sizes[i])
         # the photo's top-left: the window's top-left minus its position in the photo
         row = (fine_box[0] - int(offsets[i][0])) * FINE_FACTOR
         col = (fine_box[1] - int(offsets[i][1])) * FINE_FACTOR
         result.append(Candidate(int(photos[i]), (h, w), (row, col), float(energy[i])))
-    return result
+    if callable(getattr(library, "faces", None)) and params.face_penalty > 0:
+        result = [_face_cut(c, job, library.faces(c.photo), params.face_penalty, gain)
+                  for c in result]
+    result.sort(key=lambda c: c.energy)  # stable: ties keep the photo order
+    return result[:keep]
+
+
+#: Energy scale of the content term: a crop showing the most content gains
+#: ``w_content * CONTENT_SCALE`` over one showing none (a mean squared error
+#: of 0.01 is an RMS difference of 0.1 in Y).
+CONTENT_SCALE = 0.01
+
+
+def content_gain(params: Params) -> float:
+    """Weight of the content term in the match energy (issue 14, not in the thesis):
+    ``E' = E - content_gain * mean_M(K)``, ``K`` the photo's content map over the
+    tile's mask ``M``: among crops that match about as well, the one that keeps the
+    photo's subject wins, and a flat corner loses."""
+    return float(params.w_content) * CONTENT_SCALE
+
+
+def _content(mask: np.ndarray, gain: float) -> tuple[np.ndarray, float] | None:
+    return (mask, gain) if gain > 0 else None
+
+
+def face_fractions(candidate: Candidate, bbox: tuple[int, int, int, int], mask: np.ndarray,
+                   faces: np.ndarray) -> np.ndarray:
+    """Share of each face of the candidate's photo inside the tile (its mask > 0.5).
+
+    ``faces`` (K, 4): boxes in fractions of the photo (:meth:`Library.faces`);
+    ``bbox``/``mask``: the tile's box and matching mask in working pixels.
+    A face outside the placed photo's overlap with the box counts as outside.
+    """
+    if not len(faces):
+        return np.zeros(0)
+    h, w = candidate.size
+    r0, c0 = bbox[:2]
+    inside = mask > 0.5
+    shares = np.zeros(len(faces))
+    for k, (f0, g0, f1, g1) in enumerate(np.asarray(faces, float)):
+        # the face box in the tile's box coordinates
+        a0, a1 = round(candidate.offset[0] + f0 * h - r0), round(candidate.offset[0] + f1 * h - r0)
+        b0, b1 = round(candidate.offset[1] + g0 * w - c0), round(candidate.offset[1] + g1 * w - c0)
+        area = max(1, (a1 - a0) * (b1 - b0))
+        a0, b0 = max(a0, 0), max(b0, 0)
+        a1, b1 = min(a1, inside.shape[0]), min(b1, inside.shape[1])
+        if a1 > a0 and b1 > b0:
+            shares[k] = float(inside[a0:a1, b0:b1].sum()) / area
+    return shares
+
+
+def _face_cut(candidate: Candidate, job: TileJob, faces: np.ndarray, penalty: float,
+              gain: float) -> Candidate:
+    """The candidate with its energy raised for every face of its photo that the tile
+    cuts (between 5% and 90% of it inside): faces whole or not at all (issue 14)."""
+    shares = face_fractions(candidate, job.bbox, job.mask, faces)
+    cut = float(np.sum((shares > 0.05) & (shares < 0.9)))
+    if not cut:
+        return candidate
+    extra = penalty * cut * max(gain, CONTENT_SCALE)
+    return Candidate(candidate.photo, candidate.size, candidate.offset,
+                     candidate.energy * (1.0 + penalty * cut) + extra)
 
 
 def match_tiles(

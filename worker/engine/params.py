@@ -72,6 +72,12 @@ class Params:
     repetition_penalty: float = _p(0.5, 0.0, 4.0,
                                    "Penalty for reusing a photo (more next to its own copy); "
                                    "0 allows free repetition.", "matching")
+    w_content: float = _p(3.0, 0.0, 8.0,
+                          "Preference for crops that keep each photo's subject (its structure, "
+                          "salient region and faces) over flat, empty corners.", "matching")
+    face_penalty: float = _p(4.0, 0.0, 16.0,
+                             "Penalty for a tile that cuts a face in its photo (faces are kept "
+                             "whole or left out); 0 ignores faces.", "matching")
     # feature maps (section 1)
     edge_floor: float = _p(0.1, 0.0, 0.95, "Minimum weight c of the edge map F.", "features")
     salience_floor: float = _p(0.2, 0.0, 1.0, "Minimum of the salience map S.", "features")

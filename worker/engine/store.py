@@ -6,12 +6,14 @@ Layout (ALGORITHM.md section 2: everything matching needs, computed once)::
     STORE/segments/seg-<id>.bin       packed uint8 (h, w, 4) pyramids of a batch of photos
     STORE/segments/seg-<id>.hist.npy  (n, W, 4, 8) float32 local-mean histograms of that batch
     STORE/photos/<sha[:2]>/<sha>.thumb.jpg, <sha>.preview.jpg
+    STORE/photos/<sha[:2]>/<sha>.content.png  uint8 content map (worker.engine.content)
     STORE/.lock                       fcntl.flock: one writer at a time
     STORE/.writing                    present while a writer runs (a crash leaves it behind)
 
 manifest.json holds ``format``, the descriptor parameters (``pyramid_sides``,
 ``hist_windows``, ``tau_gain``), ``segments`` (id -> photos, bytes),
-``photos`` (sha256 -> segment, row, offset, shapes, width, height, names),
+``photos`` (sha256 -> segment, row, offset, shapes, width, height, names, and
+``content`` (the content map's version) with ``faces`` (boxes in fractions)),
 ``files`` (relative name -> size, mtime_ns, sha256, source) and
 ``rejected`` (name -> size, mtime_ns, max_pixels, reason: bad files are not
 decoded again while unchanged).
@@ -43,7 +45,14 @@ import cv2
 import numpy as np
 
 from worker.engine.color import IQ_BOUND
-from worker.engine.io import atomic_open, atomic_write_bytes, fsync_directory, read_image
+from worker.engine.content import CONTENT_VERSION, content_map
+from worker.engine.io import (
+    atomic_open,
+    atomic_write_bytes,
+    fsync_directory,
+    read_image,
+    to_uint8,
+)
 
 __all__ = [
     "CHANNELS",
@@ -125,12 +134,16 @@ def dequantise(quantised: np.ndarray) -> np.ndarray:
     return quantised.astype(np.float32) * _INV_SCALE - _OFFSET
 
 
+#: The per-photo files of the store: kind -> file extension.
+PHOTO_FILES = {"thumb": "jpg", "preview": "jpg", "content": "png"}
+
+
 def photo_file(store: Path, sha256: str, kind: str) -> Path:
-    """Path of a photo's ``"thumb"`` or ``"preview"`` JPEG inside the store."""
-    if kind not in ("thumb", "preview"):
-        msg = f"kind must be 'thumb' or 'preview', got {kind!r}"
+    """Path of a photo's file of ``kind`` (:data:`PHOTO_FILES`) inside the store."""
+    if kind not in PHOTO_FILES:
+        msg = f"kind must be one of {sorted(PHOTO_FILES)}, got {kind!r}"
         raise ValueError(msg)
-    return Path(store) / PHOTOS / sha256[:2] / f"{sha256}.{kind}.jpg"
+    return Path(store) / PHOTOS / sha256[:2] / f"{sha256}.{kind}.{PHOTO_FILES[kind]}"
 
 
 def _segment_paths(store: Path, segment: str) -> tuple[Path, Path]:
@@ -180,6 +193,9 @@ class PhotoRecord:
     hist: np.ndarray
     height: int
     width: int
+    #: version of the content map written beside the JPEGs (0: none) and the face boxes
+    content: int = 0
+    faces: tuple[tuple[float, float, float, float], ...] = ()
 
 
 class StoreWriter:
@@ -373,7 +389,22 @@ class StoreWriter:
                 "height": int(record.height),
                 "names": [],
             }
+            if record.content:
+                self.set_content(record.sha256, record.content, record.faces)
         self._dirty = True
+
+    def set_content(self, sha256: str, version: int,
+                    faces: Sequence[Sequence[float]]) -> None:
+        """Record that ``sha256``'s content map of ``version`` is written, with its faces."""
+        entry = self._manifest["photos"][sha256]
+        entry["content"] = int(version)
+        entry["faces"] = [[round(float(v), 4) for v in box] for box in faces]
+        self._dirty = True
+
+    def missing_content(self, version: int) -> list[str]:
+        """Photos (sha256, sorted) whose content map is older than ``version`` or absent."""
+        return sorted(sha for sha, entry in self._manifest["photos"].items()
+                      if entry.get("content", 0) < version)
 
     def _write_segment(
         self, pyramids: Sequence[Sequence[np.ndarray]], hist: np.ndarray
@@ -437,7 +468,7 @@ class StoreWriter:
             for path in _segment_paths(self.root, seg):
                 path.unlink(missing_ok=True)
         for sha in dropped:
-            for kind in ("thumb", "preview"):
+            for kind in PHOTO_FILES:
                 photo_file(self.root, sha, kind).unlink(missing_ok=True)
         return dropped
 
@@ -511,6 +542,10 @@ class Library:
         self._sources = {name: entry["source"] for name, entry in files.items()}
         self._segments = segments
         self._index = {sha: i for i, sha in enumerate(shas)}
+        self._content: dict[int, np.ndarray] = {}
+        #: photos whose stored content map is missing or outdated (see :meth:`content`)
+        self.content_missing: int = sum(
+            photos[sha].get("content", 0) < CONTENT_VERSION for sha in shas)
 
     @classmethod
     def open(cls, path: str | os.PathLike[str]) -> Library:
@@ -590,6 +625,31 @@ class Library:
     def features(self, i: int, level: int) -> np.ndarray:
         """Dequantised ``(h, w, 4)`` float32 Y, I, Q, tau of photo ``i`` at ``level``."""
         return dequantise(self.features_u8(i, level))
+
+    def content(self, i: int) -> np.ndarray:
+        """``(h, w)`` uint8 content map of photo ``i`` (:mod:`worker.engine.content`).
+
+        A photo indexed before content maps existed (``content_missing``; the next
+        ``photocollage index`` or reindex upgrades the store) gets one computed
+        from its preview, without face detection.
+        """
+        i = self._check(i)
+        found = self._content.get(i)
+        if found is None:
+            entry = self._entries[i]
+            path = photo_file(self.root, self.sha256[i], "content")
+            if entry.get("content", 0) >= CONTENT_VERSION:
+                found = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
+            if found is None:
+                found = content_map(to_uint8(self.preview(i)))
+            self._content[i] = found
+        return found
+
+    def faces(self, i: int) -> np.ndarray:
+        """``(K, 4)`` float32 face boxes ``(r0, c0, r1, c1)`` of photo ``i`` in fractions
+        of its height and width (none when its content map is missing)."""
+        boxes = self._entries[self._check(i)].get("faces", [])
+        return np.asarray(boxes, dtype=np.float32).reshape(-1, 4)
 
     def thumbnail_path(self, i: int) -> Path:
         """The photo's 256-px thumbnail JPEG."""
