@@ -217,6 +217,7 @@ def composite(
     radii: Sequence[float] = DEFAULT_RADII,
     mask: np.ndarray | None = None,
     spread: float | None = None,
+    disagreement: float | None = None,
 ) -> np.ndarray:
     """Blend the placed photos into the collage with adaptive feathering (thesis 5.2.1).
 
@@ -248,6 +249,13 @@ def composite(
         Region to re-composite; None means every labelled pixel.
     spread : float, optional
         Strength spreading radius, see :func:`feather_weights`.
+    disagreement : float, optional
+        Feather only where neighbours agree (issue 14: a wide blend of mismatched
+        photos is a double exposure): where the photos blended at a pixel differ
+        by a standard deviation ``sd`` of grey, the edge strength is raised to
+        ``clip(sd / disagreement - 0.5, 0, 1)`` and the blend recomputed, so the
+        seam is crisp there (photos closer than half of it keep the soft blend).
+        None or 0: the thesis's feathering only.
 
     Returns
     -------
@@ -293,35 +301,54 @@ def composite(
     uses_canvas = bool(keep_canvas.any())
     if uses_canvas:
         tiles[keep_canvas] = n_tiles
-    weights = feather_weights(
-        tiles, strength, radii=radii, spread=spread, n_labels=n_tiles + int(uses_canvas)
-    )
+    n_labels = n_tiles + int(uses_canvas)
+    weights = feather_weights(tiles, strength, radii=radii, spread=spread, n_labels=n_labels)
+    accum, wsum, square, touched = _accumulate(out, photos, offsets, weights, uses_canvas)
+    if disagreement is not None and disagreement > 0:
+        # Where the blended photos disagree, a wide feather is a double exposure:
+        # make the seam crisp there as if it ran along an edge, and blend again.
+        mean = accum / np.maximum(wsum, 1e-6)[..., None]
+        spread_y = np.sqrt(np.maximum(square / np.maximum(wsum, 1e-6) - mean.mean(axis=2) ** 2,
+                                      0.0))
+        crisp = np.clip(spread_y / np.float32(disagreement) - 0.5, 0.0, 1.0)
+        weights = feather_weights(tiles, np.maximum(np.clip(strength, 0.0, 1.0), crisp),
+                                  radii=radii, spread=spread, n_labels=n_labels)
+        accum, wsum, _, touched = _accumulate(out, photos, offsets, weights, uses_canvas)
+    # Only pixels some photo contributes to change; everything else is the canvas, exactly.
+    out[touched] = accum[touched] / wsum[touched][:, None]
+    return out
 
+
+def _accumulate(canvas: np.ndarray, photos: Sequence[np.ndarray], offsets: np.ndarray,
+                weights: Sequence[TileWeight], uses_canvas: bool
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``sum_k w_k p_k`` (H, W, 3), ``sum_k w_k`` and ``sum_k w_k mean(p_k)^2`` (H, W) of
+    the weighted photos (and of the canvas as the last weight when ``uses_canvas``;
+    the third is the second moment of grey, the channel mean, for the disagreement),
+    and the (H, W) bool mask of the pixels some photo reaches."""
+    shape = canvas.shape[:2]
     accum = np.zeros((*shape, 3), dtype=np.float32)
     wsum = np.zeros(shape, dtype=np.float32)
-    for k in range(n_tiles):
-        bbox, weight = weights[k]
+    square = np.zeros(shape, dtype=np.float32)
+    layers = [(photos[k], offsets[k], weights[k]) for k in range(len(photos))]
+    touched = np.zeros(shape, dtype=bool)
+    if uses_canvas:
+        layers.append((canvas, (0, 0), weights[len(photos)]))
+    for index, (pixels_k, (off_r, off_c), (bbox, weight)) in enumerate(layers):
         if weight.size == 0:
             continue
-        off_r, off_c = offsets[k]
-        height, width = photos[k].shape[:2]
+        height, width = pixels_k.shape[:2]
         r0, c0, r1, c1 = bbox
         i0, j0, i1, j1 = clip_box((off_r, off_c, off_r + height, off_c + width), shape)
         i0, j0, i1, j1 = max(i0, r0), max(j0, c0), min(i1, r1), min(j1, c1)
         if i0 >= i1 or j0 >= j1:
             continue
         w = weight[i0 - r0 : i1 - r0, j0 - c0 : j1 - c0]
-        pixels = photos[k][i0 - off_r : i1 - off_r, j0 - off_c : j1 - off_c].astype(np.float32)
+        pixels = pixels_k[i0 - off_r : i1 - off_r, j0 - off_c : j1 - off_c].astype(np.float32)
         accum[i0:i1, j0:j1] += w[..., None] * pixels
         wsum[i0:i1, j0:j1] += w
-
-    # Only pixels some photo contributes to change; everything else is the canvas, exactly.
-    touched = wsum > 0
-    if uses_canvas:
-        canvas_weight = np.zeros(shape, dtype=np.float32)
-        r0, c0, r1, c1 = weights[n_tiles].bbox
-        canvas_weight[r0:r1, c0:c1] = weights[n_tiles].weights
-        accum += canvas_weight[..., None] * out
-        wsum += canvas_weight
-    out[touched] = accum[touched] / wsum[touched][:, None]
-    return out
+        grey = pixels.mean(axis=2)
+        square[i0:i1, j0:j1] += w * grey * grey
+        if index < len(photos):
+            touched[i0:i1, j0:j1] |= w > 0
+    return accum, wsum, square, touched

@@ -85,6 +85,10 @@ class Params:
     feather: float = _p(8.0, 0.0, 64.0,
                         "Largest feathering radius in pixels (used in smooth regions).",
                         "compositing")
+    seam_contrast: float = _p(0.06, 0.0, 0.5,
+                              "Seams turn crisp where the photos on either side differ by "
+                              "about this much in brightness (no ghosted double exposure); "
+                              "0 feathers everywhere as the thesis does.", "compositing")
     # refinement (section 6)
     refine_fraction: float = _p(0.25, 0.0, 1.0,
                                 "Share of the next level's tiles refined (the worst matched).",

@@ -540,7 +540,8 @@ def _composite(state: _State, tiles: tiling.Tiling, active: np.ndarray,
                       region if level > 0 else None)
     strength = np.clip(cost / max(float(cost.max()), 1e-6), 0.0, 1.0)
     state.canvas = compositing.composite(state.canvas, images, offsets, labels, strength,
-                                         radii=radii, mask=region if level > 0 else None)
+                                         radii=radii, mask=region if level > 0 else None,
+                                         disagreement=params.seam_contrast)
     base = len(state.placed)
     for c in chosen:
         state.placed.append(_Placed(c.photo, level, c.size, c.offset, c.energy))

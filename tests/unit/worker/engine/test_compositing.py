@@ -220,3 +220,32 @@ def test_other_functions_reject_invalid_input():
         )
     with pytest.raises(ValueError, match="canvas"):
         composite(np.zeros((H, W)), [], np.zeros((0, 2)), labels, np.zeros((H, W)))
+
+
+# --------------------------------------------------------------------------- disagreement
+
+
+def _seam_width(left: float, right: float, disagreement: float | None) -> int:
+    """Columns of a two-tile composite (no edges: the widest feather) that are visibly
+    a mix of both photos (more than 10% of the way from either)."""
+    photos = [np.full((H, 50 + 20, 3), left, np.float32), np.full((H, 50 + 20, 3), right,
+                                                                  np.float32)]
+    offsets = np.array([[0, 0], [0, 30]])
+    out = composite(np.zeros((H, W, 3), np.float32), photos, offsets, _two_tiles(),
+                    np.zeros((H, W), np.float32), radii=(1.0, 4.0, 12.0),
+                    disagreement=disagreement)
+    row = out[H // 2, :, 0]
+    lo, hi = min(left, right), max(left, right)
+    mixed = (row > lo + 0.1 * (hi - lo)) & (row < hi - 0.1 * (hi - lo))
+    return int(mixed.sum())
+
+
+def test_mismatched_neighbours_get_a_crisp_seam_not_a_double_exposure() -> None:
+    wide = _seam_width(0.2, 0.8, None)
+    crisp = _seam_width(0.2, 0.8, 0.06)
+    assert wide >= 12  # the thesis's soft blend over a smooth region
+    assert crisp <= wide / 3
+
+
+def test_neighbours_that_agree_keep_the_soft_feather() -> None:
+    assert _seam_width(0.50, 0.52, 0.06) >= 0.8 * _seam_width(0.50, 0.52, None)
