@@ -438,7 +438,7 @@ def _write_outputs(out: Path, events, args, params) -> dict:
 def _make(args: argparse.Namespace) -> int:
     from worker.engine.io import ImageDecodeError, read_image
     from worker.engine.parallel import process_pool
-    from worker.engine.params import make_params
+    from worker.engine.params import library_size_problem, make_params
     from worker.engine.pipeline import executor_runner
 
     overrides = dict(args.settings)
@@ -453,6 +453,10 @@ def _make(args: argparse.Namespace) -> int:
     except (ValueError, ImageDecodeError, StoreError, OSError) as exc:
         print(f"photocollage make: {exc}", file=sys.stderr)
         return EXIT_USAGE if isinstance(exc, ValueError) else EXIT_FAILED
+    problem = library_size_problem(params, target.shape, len(library))
+    if problem is not None:
+        print(f"photocollage make: {problem}", file=sys.stderr)
+        return EXIT_USAGE
     args.library_root = library.root
     pool = process_pool(args.workers, preload=["worker.engine.pipeline"]) if args.workers > 1 \
         else None

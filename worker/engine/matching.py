@@ -82,12 +82,13 @@ class MatchTarget:
 class TileJob:
     """One tile to match: ``bbox`` (r0, c0, r1, c1) in working pixels (margin-grown,
     clipped), ``mask`` (r1 - r0, c1 - c0) float32 in [0, 1] (the matching mask M),
-    and the ``avoid`` photos whose use would be a repeat (for the candidate set)."""
+    and the photos to ``exclude`` (sorted indices: used up under ``max_uses``)."""
 
     tile: int
     level: int
     bbox: tuple[int, int, int, int]
     mask: np.ndarray
+    exclude: tuple[int, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -137,16 +138,20 @@ def channel_weights(params: Params) -> np.ndarray:
     return weights if weights.any() else np.array([1, 0, 0, 0], dtype=np.float32)
 
 
-def library_reduction(library, tile_mean: np.ndarray, params: Params, *, keep: int) -> np.ndarray:
+def library_reduction(library, tile_mean: np.ndarray, params: Params, *, keep: int,
+                      exclude: Sequence[int] = ()) -> np.ndarray:
     """Indices of the ``keep`` photos with the highest bin-height score (eq 4.7).
 
     ``tile_mean`` is the tile's mean (Y, I, Q, tau). The histogram window used is
     the index's window closest to the tile's share of the scaled photo,
-    ``1 / s_roi``. Ties are broken by photo index, so the result is deterministic.
+    ``1 / s_roi``. Photos in ``exclude`` are never returned. Ties are broken by
+    photo index, so the result is deterministic.
     """
     n = len(library)
-    if keep >= n:
-        return np.arange(n)
+    allowed = np.ones(n, dtype=bool)
+    allowed[np.asarray(exclude, dtype=np.int64)] = False
+    if keep >= int(allowed.sum()):
+        return np.flatnonzero(allowed)
     windows = np.asarray(library.hist_windows, dtype=np.float64)
     window = int(np.argmin(np.abs(windows - 1.0 / params.s_roi)))
     ranges = np.asarray(HIST_RANGES, dtype=np.float32)
@@ -155,7 +160,7 @@ def library_reduction(library, tile_mean: np.ndarray, params: Params, *, keep: i
     heights = library.hist[:, window, np.arange(4), bins]  # (N, 4)
     score = heights @ channel_weights(params).astype(np.float64)
     order = np.lexsort((np.arange(n), -score))
-    return np.sort(order[:keep])
+    return np.sort(order[allowed[order]][:keep])
 
 
 class FeatureCache:
@@ -347,10 +352,16 @@ def match_tile(
     """Best ``keep`` placements for one tile, lowest energy first.
 
     Sizes and offsets are in working pixels; the translation is chosen at 1/2
-    per side, so it is exact to two working pixels.
+    per side, so it is exact to two working pixels. The photos in ``job.exclude``
+    are left out from the library reduction on (the shares of the library each
+    stage keeps stay those of the whole library).
     """
     cache = cache or FeatureCache(library, channel_weights(params))
     n = len(library)
+    available = n - len(set(job.exclude))
+    if available < 1:
+        msg = f"tile {job.tile}: every photo of the library is excluded"
+        raise ValueError(msg)
     r0, c0, r1, c1 = job.bbox
     bbox_shape = (r1 - r0, c1 - c0)
 
@@ -362,10 +373,11 @@ def match_tile(
     # smaller tiles carry less information: each level searches a smaller share
     cap = max(params.max_candidates_fine,
               round(params.max_candidates_coarse * params.candidate_decay ** job.level))
-    keep_coarse = min(n, cap, max(1, math.ceil(params.reduction_coarse * n)))
+    keep_coarse = min(available, cap, max(1, math.ceil(params.reduction_coarse * n)))
     keep_fine = min(keep_coarse, params.max_candidates_fine,
                     max(1, math.ceil(params.reduction_fine * n)))
-    photos = library_reduction(library, tile_mean, params, keep=keep_coarse)
+    photos = library_reduction(library, tile_mean, params, keep=keep_coarse,
+                               exclude=job.exclude)
 
     fine_box = _pass_window(job.bbox, FINE_FACTOR, target.fine.shape[:2])
     fine_window = (fine_box[2] - fine_box[0], fine_box[3] - fine_box[1])
@@ -440,7 +452,8 @@ def select_placements(
     context: Sequence[set[int]] | None = None,
     use_counts: dict[int, int] | None = None,
     adjacent_weight: float = 3.0,
-) -> list[Candidate]:
+    max_uses: int = 0,
+) -> list[Candidate | None]:
     """Choose one candidate per tile with a repetition penalty (not in the thesis).
 
     Tiles are assigned in order; a candidate's energy is multiplied by
@@ -449,6 +462,9 @@ def select_placements(
     photo and ``adjacent`` is 1 when a neighbouring tile (``neighbours[i]``: indices
     into this pass's tiles) or an existing tile next to it (``context[i]``:
     photo ids) shows it. ``penalty = 0`` takes each tile's best match.
+    With ``max_uses > 0`` a photo already placed ``max_uses`` times is never
+    chosen, and a tile whose candidates are all used up gets None (match it
+    again without them); without a limit every tile gets a candidate.
     ``use_counts`` is updated in place with the choices.
     """
     counts = use_counts if use_counts is not None else {}
@@ -459,12 +475,16 @@ def select_placements(
             raise ValueError(msg)
         near = set(context[i]) if context is not None else set()
         near.update(chosen[j].photo for j in neighbours[i] if chosen[j] is not None)
-        best, best_cost = options[0], math.inf
+        best, best_cost = None, math.inf
         for option in options:
-            repeats = counts.get(option.photo, 0) + adjacent_weight * (option.photo in near)
+            uses = counts.get(option.photo, 0)
+            if max_uses and uses >= max_uses:
+                continue
+            repeats = uses + adjacent_weight * (option.photo in near)
             cost = option.energy * (1.0 + penalty * repeats)
-            if cost < best_cost:
+            if best is None or cost < best_cost:
                 best, best_cost = option, cost
         chosen[i] = best
-        counts[best.photo] = counts.get(best.photo, 0) + 1
-    return [c for c in chosen if c is not None]
+        if best is not None:
+            counts[best.photo] = counts.get(best.photo, 0) + 1
+    return chosen

@@ -10,11 +10,15 @@ from __future__ import annotations
 
 import dataclasses
 import json
-from collections.abc import Mapping
+import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-__all__ = ["PRESETS", "Params", "json_schema", "make_params"]
+from .tiling import tile_counts
+
+__all__ = ["PRESETS", "Params", "json_schema", "library_size_problem", "make_params",
+           "planned_tiles", "use_limit", "working_shape"]
 
 
 def _p(default: float | int, lo: float | int, hi: float | int, doc: str, group: str) -> Any:
@@ -72,6 +76,13 @@ class Params:
     repetition_penalty: float = _p(0.5, 0.0, 4.0,
                                    "Penalty for reusing a photo (more next to its own copy); "
                                    "0 allows free repetition.", "matching")
+    max_uses: int = _p(0, 0, 1000,
+                       "Each photo at most this many times in the whole collage (every "
+                       "level); 0: no limit.", "matching")
+    spread_photos: int = _p(0, 0, 1,
+                            "1: use as many different photos as possible (each photo at most "
+                            "ceil(tiles / photos) times, so none repeats before the tiles "
+                            "outnumber the photos); 0: off.", "matching")
     # feature maps (section 1)
     edge_floor: float = _p(0.1, 0.0, 0.95, "Minimum weight c of the edge map F.", "features")
     salience_floor: float = _p(0.2, 0.0, 1.0, "Minimum of the salience map S.", "features")
@@ -165,6 +176,84 @@ def make_params(values: Mapping[str, Any] | None = None, *, preset: str = "balan
             raise ValueError(msg)
         merged[name] = _coerce(name, value, fields[name].type)
     return Params(**merged).validate()
+
+
+def working_shape(target_shape: Sequence[int], size: int) -> tuple[int, int]:
+    """(H, W) of a target of ``target_shape`` (H, W, ...) at the working size: its long
+    side scaled to ``size``, aspect kept (what the pipeline resizes the target to)."""
+    if len(target_shape) < 2 or min(int(target_shape[0]), int(target_shape[1])) < 1:
+        msg = f"target shape must be positive (H, W), got {tuple(target_shape)}"
+        raise ValueError(msg)
+    h, w = int(target_shape[0]), int(target_shape[1])
+    scale = size / max(h, w)
+    return max(1, round(h * scale)), max(1, round(w * scale))
+
+
+def planned_tiles(params: Params, target_shape: Sequence[int]) -> int:
+    """Upper bound of the tiles a collage of a ``target_shape`` target places.
+
+    Level 0 places all of its tiles (:func:`~worker.engine.tiling.tile_counts`, the
+    tiling's own count), every next level at most ``floor(refine_fraction * count)``
+    (the refined share). Tiles later hidden by finer ones are counted: they are
+    placements, and ``max_uses`` counts placements.
+    """
+    counts = tile_counts(working_shape(target_shape, params.size),
+                         initial_tiles=params.initial_tiles, growth=params.tile_growth,
+                         levels=params.levels)
+    return counts[0] + sum(math.floor(params.refine_fraction * n + 1e-9) for n in counts[1:])
+
+
+def use_limit(params: Params, tiles: int, n_photos: int) -> int:
+    """How many times one photo may be placed when ``tiles`` tiles are placed from
+    ``n_photos`` photos: ``max_uses``, or with ``spread_photos`` the fewest uses that
+    still cover the tiles, ``ceil(tiles / n_photos)`` (and no more than
+    ``max_uses``); 0 means no limit."""
+    if not params.spread_photos:
+        return params.max_uses
+    spread = max(1, math.ceil(tiles / max(n_photos, 1)))
+    return min(spread, params.max_uses) if params.max_uses else spread
+
+
+def library_size_problem(params: Params, target_shape: Sequence[int], n_photos: int) -> str | None:
+    """Why ``n_photos`` photos cannot make this collage under ``max_uses``, or None.
+
+    Called before any work (the pipeline, the CLI, the service at job creation) with
+    the target's (H, W) as uploaded. The message says what would make it fit: more
+    photos, more uses per photo, or fewer tiles.
+    """
+    if not params.max_uses:
+        return None
+    tiles = planned_tiles(params, target_shape)
+    if n_photos * params.max_uses >= tiles:
+        return None
+    needed = math.ceil(tiles / params.max_uses)
+    uses = math.ceil(tiles / max(n_photos, 1))
+    times = "1 time" if uses == 1 else f"{uses} times"
+    fewer = _fitting_initial_tiles(params, target_shape, n_photos * params.max_uses)
+    ask = (f"ask for fewer tiles (initial_tiles at most {fewer:g})" if fewer is not None
+           else "ask for fewer tiles (levels, refine_fraction)")
+    return (f"max_uses = {params.max_uses} needs at least {needed} photos for {tiles} tiles; "
+            f"this library has {n_photos}. Add {needed - n_photos} photos, allow each photo "
+            f"{times} (max_uses = {uses}), or {ask}.")
+
+
+def _fitting_initial_tiles(params: Params, target_shape: Sequence[int],
+                           capacity: int) -> float | None:
+    """The largest ``initial_tiles`` (a multiple of 0.5, at least the minimum) whose
+    :func:`planned_tiles` fit in ``capacity``, or None (the tile count grows with it)."""
+    lowest = Params.__dataclass_fields__["initial_tiles"].metadata["min"]
+    lo, hi = math.ceil(2 * lowest), math.floor(2 * params.initial_tiles)
+
+    def fits(halves: int) -> bool:
+        trial = dataclasses.replace(params, initial_tiles=halves / 2)
+        return planned_tiles(trial, target_shape) <= capacity
+
+    if lo > hi or not fits(lo):
+        return None
+    while lo < hi:
+        mid = (lo + hi + 1) // 2
+        lo, hi = (mid, hi) if fits(mid) else (lo, mid - 1)
+    return lo / 2
 
 
 def json_schema() -> dict[str, Any]:

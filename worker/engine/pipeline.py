@@ -10,9 +10,10 @@ from the events, the worker publishes them.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Generator, Iterator, Sequence
 from concurrent.futures import Executor
 from dataclasses import dataclass, field
 from typing import Any, Literal
@@ -35,7 +36,7 @@ from .matching import (
     match_tiles,
     select_placements,
 )
-from .params import Params
+from .params import Params, library_size_problem, use_limit, working_shape
 
 __all__ = [
     "MIN_LIBRARY_PHOTOS",
@@ -144,11 +145,9 @@ def resize_target(target: np.ndarray, size: int) -> np.ndarray:
     image = target.astype(np.float32)
     if image.max() > 1.0 + 1e-6:
         image = image / 255.0
-    h, w = image.shape[:2]
-    scale = size / max(h, w)
-    shape = (max(1, round(w * scale)), max(1, round(h * scale)))
-    interp = cv2.INTER_AREA if scale < 1 else cv2.INTER_CUBIC
-    return np.clip(cv2.resize(image, shape, interpolation=interp), 0.0, 1.0)
+    h, w = working_shape(image.shape, size)
+    interp = cv2.INTER_AREA if size < max(image.shape[:2]) else cv2.INTER_CUBIC
+    return np.clip(cv2.resize(image, (w, h), interpolation=interp), 0.0, 1.0)
 
 
 def _shrink(image: np.ndarray, factor: int) -> np.ndarray:
@@ -239,6 +238,55 @@ def _tile_jobs(tiles: tiling.Tiling, active: np.ndarray, level: int, margin: flo
         mask = np.clip(np.maximum(inside, soft), 0.0, 1.0)
         jobs.append(TileJob(int(k), level, (g0, h0, g1, h1), mask))
     return jobs
+
+
+def _exclude_used(jobs: Sequence[TileJob], use_counts: dict[int, int],
+                  limit: int) -> list[TileJob]:
+    """``jobs`` with the photos already placed ``limit`` times excluded (0: no limit)."""
+    used = tuple(sorted(p for p, n in use_counts.items() if limit and n >= limit))
+    return [dataclasses.replace(job, exclude=used) for job in jobs] if used else list(jobs)
+
+
+def _select(jobs: Sequence[TileJob], candidates: list[list[Candidate]],
+            neighbours: Sequence[Sequence[int]], context: Sequence[set[int]] | None,
+            state: _State, limit: int, runner: MatchRunner, match_target: MatchTarget,
+            params: Params) -> Generator[Progress, None, list[Candidate]]:
+    """One placement per tile (``select_placements``), at most ``limit`` uses per photo.
+
+    A generator: ``chosen = yield from _select(...)``. Tiles whose candidates are
+    all used up are matched again through ``runner`` with those photos excluded,
+    in rounds, until every tile has a placement: each round places at least its
+    first tile (its candidates were all available when it was matched), and the
+    capacity check (:func:`library_size_problem`) guarantees a photo is left.
+    """
+    chosen: list[Candidate | None] = [None] * len(jobs)
+    todo = list(range(len(jobs)))
+    done = total = len(jobs)
+    while True:
+        position = {i: k for k, i in enumerate(todo)}
+        # tiles placed in earlier rounds count as placed neighbours (photo ids)
+        near = [(set(context[i]) if context is not None else set())
+                | {chosen[j].photo for j in neighbours[i] if chosen[j] is not None
+                   and j not in position} for i in todo]
+        picks = select_placements([candidates[i] for i in todo],
+                                  [[position[j] for j in neighbours[i] if j in position]
+                                   for i in todo],
+                                  penalty=params.repetition_penalty, context=near,
+                                  use_counts=state.use_counts, max_uses=limit)
+        for i, pick in zip(todo, picks, strict=True):
+            chosen[i] = pick
+        todo = [i for i in todo if chosen[i] is None]
+        if not todo:
+            return [c for c in chosen if c is not None]
+        retry = _exclude_used([jobs[i] for i in todo], state.use_counts, limit)
+        total += len(retry)
+        results: list[list[Candidate]] = []
+        for part in runner(retry, match_target, params):
+            results.extend(part)
+            done += len(part)
+            yield Progress("matching", done, total, retry[0].level)
+        for i, found in zip(todo, results, strict=True):
+            candidates[i] = found
 
 
 def _adjacency(labels: np.ndarray, n: int) -> list[set[int]]:
@@ -332,6 +380,9 @@ def iter_events(
         msg = (f"the library has {len(library)} photo(s); a collage needs at least "
                f"{MIN_LIBRARY_PHOTOS}: index more photos first")
         raise ValueError(msg)
+    problem = library_size_problem(params, target.shape, len(library))
+    if problem is not None:
+        raise ValueError(problem)
     rng = np.random.default_rng(rng)
     # one generator per level: the tilings are the same whether or not they run elsewhere
     level_rngs = rng.spawn(params.levels)
@@ -368,7 +419,9 @@ def iter_events(
     lap("tiling")
     for level in range(params.levels):
         yield StageStarted("matching", level)
-        jobs = _tile_jobs(tiles, active, level, params.tile_margin, shape)
+        limit = use_limit(params, len(state.placed) + len(active), len(library))
+        jobs = _exclude_used(_tile_jobs(tiles, active, level, params.tile_margin, shape),
+                             state.use_counts, limit)
         candidates: list[list[Candidate]] = []
         yield Progress("matching", 0, len(jobs), level)
         for part in runner(jobs, match_target, params):
@@ -378,8 +431,8 @@ def iter_events(
         local = {int(k): i for i, k in enumerate(active)}
         neighbours = [[local[j] for j in neighbours_all[k] if j in local] for k in active]
         context = _context_photos(state, tiles, active) if level > 0 else None
-        chosen = select_placements(candidates, neighbours, penalty=params.repetition_penalty,
-                                   context=context, use_counts=state.use_counts)
+        chosen = yield from _select(jobs, candidates, neighbours, context, state, limit,
+                                    runner, match_target, params)
         lap("matching")
 
         yield StageStarted("compositing", level)

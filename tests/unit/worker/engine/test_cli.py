@@ -161,6 +161,19 @@ def test_make_refuses_bad_parameters_before_work(
     assert not (tmp_path / "x.png").exists()
 
 
+def test_make_refuses_a_library_too_small_for_max_uses(
+    tmp_path: Path, sample_store: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    code = cli.main(["make", str(_target(tmp_path)), "--library", str(sample_store),
+                     "-o", str(tmp_path / "x.png"), "--size", "256", "--levels", "2",
+                     "--set", "initial_tiles=80", "--set", "max_uses=1", "--workers", "1"])
+    assert code == 2
+    err = capsys.readouterr().err
+    assert "max_uses = 1 needs at least 38 photos for 38 tiles; this library has 24." in err
+    assert "Add 14 photos, allow each photo 2 times" in err
+    assert not (tmp_path / "x.png").exists() and not (tmp_path / "x").exists()
+
+
 def test_render_makes_a_print_from_the_originals(
     tmp_path: Path, sample_store: Path
 ) -> None:

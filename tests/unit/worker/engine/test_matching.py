@@ -113,3 +113,49 @@ def test_repetition_penalty_spreads_photos_over_neighbours() -> None:
     first = select_placements(candidates[:1], [[]], penalty=0.5, context=context,
                               use_counts=counts)
     assert first[0].photo == 0 and counts == {0: 1}
+
+
+def test_library_reduction_never_returns_excluded_photos(sample_store) -> None:
+    library = Library.open(sample_store)
+    params = make_params({})
+    dark = np.array([0.05, 0.0, 0.0, 0.01])
+    best = library_reduction(library, dark, params, keep=3)
+    without = library_reduction(library, dark, params, keep=3, exclude=tuple(best[:2]))
+    assert len(without) == 3 and not set(without) & set(best[:2])
+    # the best photo not excluded stays in: exclusion removes, it does not reshuffle
+    assert best[2] in without
+    everything = library_reduction(library, dark, params, keep=10**6, exclude=(0, 5))
+    assert sorted(everything) == [i for i in range(len(library)) if i not in (0, 5)]
+
+
+def test_match_tile_leaves_out_excluded_photos(sample_store) -> None:
+    library = Library.open(sample_store)
+    params = make_params({"size": 256, "levels": 1, "reduction_fine": 0.2})
+    target = cv2.resize(library.preview(_photo_index(library, "coffee.png")), (256, 192),
+                        interpolation=cv2.INTER_AREA)
+    features = target_features(target, [8], params)
+    bbox = (40, 60, 120, 160)
+    job = TileJob(0, 0, bbox, np.ones((80, 100), np.float32))
+    free = match_tile(job, features.match, library, params)
+    banned = tuple(sorted({c.photo for c in free}))
+    again = match_tile(TileJob(0, 0, bbox, job.mask, exclude=banned), features.match, library,
+                       params)
+    assert again and not {c.photo for c in again} & set(banned)
+    assert again[0].energy >= free[0].energy
+    with pytest.raises(ValueError, match="every photo of the library is excluded"):
+        match_tile(TileJob(0, 0, bbox, job.mask, exclude=tuple(range(len(library)))),
+                   features.match, library, params)
+
+
+def test_select_placements_honours_max_uses_and_flags_used_up_tiles() -> None:
+    # every tile's two candidates are photos 7 and 8
+    candidates = [[Candidate(7, (10, 10), (0, 0), 1.0), Candidate(8, (10, 10), (0, 0), 2.0)]
+                  for _ in range(5)]
+    counts = {8: 1}
+    chosen = select_placements(candidates, [[] for _ in range(5)], penalty=0.0,
+                               use_counts=counts, max_uses=2)
+    assert [c.photo if c else None for c in chosen] == [7, 7, 8, None, None]
+    assert counts == {7: 2, 8: 2}
+    # without a limit every tile gets its best candidate
+    free = select_placements(candidates, [[] for _ in range(5)], penalty=0.0)
+    assert [c.photo for c in free if c] == [7] * 5

@@ -71,3 +71,51 @@ def test_json_schema_describes_every_field() -> None:
         assert prop["minimum"] <= prop["default"] <= prop["maximum"]
         assert prop["description"]
     assert set(schema["x-presets"]) == set(PRESETS)
+
+
+def test_planned_tiles_use_the_tilings_counts() -> None:
+    from worker.engine.params import planned_tiles, working_shape
+    from worker.engine.tiling import tile_counts
+
+    params = make_params({"size": 1024})
+    assert working_shape((480, 640, 3), 1024) == (768, 1024)
+    counts = tile_counts((768, 1024), initial_tiles=10.0, growth=5.0, levels=3)
+    assert planned_tiles(params, (480, 640)) == counts[0] + counts[1] // 4 + counts[2] // 4
+    assert planned_tiles(params.replace(levels=1), (480, 640)) == counts[0]
+    with pytest.raises(ValueError, match="target shape"):
+        planned_tiles(params, (0, 640))
+
+
+def test_library_size_problem_names_the_numbers_and_the_ways_out() -> None:
+    from worker.engine.params import library_size_problem, planned_tiles
+
+    params = make_params({"size": 1024, "max_uses": 1})
+    tiles = planned_tiles(params, (480, 640))
+    assert tiles == 26 + 32 + 162 == 220
+    message = library_size_problem(params, (480, 640), 150)
+    assert message is not None
+    assert message.startswith("max_uses = 1 needs at least 220 photos for 220 tiles; this "
+                              "library has 150. Add 70 photos, allow each photo 2 times "
+                              "(max_uses = 2), or ask for fewer tiles (initial_tiles at most")
+    fewer = float(message.rsplit("at most ", 1)[1].rstrip(").").rstrip())
+    assert planned_tiles(params.replace(initial_tiles=fewer), (480, 640)) <= 150
+    assert planned_tiles(params.replace(initial_tiles=fewer + 0.5), (480, 640)) > 150
+    assert library_size_problem(params, (480, 640), 220) is None
+    assert library_size_problem(params.replace(max_uses=2), (480, 640), 110) is None
+    assert "needs at least 74 photos" in library_size_problem(params.replace(max_uses=3),
+                                                              (480, 640), 70)
+    assert library_size_problem(params.replace(max_uses=0), (480, 640), 2) is None
+
+
+def test_spread_photos_allows_the_fewest_uses_that_cover_the_tiles() -> None:
+    from worker.engine.params import use_limit
+
+    spread = make_params({"spread_photos": 1})
+    assert use_limit(spread, 20, 24) == 1
+    assert use_limit(spread, 25, 24) == 2
+    assert use_limit(spread, 100, 24) == 5
+    assert use_limit(spread.replace(max_uses=3), 100, 24) == 3
+    assert use_limit(make_params({}), 100, 24) == 0
+    assert use_limit(make_params({"max_uses": 4}), 10, 24) == 4
+    with pytest.raises(ValueError, match="'spread_photos' = 2 is out of range"):
+        make_params({"spread_photos": 2})

@@ -113,3 +113,111 @@ def test_precomputed_features_give_the_same_collage(sample_store, target) -> Non
     other = prepare_features(target, params.replace(size=160))
     np.testing.assert_array_equal(run(target, library, params, rng=3, features=other).result,
                                   plain.result)
+
+
+# ----------------------------------------------------------------- balanced use (max_uses)
+
+#: About 20 tiles (9 at level 0, 11 refined) from the 24 sample photos.
+USE_PARAMS = {"size": 256, "levels": 2, "initial_tiles": 40.0, "repetition_penalty": 0.0}
+
+
+def _uses(done) -> dict[str, int]:
+    """Tiles per photo in a Finished event's plan."""
+    counts: dict[str, int] = {}
+    for tile in done.plan["tiles"]:
+        key = tile["photo"]["sha256"]
+        counts[key] = counts.get(key, 0) + 1
+    return counts
+
+
+def _counting(runner):
+    """``runner`` that also counts its calls (one per pass plus one per re-match round)."""
+    calls = []
+
+    def run(jobs, target, params):
+        calls.append([job.exclude for job in jobs])
+        yield from runner(jobs, target, params)
+
+    return run, calls
+
+
+@pytest.fixture(scope="module")
+def free_use(sample_store, target):
+    return pipeline.run(target, Library.open(sample_store), make_params(USE_PARAMS), rng=7)
+
+
+def test_max_uses_1_places_no_photo_twice(sample_store, target, free_use) -> None:
+    from worker.engine.params import planned_tiles
+
+    library = Library.open(sample_store)
+    params = make_params(USE_PARAMS | {"max_uses": 1})
+    assert planned_tiles(params, target.shape) <= len(library)
+    # without the limit this seed repeats photos: the limit has work to do
+    assert max(_uses(free_use).values()) >= 2
+    runner, calls = _counting(pipeline._local_runner(library))
+    events = list(pipeline.iter_events(target, library, params, rng=7, runner=runner))
+    done = events[-1]
+    assert max(_uses(done).values()) == 1
+    # the used-up photos' tiles were matched again, without them, through the runner
+    passes = [e for e in events if e.type == "pass"]
+    assert len(calls) > len(passes)
+    assert any(excluded for call in calls[1:] for excluded in call)
+    assert sum(p.n_active for p in passes) == len(done.plan["tiles"])
+
+
+def test_max_uses_2_places_no_photo_more_than_twice(sample_store, target, free_use) -> None:
+    library = Library.open(sample_store)
+    assert max(_uses(free_use).values()) > 2
+    done = pipeline.run(target, library, make_params(USE_PARAMS | {"max_uses": 2}), rng=7)
+    assert max(_uses(done).values()) == 2
+
+
+def test_too_few_photos_for_max_uses_fail_before_any_event(sample_store, target) -> None:
+    from worker.engine.params import planned_tiles
+
+    library = Library.open(sample_store)
+    params = make_params(USE_PARAMS | {"max_uses": 1, "initial_tiles": 80.0})
+    tiles = planned_tiles(params, target.shape)
+    assert tiles > len(library) == 24
+    stream = pipeline.iter_events(target, library, params, rng=7)
+    with pytest.raises(ValueError) as info:
+        next(stream)
+    message = str(info.value)
+    assert f"max_uses = 1 needs at least {tiles} photos for {tiles} tiles" in message
+    assert f"this library has 24. Add {tiles - 24} photos" in message
+    assert f"allow each photo {-(-tiles // 24)} times" in message
+
+
+def test_spread_photos_uses_more_distinct_photos(sample_store, target, free_use) -> None:
+    from worker.engine.params import planned_tiles
+
+    library = Library.open(sample_store)
+    # no more tiles than photos: no photo comes back
+    spread = pipeline.run(target, library, make_params(USE_PARAMS | {"spread_photos": 1}), rng=7)
+    assert len(_uses(spread)) == len(spread.plan["tiles"]) > len(_uses(free_use))
+    # more tiles than photos: some photo must come back, but as few times as possible
+    params = make_params({"size": 256, "levels": 2, "initial_tiles": 60.0})
+    plain = pipeline.run(target, library, params, rng=7)
+    spread = pipeline.run(target, library, params.replace(spread_photos=1), rng=7)
+    assert len(_uses(spread)) > len(_uses(plain))
+    tiles = planned_tiles(params, target.shape)
+    assert tiles > len(library)
+    assert max(_uses(spread).values()) <= -(-tiles // len(library)) < max(_uses(plain).values())
+
+
+def test_max_uses_is_deterministic_and_the_same_through_a_process_pool(sample_store,
+                                                                      target) -> None:
+    from worker.engine.parallel import process_pool
+
+    library = Library.open(sample_store)
+    params = make_params(USE_PARAMS | {"max_uses": 1})
+    here = pipeline.run(target, library, params, rng=7)
+    again = pipeline.run(target, library, params, rng=7)
+    np.testing.assert_array_equal(here.result, again.result)
+    with process_pool(2, preload=["worker.engine.pipeline"]) as pool:
+        runner, calls = _counting(pipeline.executor_runner(pool, str(sample_store)))
+        pooled = pipeline.run(target, library, params, rng=7, runner=runner)
+    assert len(calls) > params.levels  # the re-match rounds ran in the pool too
+    assert [t["photo"] for t in pooled.plan["tiles"]] == [t["photo"] for t in here.plan["tiles"]]
+    np.testing.assert_array_equal(pooled.labels, here.labels)
+    assert max(_uses(pooled).values()) == 1
