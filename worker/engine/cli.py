@@ -377,6 +377,7 @@ def _collage_events(args, target, library, params, runner):
                 if bar is None:
                     bar = tqdm(total=event.total, file=sys.stderr, unit="tile",
                                desc=f"  {event.stage}", dynamic_ncols=True, disable=None)
+                bar.total = event.total  # re-match rounds (max_uses) add tiles
                 bar.update(event.done - bar.n)
             yield event
     finally:
