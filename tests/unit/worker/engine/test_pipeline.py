@@ -172,6 +172,13 @@ def test_max_uses_2_places_no_photo_more_than_twice(sample_store, target, free_u
     assert max(_uses(done).values()) == 2
 
 
+def test_a_limit_that_never_binds_changes_nothing(sample_store, target, free_use) -> None:
+    library = Library.open(sample_store)
+    loose = pipeline.run(target, library, make_params(USE_PARAMS | {"max_uses": 1000}), rng=7)
+    np.testing.assert_array_equal(loose.result, free_use.result)
+    np.testing.assert_array_equal(loose.labels, free_use.labels)
+
+
 def test_too_few_photos_for_max_uses_fail_before_any_event(sample_store, target) -> None:
     from worker.engine.params import planned_tiles
 
