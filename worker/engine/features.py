@@ -181,7 +181,9 @@ def gradient_magnitude(image: np.ndarray, radius: float) -> np.ndarray:
     blurred = gaussian_blur(image, radius)
     gx = cv2.Sobel(blurred, cv2.CV_32F, 1, 0, ksize=3, scale=0.125)
     gy = cv2.Sobel(blurred, cv2.CV_32F, 0, 1, ksize=3, scale=0.125)
-    magnitude = cv2.magnitude(gx, gy) * np.float32((radius / 2.0) * np.sqrt(2.0 * np.pi))
+    # numpy, not cv2.magnitude: OpenCV's SIMD and scalar paths round differently, so its
+    # result depends on the array's memory alignment (a seed must reproduce a collage)
+    magnitude = np.sqrt(gx * gx + gy * gy) * np.float32((radius / 2.0) * np.sqrt(2.0 * np.pi))
     return np.clip(magnitude, 0.0, 1.0)
 
 
