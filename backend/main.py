@@ -39,11 +39,11 @@ async def _reconcile_forever(app: FastAPI, settings: Settings) -> None:
 
     from starlette.concurrency import run_in_threadpool
 
-    from backend.services import jobs
+    from backend.services import job_lease
 
     def once() -> list[str]:
         with app.state.sessions() as session:
-            return jobs.reconcile(
+            return job_lease.reconcile(
                 session, app.state.queue,
                 lease=timedelta(seconds=settings.job_lease_seconds),
                 requeue_after=timedelta(seconds=settings.requeue_after_seconds))

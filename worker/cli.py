@@ -69,7 +69,7 @@ def create_sample_library(settings) -> str | None:
     from backend.db.models import Library
     from backend.db.session import create_engine_for, session_factory
     from backend.queue import TaskQueue
-    from backend.services import jobs, libraries, uploads
+    from backend.services import libraries, targets, uploads
     from backend.storage import LocalStorage
 
     if not settings.sample_library or not engine_cli.demo_sources():
@@ -89,7 +89,7 @@ def create_sample_library(settings) -> str | None:
                 uploads.add_uploads(session, storage, settings, library, handles)
             target = engine_cli.demo_sources()[engine_cli.DEMO_TARGET]
             with open(target, "rb") as handle:
-                jobs.add_target(session, storage, settings, target.name, handle)
+                targets.add_target(session, storage, settings, target.name, handle)
             session.commit()
             libraries.queue_index(queue, library.id)
             return library.id
@@ -100,16 +100,16 @@ def create_sample_library(settings) -> str | None:
 
 def requeue_orphans(settings) -> int:
     """At start: send again every job the database says is queued or running but no live
-    worker holds, and the indexing of pending photos (``jobs.reconcile`` with no grace)."""
+    worker holds, and the indexing of pending photos (``job_lease.reconcile`` with no grace)."""
     from backend.db.session import create_engine_for, session_factory
     from backend.queue import TaskQueue
-    from backend.services import jobs
+    from backend.services import job_lease
 
     engine = create_engine_for(settings.resolved_database_url)
     queue = TaskQueue(settings)
     try:
         with session_factory(engine)() as session:
-            return len(jobs.reconcile(session, queue,
+            return len(job_lease.reconcile(session, queue,
                                       lease=timedelta(seconds=settings.job_lease_seconds),
                                       requeue_after=timedelta(0)))
     finally:

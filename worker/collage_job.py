@@ -17,7 +17,7 @@ import sqlalchemy as sa
 
 from backend import events
 from backend.db.models import Collage, CollageState, Photo, PhotoState
-from backend.services import jobs
+from backend.services import job_lease
 from backend.storage import CorruptObject, StorageUnavailable
 from backend.storage.base import unwritable
 from worker.context import WorkerContext
@@ -40,7 +40,7 @@ def lease(settings) -> timedelta:
 
 def _fail(context: WorkerContext, job_id: str, attempt: int, reason: str) -> None:
     with context.sessions() as session:
-        if jobs.finish(session, job_id, attempt, CollageState.FAILED, error=reason,
+        if job_lease.finish(session, job_id, attempt, CollageState.FAILED, error=reason,
                        stage="failed"):
             events.publish(session, job_id, events.FailedEvent(reason=reason))
         session.commit()
@@ -48,7 +48,7 @@ def _fail(context: WorkerContext, job_id: str, attempt: int, reason: str) -> Non
 
 def _cancelled(context: WorkerContext, job_id: str, attempt: int) -> None:
     with context.sessions() as session:
-        if jobs.finish(session, job_id, attempt, CollageState.CANCELLED, stage="cancelled"):
+        if job_lease.finish(session, job_id, attempt, CollageState.CANCELLED, stage="cancelled"):
             events.publish(session, job_id, events.CancelledEvent())
         session.commit()
 
@@ -100,18 +100,18 @@ def _cached_features(context: WorkerContext, target_key: str, target, params):
 
 def run(context: WorkerContext, delivered_id: str) -> str:
     """Run the job this delivery claims (the fairest waiting one, see
-    :func:`jobs.claim`); return what happened. Raises :class:`jobs.Busy` when a
+    :func:`job_lease.claim`); return what happened. Raises :class:`job_lease.Busy` when a
     live worker holds the delivered job and nothing else waits (retry later)."""
     settings = context.settings
     with context.sessions() as session:
-        job = jobs.claim(session, delivered_id, lease=lease(settings), worker=worker_name())
+        job = job_lease.claim(session, delivered_id, lease=lease(settings), worker=worker_name())
         if job is None:
             return "nothing to do"
     job_id, attempt = job.id, job.attempts
     for old in settings.work_dir.glob(f"{job_id}-*"):
         shutil.rmtree(old, ignore_errors=True)
     heartbeat = Heartbeat(context, job_id, attempt,
-                          jobs.heartbeat_interval(lease(settings)))
+                          job_lease.heartbeat_interval(lease(settings)))
     heartbeat.start()
     store = settings.stores_dir / job.library_id
     runner = SharedRunner(settings.work_dir / f"{job_id}-{attempt}", str(store), context.queue,

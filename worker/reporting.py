@@ -21,7 +21,7 @@ import sqlalchemy as sa
 
 from backend import events
 from backend.db.models import Collage, CollagePass, CollageState, Photo
-from backend.services import jobs
+from backend.services import job_lease
 from worker.context import WorkerContext
 from worker.engine.io import encode_png
 from worker.engine.pipeline import Event, Finished, PassDone, Progress, StageStarted
@@ -62,7 +62,7 @@ class Heartbeat(threading.Thread):
     def beat(self) -> None:
         with self.context.sessions() as session:
             job = session.get(Collage, self.job_id)
-            owned = jobs.heartbeat(session, self.job_id, self.attempt)
+            owned = job_lease.heartbeat(session, self.job_id, self.attempt)
             if job is None or (
                 not owned and not (job.cancel_requested and job.attempts == self.attempt)
             ):
@@ -141,7 +141,7 @@ class Reporter:
 
     def _write(self, event: events._Event | None, **values: Any) -> None:
         with self.context.sessions() as session:
-            if not jobs.update_progress(session, self.job_id, self.attempt, **values):
+            if not job_lease.update_progress(session, self.job_id, self.attempt, **values):
                 session.rollback()
                 self.heartbeat.beat()
                 self.check()
@@ -219,7 +219,8 @@ class Reporter:
                 for name, value in keys.items():
                     setattr(row, name, value)
             row.metrics = record
-            if not jobs.update_progress(session, self.job_id, self.attempt, progress=pct / 100):
+            if not job_lease.update_progress(session, self.job_id, self.attempt,
+                                             progress=pct / 100):
                 session.rollback()
                 self.heartbeat.beat()
                 self.check()
@@ -260,7 +261,7 @@ class Reporter:
         with self.context.sessions() as session:
             plan = self._plan(session, event.plan)
             plan_key = storage.put_bytes(json.dumps(plan, default=float).encode(), suffix=".json")
-            if not jobs.finish(
+            if not job_lease.finish(
                 session,
                 self.job_id,
                 self.attempt,

@@ -13,7 +13,7 @@ import sqlalchemy as sa
 from backend.db.migrate import upgrade
 from backend.db.models import Collage, CollageState, Library, Team, User
 from backend.db.session import create_engine_for, session_factory
-from backend.services import jobs
+from backend.services import job_lease
 
 TEAMS = "ABCD"
 PER_TEAM = 5
@@ -42,7 +42,7 @@ def queue_jobs(sessions, spaces: str = TEAMS, per_space: int = PER_TEAM) -> dict
     """``per_space`` queued jobs per team, all of team A's first, then B's, ...;
     a lower-case letter is a person's own library. Returns job id -> letter."""
     letter_of = {}
-    start = jobs.now() - timedelta(hours=1)
+    start = job_lease.now() - timedelta(hours=1)
     tick = count()
     with sessions() as session:
         for letter in spaces:
@@ -71,7 +71,7 @@ def queue_jobs(sessions, spaces: str = TEAMS, per_space: int = PER_TEAM) -> dict
 
 def finish(sessions, job: Collage) -> None:
     with sessions() as session:
-        assert jobs.finish(session, job.id, job.attempts, CollageState.SUCCEEDED)
+        assert job_lease.finish(session, job.id, job.attempts, CollageState.SUCCEEDED)
         session.commit()
 
 
@@ -88,7 +88,7 @@ def test_two_workers_serve_four_teams_in_turn(sessions) -> None:
         if len(running) == 2:  # both workers busy: the older job finishes first
             finish(sessions, running.pop(0))
         with sessions() as session:
-            job = jobs.claim(session, message, worker="w")
+            job = job_lease.claim(session, message, worker="w")
         assert job is not None
         started.append(letter_of[job.id])
         running.append(job)
@@ -104,12 +104,12 @@ def test_a_team_with_a_running_job_waits_for_the_others(sessions) -> None:
     letter_of = queue_jobs(sessions, "ABa", 2)
     first = fifo(letter_of)[0]
     with sessions() as session:
-        held = jobs.claim(session, first, worker="w1")
+        held = job_lease.claim(session, first, worker="w1")
     assert letter_of[held.id] == "A"
     order = []
     for _ in range(3):
         with sessions() as session:
-            job = jobs.claim(session, first, worker="w2")
+            job = job_lease.claim(session, first, worker="w2")
         order.append(letter_of[job.id])
         finish(sessions, job)
     assert order == ["B", "a", "B"]  # then B again: its last start is older than a's
@@ -120,29 +120,29 @@ def test_every_message_runs_one_job_and_surplus_ones_do_nothing(sessions) -> Non
     ran = []
     for message in fifo(letter_of):
         with sessions() as session:
-            job = jobs.claim(session, message, worker="w")
+            job = job_lease.claim(session, message, worker="w")
         ran.append(job.id)
         finish(sessions, job)
     assert sorted(ran) == sorted(letter_of)
     with sessions() as session:  # a duplicate delivery of a finished job: nothing to do
-        assert jobs.claim(session, ran[0], worker="w") is None
+        assert job_lease.claim(session, ran[0], worker="w") is None
 
 
 def test_a_dead_workers_job_is_taken_over_before_queued_ones(sessions) -> None:
     letter_of = queue_jobs(sessions, "AB", 1)
     a, b = fifo(letter_of)
     with sessions() as session:
-        held = jobs.claim(session, a, worker="dead")
+        held = job_lease.claim(session, a, worker="dead")
     with sessions() as session:  # A's worker is alive: B's message runs B
-        assert jobs.claim(session, b, worker="w").id == b
+        assert job_lease.claim(session, b, worker="w").id == b
     with sessions() as session:  # A's message again, nothing queued, A held: retry later
-        with pytest.raises(jobs.Busy):
-            jobs.claim(session, a, worker="w")
+        with pytest.raises(job_lease.Busy):
+            job_lease.claim(session, a, worker="w")
         session.execute(sa.update(Collage).where(Collage.id == held.id).values(
-            heartbeat_at=jobs.now() - timedelta(minutes=5)))
+            heartbeat_at=job_lease.now() - timedelta(minutes=5)))
         session.commit()
     with sessions() as session:  # its lease ran out: taken over, attempt 2
-        job = jobs.claim(session, b, worker="w2")
+        job = job_lease.claim(session, b, worker="w2")
         assert (job.id, job.attempts, job.worker) == (a, 2, "w2")
 
 
@@ -150,10 +150,10 @@ def test_a_cancelled_job_whose_worker_died_ends_cancelled(sessions) -> None:
     letter_of = queue_jobs(sessions, "A", 1)
     (a,) = fifo(letter_of)
     with sessions() as session:
-        jobs.claim(session, a, worker="dead")
+        job_lease.claim(session, a, worker="dead")
         session.execute(sa.update(Collage).where(Collage.id == a).values(
-            cancel_requested=True, heartbeat_at=jobs.now() - timedelta(minutes=5)))
+            cancel_requested=True, heartbeat_at=job_lease.now() - timedelta(minutes=5)))
         session.commit()
     with sessions() as session:
-        assert jobs.claim(session, a, worker="w") is None
+        assert job_lease.claim(session, a, worker="w") is None
         assert session.get(Collage, a).state == CollageState.CANCELLED

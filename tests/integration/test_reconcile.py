@@ -13,7 +13,7 @@ from backend.db.migrate import upgrade
 from backend.db.models import Collage, CollageState
 from backend.main import create_app
 from backend.queue import TaskQueue
-from backend.services import jobs
+from backend.services import job_lease
 from backend.settings import Settings
 from tests.integration.api.conftest import as_token, jpeg_bytes, sign_up, token_for
 from tests.integration.workers import CeleryWorker, service_env, wait_for
@@ -54,18 +54,18 @@ def test_a_lost_queue_is_refilled_from_the_database(setup) -> None:
     sessions = api.app.state.sessions
     queue = TaskQueue(settings)
     with sessions() as session:
-        assert jobs.reconcile(session, queue) == []  # sent recently: left alone
-        assert jobs.reconcile(session, queue, requeue_after=timedelta(0)) == [job_id]
+        assert job_lease.reconcile(session, queue) == []  # sent recently: left alone
+        assert job_lease.reconcile(session, queue, requeue_after=timedelta(0)) == [job_id]
     assert redis.llen("collage") == 1
     # a running job: left alone while its heartbeat is fresh, re-sent when stale
     with sessions() as session:
         job = session.get(Collage, job_id)
-        job.state, job.heartbeat_at = CollageState.RUNNING, jobs.now()
+        job.state, job.heartbeat_at = CollageState.RUNNING, job_lease.now()
         session.commit()
-        assert jobs.reconcile(session, queue, requeue_after=timedelta(0)) == []
-        job.heartbeat_at = jobs.now() - timedelta(minutes=5)
+        assert job_lease.reconcile(session, queue, requeue_after=timedelta(0)) == []
+        job.heartbeat_at = job_lease.now() - timedelta(minutes=5)
         session.commit()
-        assert jobs.reconcile(session, queue, requeue_after=timedelta(0)) == [job_id]
+        assert job_lease.reconcile(session, queue, requeue_after=timedelta(0)) == [job_id]
     queue.close()
 
 
@@ -75,7 +75,7 @@ def test_a_job_whose_message_was_lost_still_completes(setup, tmp_path) -> None:
     redis.flushdb()
     queue = TaskQueue(settings)
     with api.app.state.sessions() as session:
-        jobs.reconcile(session, queue, requeue_after=timedelta(0))
+        job_lease.reconcile(session, queue, requeue_after=timedelta(0))
     queue.close()
     worker = CeleryWorker(service_env(settings), tmp_path / "worker.log")
     try:

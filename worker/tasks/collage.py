@@ -1,7 +1,7 @@
 from __future__ import annotations
 
 from backend.queue import RENDER_PRINT, RUN_COLLAGE
-from backend.services.jobs import Busy
+from backend.services.job_lease import Busy
 from worker import collage_job, printing
 from worker.context import context
 from worker.tasks.base import task

@@ -17,6 +17,7 @@ from backend.api.deps import (
     SettingsDep,
     StorageDep,
 )
+from backend.api.images import label_png
 from backend.api.routers.files import IMMUTABLE, stored_file
 from backend.api.schemas.collages import (
     CollageCreate,
@@ -29,7 +30,7 @@ from backend.api.schemas.collages import (
 )
 from backend.api.schemas.errors import ERROR_RESPONSES
 from backend.db.models import CollagePass, CollageState
-from backend.services import access, jobs, uploads
+from backend.services import access, collages, prints, targets, uploads
 from backend.services.access import Action
 from backend.services.errors import Conflict, InvalidInput, NotFound
 
@@ -102,16 +103,16 @@ async def create_collage(request: Request, me: CurrentUser) -> JSONResponse:
     def create() -> CollageOut:
         with state.sessions() as session:
             if upload is not None:
-                target = jobs.add_target(session, state.storage, state.settings,
+                target = targets.add_target(session, state.storage, state.settings,
                                          uploads.client_file_name(upload.filename, "target"),
                                          upload.file, owner_id=me.user_id)
             else:
                 target = access.target(session, me, body.target_id, Action.READ)
-            request_ = jobs.JobRequest(library_id=body.library_id, params=body.params,
+            request_ = collages.JobRequest(library_id=body.library_id, params=body.params,
                                        preset=body.preset, seed=body.seed, target_id=target.id)
-            job = jobs.create_collage(session, me, state.settings, request_, target)
+            job = collages.create_collage(session, me, state.settings, request_, target)
             session.commit()
-            jobs.enqueue(state.queue, job)
+            collages.enqueue(state.queue, job)
             return CollageOut.of(job)
 
     out = await run_in_threadpool(create)
@@ -124,7 +125,7 @@ def list_collages(session: SessionDep, me: CurrentUser,
                   offset: Offset = 0,
                   limit: Annotated[int, Query(ge=1, le=200)] = 50,
                   library_id: str | None = None) -> CollagePage:
-    rows, total = jobs.list_collages(session, me, offset=offset, limit=limit,
+    rows, total = collages.list_collages(session, me, offset=offset, limit=limit,
                                      library_id=library_id)
     return CollagePage(items=[CollageOut.of(r) for r in rows], total=total, offset=offset,
                        limit=limit)
@@ -137,7 +138,7 @@ def get_collage(collage_id: str, session: SessionDep, me: CurrentUser) -> Collag
 
 @router.post("/collages/{collage_id}/cancel", response_model=CollageOut)
 def cancel_collage(collage_id: str, session: SessionDep, me: CurrentUser) -> CollageOut:
-    job = jobs.cancel(session, me, collage_id)
+    job = collages.cancel(session, me, collage_id)
     session.commit()
     return CollageOut.of(job)
 
@@ -146,10 +147,10 @@ def cancel_collage(collage_id: str, session: SessionDep, me: CurrentUser) -> Col
              response_model=CollageOut)
 def rerun_collage(collage_id: str, body: RerunRequest, session: SessionDep,
                   settings: SettingsDep, queue: QueueDep, me: CurrentUser) -> CollageOut:
-    job = jobs.rerun(session, me, settings, collage_id, body.params, preset=body.preset,
+    job = collages.rerun(session, me, settings, collage_id, body.params, preset=body.preset,
                      seed=body.seed, keep_seed=not body.new_seed)
     session.commit()
-    jobs.enqueue(queue, job)
+    collages.enqueue(queue, job)
     return CollageOut.of(job)
 
 
@@ -203,7 +204,7 @@ def label_map(collage_id: str, session: SessionDep, storage: StorageDep, me: Cur
     """Which tile of the plan owns each pixel, for the browser: tile = R + 256 G."""
     job = access.collage(session, me, collage_id, Action.READ)
     _finished(job)
-    data = jobs.label_png(storage, job)
+    data = label_png(storage, job.layers_key)
     return Response(data, media_type="image/png", headers={"Cache-Control": IMMUTABLE})
 
 
@@ -220,10 +221,10 @@ def collage_plan(collage_id: str, session: SessionDep, storage: StorageDep, me: 
 def print_render(collage_id: str, session: SessionDep, storage: StorageDep,
                  settings: SettingsDep, queue: QueueDep, me: CurrentUser,
                  size: Annotated[int, Query(ge=256)] = 8000):
-    render, queued = jobs.request_print(session, me, settings, collage_id, size)
+    render, queued = prints.request_print(session, me, settings, collage_id, size)
     session.commit()
     if queued:
-        jobs.enqueue_print(queue, render)
+        prints.enqueue_print(queue, render)
     if render.state == CollageState.SUCCEEDED and render.result_key:
         return stored_file(storage, render.result_key, "image/png",
                            filename=f"collage-{collage_id}-{size}.png")
@@ -236,7 +237,7 @@ def print_render(collage_id: str, session: SessionDep, storage: StorageDep,
 def upload_target(file: Annotated[UploadFile, File(description="The target image")],
                   session: SessionDep, storage: StorageDep,
                   settings: SettingsDep, me: CurrentUser) -> TargetOut:
-    target = jobs.add_target(session, storage, settings,
+    target = targets.add_target(session, storage, settings,
                              uploads.client_file_name(file.filename, "target"), file.file,
                              owner_id=me.user_id)
     session.commit()
@@ -247,7 +248,7 @@ def upload_target(file: Annotated[UploadFile, File(description="The target image
 def list_targets(session: SessionDep, me: CurrentUser,
                  offset: Offset = 0,
                  limit: Annotated[int, Query(ge=1, le=200)] = 50) -> TargetPage:
-    rows, total = jobs.list_targets(session, me, offset=offset, limit=limit)
+    rows, total = targets.list_targets(session, me, offset=offset, limit=limit)
     return TargetPage(items=[TargetOut.of(t) for t in rows], total=total, offset=offset,
                       limit=limit)
 
@@ -267,4 +268,4 @@ def target_image(target_id: str, session: SessionDep, storage: StorageDep, me: C
 
 @router.get("/params/schema", tags=["params"])
 def params_schema() -> dict[str, Any]:
-    return jobs.parameter_schema()
+    return collages.parameter_schema()
