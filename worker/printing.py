@@ -1,62 +1,112 @@
-"""Print-size renders of a finished collage's plan (ALGORITHM.md section 8)."""
+"""One delivery of a print render (ALGORITHM.md section 8): claim it with the job
+lease, render the plan in horizontal strips streamed to the PNG encoder, store the
+file, finish.
+
+Memory is bounded whatever the size: the renderer holds one strip (float32 while it
+is blended, then uint8) and the photos of the tiles that reach into it (uint8), and
+the encoder compresses each strip as it comes into a file in the work directory;
+the whole print is never in memory.
+"""
 
 from __future__ import annotations
 
 import io
 import json
-from datetime import UTC, datetime
+import tempfile
+from collections.abc import Callable
+from dataclasses import dataclass
+from datetime import timedelta
 
 import numpy as np
 
 from backend.db.models import Collage, CollageState, PrintJob
+from backend.services import job_lease
 from backend.storage import CorruptObject, StorageUnavailable
 from worker.context import WorkerContext
-from worker.engine.io import ImageDecodeError, encode_png, read_image
-from worker.engine.render import render
-from worker.engine.store import Library
+from worker.engine.render import original_photos, render_png
+from worker.engine.store import Library, StoreError
+from worker.fanout import worker_name
+from worker.reporting import Heartbeat, JobLost
+
+#: zlib level of print PNGs (photographic content gains little from higher levels).
+PNG_LEVEL = 6
+
+
+@dataclass(frozen=True, slots=True)
+class PrintWork:
+    """What one attempt renders: the print's id and attempt, its size, the collage's files."""
+
+    print_id: str
+    attempt: int
+    size: int
+    plan_key: str
+    layers_key: str
+    library_id: str
 
 
 def render_print(context: WorkerContext, print_id: str) -> str:
-    """Render the print job's collage at its size into storage (idempotent)."""
+    """Render the print job at its size into storage; what happened, as a word.
+
+    Raises :class:`job_lease.Busy` while another live worker holds the print."""
+    lease = timedelta(seconds=context.settings.job_lease_seconds)
     with context.sessions() as session:
-        job = session.get(PrintJob, print_id)
-        if job is None or job.state == CollageState.SUCCEEDED:
+        job = job_lease.claim_print(session, print_id, lease=lease, worker=worker_name())
+        if job is None:
             return "nothing to do"
         collage = session.get(Collage, job.collage_id)
-        job.state = CollageState.RUNNING
-        session.commit()
-        plan_key, layers_key, library_id, size = (collage.plan_key, collage.layers_key,
-                                                  collage.library_id, job.size)
-    storage = context.storage
+        work = PrintWork(print_id, job.attempts, job.size, collage.plan_key,
+                         collage.layers_key, collage.library_id)
+    heartbeat = Heartbeat(context, print_id, work.attempt,
+                          job_lease.heartbeat_interval(lease), model=PrintJob)
+    heartbeat.start()
     try:
-        plan = json.loads(storage.read_bytes(plan_key))
-        with np.load(io.BytesIO(storage.read_bytes(layers_key))) as layers:
-            labels = layers["labels"].astype(np.int32)
-            correction = layers["correction"].astype(np.float32)
-            strength = layers["strength"].astype(np.float32)
-        library = Library.open(context.settings.stores_dir / library_id)
-
-        def load_photo(tile, shape):
-            index = library.index_of(tile["photo"]["sha256"])
-            source = library.source_path(index)
-            if source is not None:
-                try:
-                    return read_image(source, min_long_side=max(shape))
-                except (ImageDecodeError, OSError):
-                    pass
-            return library.preview(index)
-
-        image = render(plan, labels, correction, strength, load_photo, size=size)
-        key = storage.put_bytes(encode_png(image), suffix=".png")
-        state, values = CollageState.SUCCEEDED, {"result_key": key, "error": None}
-    except (OSError, KeyError, ValueError, StorageUnavailable, CorruptObject) as exc:
+        key = render_to_storage(context, work, heartbeat)
+        state, values = CollageState.SUCCEEDED, {"result_key": key, "progress": 1.0}
+    except JobLost:
+        return "lost"
+    except (OSError, KeyError, ValueError, StorageUnavailable, CorruptObject, StoreError) as exc:
         state, values = CollageState.FAILED, {"error": f"the print render failed: {exc}"}
+    finally:
+        heartbeat.stop()
     with context.sessions() as session:
-        job = session.get(PrintJob, print_id)
-        if job is not None:
-            job.state = state
-            job.finished_at = datetime.now(UTC)
-            for name, value in values.items():
-                setattr(job, name, value)
+        finished = job_lease.finish(session, print_id, work.attempt, state, model=PrintJob,
+                                    **values)
+        session.commit()
+    return state.value if finished else "lost"
+
+
+def render_to_storage(context: WorkerContext, work: PrintWork, heartbeat: Heartbeat) -> str:
+    """Render ``work`` into a PNG in the work directory, store it; its storage key."""
+    storage = context.storage
+    plan = json.loads(storage.read_bytes(work.plan_key))
+    with np.load(io.BytesIO(storage.read_bytes(work.layers_key))) as layers:
+        labels = layers["labels"].astype(np.int32)
+        correction = layers["correction"].astype(np.float32)
+        strength = layers["strength"].astype(np.float32)
+    library = Library.open(context.settings.stores_dir / work.library_id)
+    context.settings.work_dir.mkdir(parents=True, exist_ok=True)
+    with tempfile.NamedTemporaryFile(dir=context.settings.work_dir, prefix="print-",
+                                     suffix=".png") as out:
+        render_png(out, plan, labels, correction, strength, original_photos(library),
+                   size=work.size, on_rows=_progress(context, work, heartbeat),
+                   compress_level=PNG_LEVEL)
+        out.flush()
+        return storage.put_file(out.name, suffix=".png")
+
+
+def _progress(context: WorkerContext, work: PrintWork,
+              heartbeat: Heartbeat) -> Callable[[int, int], None]:
+    """``on_rows`` for the renderer: writes the print's progress (renewing its lease);
+    raises :class:`JobLost` as soon as another attempt owns the print."""
+
+    def on_rows(done: int, total: int) -> None:
+        if heartbeat.lost.is_set():
+            raise JobLost(work.print_id)
+        with context.sessions() as session:
+            owned = job_lease.update_progress(session, work.print_id, work.attempt,
+                                              model=PrintJob, progress=done / total)
             session.commit()
-    return state.value
+        if not owned:
+            raise JobLost(work.print_id)
+
+    return on_rows

@@ -40,7 +40,8 @@ class JobLost(Exception):
 
 
 class Heartbeat(threading.Thread):
-    """Renews the job's lease every few seconds; records cancellation and loss."""
+    """Renews the job's (or a print's) lease every few seconds; records cancellation
+    and loss."""
 
     def __init__(
         self,
@@ -48,9 +49,12 @@ class Heartbeat(threading.Thread):
         job_id: str,
         attempt: int,
         interval: float,
+        *,
+        model: job_lease.LeasedModel = Collage,
     ) -> None:
         super().__init__(name=f"heartbeat-{job_id}", daemon=True)
         self.context, self.job_id, self.attempt, self.interval = context, job_id, attempt, interval
+        self.model = model
         self.cancelled = threading.Event()
         self.lost = threading.Event()
         self._stop_event = threading.Event()
@@ -60,6 +64,11 @@ class Heartbeat(threading.Thread):
             self.beat()
 
     def beat(self) -> None:
+        if self.model is not Collage:  # a print: no cancelling, only the lease
+            with self.context.sessions() as session:
+                if not job_lease.heartbeat(session, self.job_id, self.attempt, model=self.model):
+                    self.lost.set()
+            return
         with self.context.sessions() as session:
             job = session.get(Collage, self.job_id)
             owned = job_lease.heartbeat(session, self.job_id, self.attempt)

@@ -437,7 +437,8 @@ class CollagePass(Base):
 
 
 class PrintJob(Base):
-    """A print-size render of a finished collage's plan."""
+    """A print-size render of a finished collage's plan: a job like a collage (it
+    counts in the concurrent-jobs quota and a worker holds it with the same lease)."""
 
     __tablename__ = "print_jobs"
 
@@ -451,12 +452,27 @@ class PrintJob(Base):
     )
     result_key: Mapped[str | None] = mapped_column(sa.String(255))
     error: Mapped[str | None] = mapped_column(sa.Text)
+    #: Who asked for it (the last one to queue it).
+    created_by: Mapped[str | None] = mapped_column(
+        sa.ForeignKey("users.id", ondelete="SET NULL")
+    )
+    #: 0.0 .. 1.0: the rows of the print rendered so far.
+    progress: Mapped[float] = mapped_column(default=0.0, server_default=sa.text("0"))
+    #: The lease, as on :class:`Collage`: deliveries, renewal, last send, holder.
+    attempts: Mapped[int] = mapped_column(default=0, server_default=sa.text("0"))
+    heartbeat_at: Mapped[datetime | None]
+    enqueued_at: Mapped[datetime | None]
+    worker: Mapped[str | None] = mapped_column(sa.String(255))
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
+    started_at: Mapped[datetime | None]
     finished_at: Mapped[datetime | None]
 
     collage: Mapped[Collage] = relationship(back_populates="prints")
 
-    __table_args__ = (sa.UniqueConstraint("collage_id", "size"),)
+    __table_args__ = (
+        sa.UniqueConstraint("collage_id", "size"),
+        sa.Index("ix_print_jobs_state", "state"),
+    )
 
 
 class JobEvent(Base):

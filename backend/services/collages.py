@@ -16,11 +16,11 @@ import sqlalchemy as sa
 from sqlalchemy.orm import Session
 
 from backend import events
-from backend.db.models import Collage, CollageState, Photo, PhotoState, Target, Team
+from backend.db.models import Collage, CollageState, Photo, PhotoState, Target
 from backend.queue import RUN_COLLAGE, TaskQueue
-from backend.services import access, teams
+from backend.services import access, job_slots
 from backend.services.access import Action, Principal
-from backend.services.errors import Conflict, InvalidInput, NotFound, TooManyJobs
+from backend.services.errors import Conflict, InvalidInput, NotFound
 from backend.services.job_lease import mark_finished, now
 from backend.settings import Settings
 from worker.engine.params import PRESETS, json_schema, make_params
@@ -63,12 +63,6 @@ class JobRequest:
     target_id: str | None = None
 
 
-def _active_jobs(session: Session) -> int:
-    query = sa.select(sa.func.count()).where(
-        Collage.state.in_([CollageState.QUEUED, CollageState.RUNNING]))
-    return session.scalar(query) or 0
-
-
 def create_collage(session: Session, principal: Principal, settings: Settings,
                    request: JobRequest, target: Target, *,
                    parent_id: str | None = None) -> Collage:
@@ -83,21 +77,11 @@ def create_collage(session: Session, principal: Principal, settings: Settings,
         msg = (f"library {library.name!r} has {indexed} indexed photo(s); a collage needs at "
                f"least {MIN_PHOTOS}: upload more photos first")
         raise Conflict(msg, code="library_too_small", details={"field": "library_id"})
-    team = session.get(Team, library.team_id) if library.team_id else None
-    allowed_jobs = teams.quota(settings, team).max_concurrent_jobs
-    if teams.active_jobs(session, library) >= allowed_jobs:
-        space = "the team's" if team else "your"
-        msg = (f"{space} quota of {allowed_jobs} concurrent jobs is used up; try again when "
-               "one has finished")
-        raise TooManyJobs(msg, code="quota_exceeded")
-    if _active_jobs(session) >= settings.max_concurrent_jobs:
-        msg = (f"{settings.max_concurrent_jobs} jobs are already queued or running; "
-               "try again when one has finished")
-        raise TooManyJobs(msg)
     if request.seed is not None and not 0 <= request.seed < 2**63:
         raise InvalidInput("seed must be in [0, 2**63)", code="invalid_parameter",
                            details={"parameter": "seed"})
     seed = request.seed if request.seed is not None else random.SystemRandom().randrange(2**31)
+    job_slots.reserve(session, settings, library)  # locks the quota space until commit
     job = Collage(library_id=library.id, params=params, preset=request.preset, seed=seed,
                   target_key=target.key, target_id=target.id, parent_id=parent_id,
                   created_by=principal.user_id, enqueued_at=now(),

@@ -6,6 +6,8 @@ compare-and-set on ``attempts``; while it runs, it renews ``heartbeat_at``; a
 job found running with a stale heartbeat has lost its worker and is taken over.
 A delivery runs the fairest queued job (round-robin between teams), not
 necessarily its own: the queue order is the database's, not the broker's.
+Print renders (:class:`PrintJob`) are held with the same lease; a delivery of a
+print runs that print (they are few and short, so no fair order between them).
 """
 
 from __future__ import annotations
@@ -17,8 +19,8 @@ import sqlalchemy as sa
 from sqlalchemy.orm import Session
 
 from backend import events
-from backend.db.models import Collage, CollageState, Library, Photo, PhotoState
-from backend.queue import INDEX_LIBRARY, RUN_COLLAGE, TaskQueue
+from backend.db.models import Collage, CollageState, Library, Photo, PhotoState, PrintJob
+from backend.queue import INDEX_LIBRARY, RENDER_PRINT, RUN_COLLAGE, TaskQueue
 
 #: A running job whose heartbeat is older than this has lost its worker (default;
 #: ``Settings.job_lease_seconds``). The worker renews it every lease / 5.
@@ -26,30 +28,43 @@ LEASE = timedelta(seconds=20)
 #: A queued job whose task was sent longer ago than this is sent again.
 REQUEUE_AFTER = timedelta(minutes=5)
 
+#: A job row with a lease, and the model of such rows.
+Leased = Collage | PrintJob
+LeasedModel = type[Collage] | type[PrintJob]
+#: The task that runs each kind of job.
+_TASKS: tuple[tuple[LeasedModel, str], ...] = ((Collage, RUN_COLLAGE), (PrintJob, RENDER_PRINT))
+_ACTIVE = (CollageState.QUEUED, CollageState.RUNNING)
+
 
 def now() -> datetime:
     """The current time, timezone-aware UTC (every timestamp of the job row)."""
     return datetime.now(UTC)
 
 
+def _unheld(model: LeasedModel, stale: datetime, old: datetime) -> sa.ColumnElement[bool]:
+    """Rows of ``model`` no worker holds: running with a stale heartbeat, or queued and
+    sent before ``old``."""
+    return sa.or_(
+        sa.and_(model.state == CollageState.RUNNING,
+                sa.or_(model.heartbeat_at.is_(None), model.heartbeat_at < stale)),
+        sa.and_(model.state == CollageState.QUEUED,
+                sa.or_(model.enqueued_at.is_(None), model.enqueued_at < old)))
+
+
 def reconcile(session: Session, queue: TaskQueue, *, lease: timedelta = LEASE,
               requeue_after: timedelta = REQUEUE_AFTER) -> list[str]:
-    """Send again the tasks of jobs that no worker holds: running ones whose heartbeat
-    is older than the lease (their worker died), queued ones sent longer ago than
-    ``requeue_after`` (the broker may have lost the message: a Redis restart). A
-    duplicate delivery finds the job taken or finished and does nothing."""
+    """Send again the tasks of jobs (collages and prints) that no worker holds: running
+    ones whose heartbeat is older than the lease (their worker died), queued ones sent
+    longer ago than ``requeue_after`` (the broker may have lost the message: a Redis
+    restart). A duplicate delivery finds the job taken or finished and does nothing."""
     stale = now() - lease
     old = now() - requeue_after
-    query = sa.select(Collage).where(sa.or_(
-        sa.and_(Collage.state == CollageState.RUNNING,
-                sa.or_(Collage.heartbeat_at.is_(None), Collage.heartbeat_at < stale)),
-        sa.and_(Collage.state == CollageState.QUEUED,
-                sa.or_(Collage.enqueued_at.is_(None), Collage.enqueued_at < old))))
     sent = []
-    for job in session.scalars(query):
-        queue.send(RUN_COLLAGE, [job.id])
-        job.enqueued_at = now()
-        sent.append(job.id)
+    for model, task in _TASKS:
+        for job in session.scalars(sa.select(model).where(_unheld(model, stale, old))):
+            queue.send(task, [job.id])
+            job.enqueued_at = now()
+            sent.append(job.id)
     session.commit()
     # photos waiting since before then: their indexing task may be lost too (idempotent)
     waiting = session.scalars(sa.select(Photo.library_id).distinct().where(
@@ -57,8 +72,6 @@ def reconcile(session: Session, queue: TaskQueue, *, lease: timedelta = LEASE,
     for library_id in waiting:
         queue.send(INDEX_LIBRARY, [library_id])
     return sent
-
-
 
 class Busy(Exception):
     """Another live worker holds the job; retry this delivery later."""
@@ -131,52 +144,75 @@ def claim(session: Session, collage_id: str, *, lease: timedelta = LEASE,
     return None
 
 
-def _take(session: Session, job: Collage, worker: str | None) -> bool:
+def claim_print(session: Session, print_id: str, *, lease: timedelta = LEASE,
+                worker: str | None = None) -> PrintJob | None:
+    """Take the print render for this delivery (committed); None if it is finished,
+    gone or just taken by another delivery. Raises :class:`Busy` while another live
+    worker holds it (if that worker dies, this delivery takes it over)."""
+    job = session.get(PrintJob, print_id, populate_existing=True)
+    if job is None or CollageState(job.state).finished:
+        return None
+    fresh = job.heartbeat_at is not None and job.heartbeat_at >= now() - lease
+    if job.state == CollageState.RUNNING and fresh:
+        raise Busy(print_id)
+    return job if _take(session, job, worker) else None
+
+
+def _take(session: Session, job: Leased, worker: str | None) -> bool:
     """Compare-and-set on ``attempts``: True if this delivery now owns ``job``."""
+    model = type(job)
     seen = job.attempts
+    values: dict[str, Any] = {"state": CollageState.RUNNING, "attempts": seen + 1,
+                              "heartbeat_at": now(), "started_at": job.started_at or now(),
+                              "error": None, "worker": worker}
+    if model is Collage:
+        values["stage"] = "starting"
     claimed = session.execute(
-        sa.update(Collage)
-        .where(Collage.id == job.id, Collage.attempts == seen,
-               Collage.state.in_([CollageState.QUEUED, CollageState.RUNNING]))
-        .values(state=CollageState.RUNNING, attempts=seen + 1, heartbeat_at=now(),
-                started_at=job.started_at or now(), stage="starting", error=None,
-                worker=worker)
+        sa.update(model)
+        .where(model.id == job.id, model.attempts == seen, model.state.in_(_ACTIVE))
+        .values(**values)
     ).rowcount
     if claimed != 1:
         session.rollback()
         return False
-    events.publish(session, job.id, events.StateEvent(state="running", attempt=seen + 1))
+    if model is Collage:
+        events.publish(session, job.id, events.StateEvent(state="running", attempt=seen + 1))
     session.commit()
     session.refresh(job)
     return True
 
 
-def _owned(job_id: str, attempt: int) -> list[Any]:
-    return [Collage.id == job_id, Collage.attempts == attempt,
-            Collage.state == CollageState.RUNNING]
+def _owned(model: LeasedModel, job_id: str, attempt: int) -> list[Any]:
+    return [model.id == job_id, model.attempts == attempt,
+            model.state == CollageState.RUNNING]
 
 
-def heartbeat(session: Session, job_id: str, attempt: int) -> bool:
+def heartbeat(session: Session, job_id: str, attempt: int, *,
+              model: LeasedModel = Collage) -> bool:
     """Renew the lease; False if this attempt no longer owns the job (or it is cancelled)."""
-    result = session.execute(sa.update(Collage).where(*_owned(job_id, attempt))
+    result = session.execute(sa.update(model).where(*_owned(model, job_id, attempt))
                              .values(heartbeat_at=now()))
     session.commit()
     if result.rowcount != 1:
         return False
+    if model is not Collage:
+        return True
     return not session.scalar(sa.select(Collage.cancel_requested).where(Collage.id == job_id))
 
 
-def update_progress(session: Session, job_id: str, attempt: int, **values: Any) -> bool:
+def update_progress(session: Session, job_id: str, attempt: int, *,
+                    model: LeasedModel = Collage, **values: Any) -> bool:
     """Write stage/progress/level of this attempt (the caller commits); False if the
     attempt no longer owns the job or a cancel was requested (every progress point is
-    a cancellation point)."""
-    result = session.execute(sa.update(Collage)
-                             .where(*_owned(job_id, attempt), Collage.cancel_requested.is_(False))
-                             .values(heartbeat_at=now(), **values))
+    a cancellation point). Renews the lease."""
+    where = _owned(model, job_id, attempt)
+    if model is Collage:
+        where.append(Collage.cancel_requested.is_(False))
+    result = session.execute(sa.update(model).where(*where).values(heartbeat_at=now(), **values))
     return result.rowcount == 1
 
 
-def mark_finished(job: Collage, state: CollageState, **values: Any) -> None:
+def mark_finished(job: Leased, state: CollageState, **values: Any) -> None:
     """Set a loaded job finished in ``state`` (the caller flushes)."""
     job.state = state
     job.finished_at = now()
@@ -185,10 +221,10 @@ def mark_finished(job: Collage, state: CollageState, **values: Any) -> None:
         setattr(job, name, value)
 
 
-def finish(session: Session, job_id: str, attempt: int, state: CollageState,
-           **values: Any) -> bool:
+def finish(session: Session, job_id: str, attempt: int, state: CollageState, *,
+           model: LeasedModel = Collage, **values: Any) -> bool:
     """Mark this attempt's job finished (the caller publishes the event and commits)."""
     result = session.execute(
-        sa.update(Collage).where(*_owned(job_id, attempt))
+        sa.update(model).where(*_owned(model, job_id, attempt))
         .values(state=state, finished_at=now(), heartbeat_at=None, **values))
     return result.rowcount == 1

@@ -17,6 +17,7 @@ from backend.db.models import (
     LibraryShare,
     Membership,
     Photo,
+    PrintJob,
     Role,
     Team,
     User,
@@ -225,10 +226,15 @@ def usage(session: Session, library: Library) -> tuple[int, int]:
 
 
 def active_jobs(session: Session, library: Library) -> int:
+    """Queued and running jobs (collages and print renders) in ``library``'s quota space."""
+    active = [CollageState.QUEUED, CollageState.RUNNING]
     ids = sa.select(Library.id).where(_space(library))
-    return session.scalar(sa.select(sa.func.count()).where(
-        Collage.library_id.in_(ids),
-        Collage.state.in_([CollageState.QUEUED, CollageState.RUNNING]))) or 0
+    collages = session.scalar(sa.select(sa.func.count()).where(
+        Collage.library_id.in_(ids), Collage.state.in_(active))) or 0
+    prints = session.scalar(sa.select(sa.func.count()).select_from(PrintJob)
+                            .join(Collage, Collage.id == PrintJob.collage_id)
+                            .where(Collage.library_id.in_(ids), PrintJob.state.in_(active))) or 0
+    return collages + prints
 
 
 def team_usage(session: Session, team_id: str) -> dict[str, int]:

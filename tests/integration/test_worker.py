@@ -220,22 +220,29 @@ def test_a_job_that_cannot_run_fails_with_a_reason(stack, library):
 
 def test_print_render_of_a_finished_collage(stack, finished_job):
     api = stack["api"]
-    url = f"/collages/{finished_job['id']}/print"
-    first = api.get(url, params={"size": 1000})
+    prints = f"/collages/{finished_job['id']}/prints"
+    height, width = api.get(finished_job["urls"]["plan"]).json()["size"]
+    own = max(height, width)
+    assert own in api.get(prints).json()["sizes"]
+    file = f"{prints}/{own}.png"
+    assert api.get(file).status_code == 404  # a GET never starts a render
+    first = api.post(prints, json={"size": own})
     assert first.status_code == 202 and first.json()["state"] in ("queued", "running")
 
     def rendered():
-        response = api.get(url, params={"size": 1000})
-        return response if response.status_code == 200 else None
+        listed = {p["size"]: p for p in api.get(prints).json()["items"]}
+        return listed[own] if listed[own]["state"] == "succeeded" else None
 
-    response = wait_for(rendered, timeout=120, interval=0.5, what="the print render")
+    done = wait_for(rendered, timeout=120, interval=0.5, what="the print render")
+    assert done["percent"] == 100.0 and done["attempts"] == 1 and done["urls"]["file"] == file
+    response = api.get(file)
     assert response.headers["content-type"] == "image/png"
     image = Image.open(io.BytesIO(response.content))
-    height, width = api.get(finished_job["urls"]["plan"]).json()["size"]
-    assert max(image.size) == 1000
+    assert max(image.size) == own
     assert abs(image.size[0] / image.size[1] - width / height) < 0.01
-    too_big = api.get(url, params={"size": 10**6})
-    assert too_big.status_code == 422
+    again = api.post(prints, json={"size": own})  # the same render, not a second one
+    assert again.status_code == 200 and again.json()["id"] == first.json()["id"]
+    assert api.post(prints, json={"size": 10**6}).status_code == 422
 
 
 def test_rerun_runs_with_the_changed_parameter(stack, finished_job):

@@ -494,8 +494,8 @@ def _render(args: argparse.Namespace) -> int:
     import numpy as np
     from PIL import Image
 
-    from worker.engine.io import ImageDecodeError, read_image, write_png
-    from worker.engine.render import render
+    from worker.engine.io import atomic_open
+    from worker.engine.render import original_photos, render_png
     from worker.engine.store import Library
 
     try:
@@ -510,24 +510,14 @@ def _render(args: argparse.Namespace) -> int:
         print(f"photocollage render: cannot read the plan {args.plan}: {exc}", file=sys.stderr)
         return EXIT_FAILED
     fallbacks: list[str] = []
-
-    def load_photo(tile, shape):
-        index = library.index_of(tile["photo"]["sha256"])
-        source = library.source_path(index)
-        if source is not None:
-            try:
-                return read_image(source, min_long_side=max(shape))
-            except ImageDecodeError:
-                pass
-        fallbacks.append(tile["photo"]["name"])
-        return library.preview(index)
-
-    image = render(plan, labels, correction, strength, load_photo, size=args.size)
-    write_png(args.output, image)
+    load_photo = original_photos(library, fallbacks=fallbacks)
+    with atomic_open(args.output) as out:  # streamed strip by strip: memory stays bounded
+        height, width = render_png(out, plan, labels, correction, strength, load_photo,
+                                   size=args.size)
     if fallbacks:
         print(f"{len(set(fallbacks))} original(s) missing, their previews were used: "
               + ", ".join(sorted(set(fallbacks))[:10]), file=sys.stderr)
-    print(f"{args.output} ({image.shape[1]}x{image.shape[0]})")
+    print(f"{args.output} ({width}x{height})")
     return EXIT_OK
 
 

@@ -24,9 +24,10 @@ import re
 import struct
 import tempfile
 import warnings
-from collections.abc import Iterator
+import zlib
+from collections.abc import Iterable, Iterator
 from pathlib import Path
-from typing import IO, NamedTuple
+from typing import IO, BinaryIO, NamedTuple
 
 import cv2
 import numpy as np
@@ -45,6 +46,7 @@ __all__ = [
     "read_image",
     "to_uint8",
     "write_png",
+    "write_png_strips",
 ]
 
 #: File name suffixes (lower case, with the dot) that are taken for photos.
@@ -487,3 +489,79 @@ def encode_png(image: np.ndarray) -> bytes:
 def write_png(path: str | os.PathLike[str], image: np.ndarray) -> None:
     """Write an image (see :func:`encode_png`) as PNG, atomically."""
     atomic_write_bytes(path, encode_png(image))
+
+
+_PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+#: Compressed bytes gathered before an IDAT chunk is written.
+_IDAT_BYTES = 1 << 20
+
+
+def _png_chunk(out: BinaryIO, kind: bytes, data: bytes) -> None:
+    out.write(struct.pack(">I", len(data)))
+    out.write(kind)
+    out.write(data)
+    out.write(struct.pack(">I", zlib.crc32(data, zlib.crc32(kind))))
+
+
+def _sub_filtered(strip: np.ndarray) -> bytes:
+    """PNG scanlines of a uint8 (rows, W, 3) strip with the Sub filter (type 1): each
+    byte minus the byte of the pixel to its left, modulo 256."""
+    rows = strip.reshape(strip.shape[0], -1)
+    lines = np.empty((rows.shape[0], rows.shape[1] + 1), np.uint8)
+    lines[:, 0] = 1
+    lines[:, 1:4] = rows[:, :3]
+    np.subtract(rows[:, 3:], rows[:, :-3], out=lines[:, 4:])  # uint8 arithmetic wraps
+    return lines.tobytes()
+
+
+def write_png_strips(out: BinaryIO, height: int, width: int, strips: Iterable[np.ndarray],
+                     *, compress_level: int = 6) -> None:
+    """Write an 8-bit RGB PNG of ``height`` x ``width`` from horizontal strips, top first,
+    holding one strip (and zlib's window) at a time: the memory of a print does not
+    grow with its size.
+
+    Parameters
+    ----------
+    out : binary file
+        Where the PNG goes (written sequentially, never sought).
+    height, width : int
+        The image's size; the strips' rows must add up to ``height``.
+    strips : iterable of (R, width, 3) uint8 ndarray
+    compress_level : int
+        zlib level, 0 (none) .. 9 (smallest).
+
+    Raises
+    ------
+    ValueError
+        A strip of the wrong shape or dtype, or rows that do not add up to ``height``
+        (the file written so far is incomplete: write to a temporary file).
+    """
+    if height < 1 or width < 1:
+        msg = f"a PNG needs at least one pixel, got {height}x{width}"
+        raise ValueError(msg)
+    out.write(_PNG_SIGNATURE)
+    _png_chunk(out, b"IHDR", struct.pack(">IIBBBBB", width, height, 8, 2, 0, 0, 0))
+    compressor = zlib.compressobj(compress_level)
+    pending: list[bytes] = []
+    size = rows = 0
+    for strip in strips:
+        if strip.dtype != np.uint8 or strip.ndim != 3 or strip.shape[1:] != (width, 3):
+            msg = (f"expected uint8 strips of shape (rows, {width}, 3), got {strip.dtype} "
+                   f"{strip.shape}")
+            raise ValueError(msg)
+        rows += strip.shape[0]
+        if rows > height:
+            msg = f"the strips have more than the {height} rows of the image"
+            raise ValueError(msg)
+        data = compressor.compress(_sub_filtered(strip))
+        pending.append(data)
+        size += len(data)
+        if size >= _IDAT_BYTES:
+            _png_chunk(out, b"IDAT", b"".join(pending))
+            pending, size = [], 0
+    if rows != height:
+        msg = f"the strips have {rows} rows, the image {height}"
+        raise ValueError(msg)
+    pending.append(compressor.flush())
+    _png_chunk(out, b"IDAT", b"".join(pending))
+    _png_chunk(out, b"IEND", b"")

@@ -8,23 +8,64 @@ the colour correction (``result - uncorrected`` at working resolution, a
 smooth layer plus small detail) is resampled and added.
 
 Memory stays bounded: the output is built in horizontal strips; only the
-photos of tiles that reach into the current strip are held (as uint8).
+photos of tiles that reach into the current strip are held (as uint8), and
+:func:`render_png` streams the strips to the PNG encoder, so a print of any size
+is never whole in memory (a 16000 px print peaks well under 3 GiB).
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable, Iterator, Mapping, Sequence
-from typing import Any
+from typing import Any, BinaryIO, Protocol
 
 import cv2
 import numpy as np
 
 from .compositing import feather_weights
+from .io import ImageDecodeError, read_image, write_png_strips
 
-__all__ = ["render_strips", "render"]
+__all__ = ["original_photos", "print_shape", "render_png", "render_strips"]
 
 PhotoLoader = Callable[[Mapping[str, Any], tuple[int, int]], np.ndarray]
+#: ``on_rows(done, total)`` after each strip; raising stops the render.
+RowsDone = Callable[[int, int], None]
+
+
+class PhotoSource(Protocol):
+    """Where a print's photos come from (:class:`worker.engine.store.Library`)."""
+
+    def index_of(self, sha256: str) -> int: ...
+    def source_path(self, index: int) -> Any: ...
+    def preview(self, index: int) -> np.ndarray: ...
+
+
+def original_photos(library: PhotoSource, *, fallbacks: list[str] | None = None
+                    ) -> PhotoLoader:
+    """A :data:`PhotoLoader` of the tiles' originals, decoded no larger than needed
+    (JPEG DCT scaling), or their previews where an original is gone or unreadable (its
+    name appended to ``fallbacks``)."""
+
+    def load_photo(tile: Mapping[str, Any], shape: tuple[int, int]) -> np.ndarray:
+        index = library.index_of(tile["photo"]["sha256"])
+        source = library.source_path(index)
+        if source is not None:
+            try:
+                return read_image(source, min_long_side=max(shape))
+            except (ImageDecodeError, OSError):
+                pass
+        if fallbacks is not None:
+            fallbacks.append(tile["photo"]["name"])
+        return library.preview(index)
+
+    return load_photo
+
+
+def print_shape(plan: Mapping[str, Any], size: int) -> tuple[int, int]:
+    """``(rows, columns)`` of the print of ``plan`` whose long side is ``size``."""
+    height, width = (int(v) for v in plan["size"])
+    factor = size / max(height, width)
+    return round(height * factor), round(width * factor)
 
 
 def _remap(image: np.ndarray, rows: np.ndarray, cols: np.ndarray, factor: float,
@@ -36,6 +77,15 @@ def _remap(image: np.ndarray, rows: np.ndarray, cols: np.ndarray, factor: float,
     grid_x, grid_y = np.meshgrid(map_x, map_y)
     return cv2.remap(np.ascontiguousarray(image, dtype=np.float32), grid_x, grid_y,
                      interpolation=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+
+
+def _print_photo(source: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+    """A tile's photo as uint8 at its print size ``(h, w)``: converted to 8 bits first
+    (one byte a value, no float copy of a large original), then resized."""
+    pixels = cv2.convertScaleAbs(np.ascontiguousarray(source), alpha=255.0)  # [0, 1] -> 0..255
+    del source
+    interp = cv2.INTER_AREA if pixels.shape[0] > shape[0] else cv2.INTER_CUBIC
+    return cv2.resize(pixels, (shape[1], shape[0]), interpolation=interp)
 
 
 def render_strips(
@@ -105,11 +155,7 @@ def render_strips(
             oy, ox, ph, pw = print_boxes[k]
             photo = cache.get(k)
             if photo is None:
-                source = load_photo(tiles[k], (ph, pw))
-                interp = cv2.INTER_AREA if source.shape[0] > ph else cv2.INTER_CUBIC
-                photo = np.clip(cv2.resize(source, (pw, ph), interpolation=interp) * 255.0 + 0.5,
-                                0, 255).astype(np.uint8)
-                cache[k] = photo
+                photo = cache[k] = _print_photo(load_photo(tiles[k], (ph, pw)), (ph, pw))
             # the part of [p0, p1) x [q0, q1) the photo covers
             y0, y1 = max(p0, oy), min(p1, oy + ph)
             x0, x1 = max(q0, ox), min(q1, ox + pw)
@@ -125,14 +171,21 @@ def render_strips(
         yield top, np.clip(strip * 255.0 + 0.5, 0, 255).astype(np.uint8)
 
 
-def render(plan: Mapping[str, Any], labels: np.ndarray, correction: np.ndarray,
-           strength: np.ndarray, load_photo: PhotoLoader, *, size: int,
-           strip_rows: int = 256) -> np.ndarray:
-    """The whole print as one uint8 (H', W', 3) array (see :func:`render_strips`)."""
-    height, width = (int(v) for v in plan["size"])
-    factor = size / max(height, width)
-    out = np.zeros((round(height * factor), round(width * factor), 3), np.uint8)
-    for top, strip in render_strips(plan, labels, correction, strength, load_photo, size=size,
-                                    strip_rows=strip_rows):
-        out[top:top + strip.shape[0]] = strip
-    return out
+def render_png(out: BinaryIO, plan: Mapping[str, Any], labels: np.ndarray,
+               correction: np.ndarray, strength: np.ndarray, load_photo: PhotoLoader, *,
+               size: int, on_rows: RowsDone | None = None, compress_level: int = 6,
+               strip_rows: int = 256) -> tuple[int, int]:
+    """Render the print (see :func:`render_strips`) as a PNG written to ``out`` strip by
+    strip; its ``(rows, columns)``. ``on_rows(done, total)`` is called after each strip
+    (an exception it raises stops the render)."""
+    height, width = print_shape(plan, size)
+
+    def strips() -> Iterator[np.ndarray]:
+        for top, strip in render_strips(plan, labels, correction, strength, load_photo,
+                                        size=size, strip_rows=strip_rows):
+            yield strip
+            if on_rows is not None:
+                on_rows(top + strip.shape[0], height)
+
+    write_png_strips(out, height, width, strips(), compress_level=compress_level)
+    return height, width

@@ -18,4 +18,8 @@ def run_collage(self, collage_id: str) -> str:
 
 @task(RENDER_PRINT)
 def render_print(self, print_id: str) -> str:
-    return printing.render_print(context(), print_id)
+    """Render a print; a delivery finding it held by a live worker retries after the lease."""
+    try:
+        return printing.render_print(context(), print_id)
+    except Busy as exc:
+        raise self.retry(countdown=context().settings.job_lease_seconds) from exc

@@ -23,7 +23,9 @@ from backend.api.schemas.collages import (
     CollageCreate,
     CollageOut,
     CollagePage,
+    PrintList,
     PrintOut,
+    PrintRequest,
     RerunRequest,
     TargetOut,
     TargetPage,
@@ -215,21 +217,42 @@ def collage_plan(collage_id: str, session: SessionDep, storage: StorageDep, me: 
     return stored_file(storage, job.plan_key, "application/json")
 
 
-@router.get("/collages/{collage_id}/print", response_model=PrintOut,
-            responses={200: {"content": {"image/png": {}}},
-                       202: {"model": PrintOut, "description": "Rendering"}})
-def print_render(collage_id: str, session: SessionDep, storage: StorageDep,
-                 settings: SettingsDep, queue: QueueDep, me: CurrentUser,
-                 size: Annotated[int, Query(ge=256)] = 8000):
-    render, queued = prints.request_print(session, me, settings, collage_id, size)
+@router.post("/collages/{collage_id}/prints", response_model=PrintOut,
+             status_code=status.HTTP_202_ACCEPTED,
+             responses={200: {"model": PrintOut, "description": "Already asked for: the same "
+                                                                "render"}})
+def request_print(collage_id: str, body: PrintRequest, session: SessionDep,
+                  storage: StorageDep, settings: SettingsDep, queue: QueueDep,
+                  me: CurrentUser) -> JSONResponse:
+    """Queue a print render of the finished collage (a job in the concurrent-jobs quota);
+    one render per size: asking again answers the existing one (200)."""
+    render, queued = prints.request_print(session, me, settings, storage, collage_id,
+                                          body.size)
     session.commit()
     if queued:
-        prints.enqueue_print(queue, render)
-    if render.state == CollageState.SUCCEEDED and render.result_key:
-        return stored_file(storage, render.result_key, "image/png",
-                           filename=f"collage-{collage_id}-{size}.png")
-    # a failed render is queued again by request_print, so this is "in progress"
-    return JSONResponse(PrintOut.of(render).model_dump(mode="json"), status_code=202)
+        prints.enqueue(queue, render)
+    out = PrintOut.of(render).model_dump(mode="json")
+    return JSONResponse(out, status_code=202 if queued else 200)
+
+
+@router.get("/collages/{collage_id}/prints", response_model=PrintList)
+def list_prints(collage_id: str, session: SessionDep, storage: StorageDep,
+                settings: SettingsDep, me: CurrentUser) -> PrintList:
+    """The collage's print renders and their states, and the sizes one may ask for."""
+    job, rows = prints.list_prints(session, me, collage_id)
+    sizes = (prints.allowed_sizes(settings, prints.plan_size(storage, job))
+             if job.state == CollageState.SUCCEEDED else [])
+    return PrintList(items=[PrintOut.of(r) for r in rows], sizes=sizes)
+
+
+@router.get("/collages/{collage_id}/prints/{size}.png", response_class=Response,
+            responses={200: {"content": {"image/png": {}}}})
+def print_file(collage_id: str, size: int, session: SessionDep, storage: StorageDep,
+               me: CurrentUser):
+    """The finished print render (never starts one: 409 while it runs, 404 if not asked)."""
+    render = prints.finished_print(session, me, collage_id, size)
+    return stored_file(storage, render.result_key, "image/png",
+                       filename=f"collage-{collage_id}-{size}.png")
 
 
 @router.post("/targets", status_code=status.HTTP_201_CREATED, response_model=TargetOut,

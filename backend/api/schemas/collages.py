@@ -88,7 +88,7 @@ class CollageOut(BaseModel):
         if job.target_id:
             urls["target"] = f"/targets/{job.target_id}/image"
         if job.state == CollageState.SUCCEEDED:
-            urls |= events.collage_urls(job.id) | {"print": f"{base}/print",
+            urls |= events.collage_urls(job.id) | {"prints": f"{base}/prints",
                                                     "labels": f"{base}/labels.png"}
         passes = [PassOut(level=p.level, metrics=p.metrics,
                           urls=events.pass_urls(job.id, p.level, active=bool(p.active_key)))
@@ -111,16 +111,37 @@ class CollagePage(BaseModel):
     limit: int
 
 
+class PrintRequest(RequestModel):
+    size: int = Field(description="Long side in px: 4000, 8000, 12000, 16000 (up to the "
+                                  "install's limit) or the plan's own size.")
+
+
 class PrintOut(BaseModel):
     id: str
     collage_id: str
     size: int
     state: CollageState
+    percent: float
     error: str | None
-    url: str
+    attempts: int
+    created_at: datetime
+    started_at: datetime | None
+    finished_at: datetime | None
+    urls: dict[str, str] = Field(description="``file``: the PNG, once the render succeeded.")
 
     @classmethod
     def of(cls, render: PrintJob) -> PrintOut:
+        base = f"/collages/{render.collage_id}/prints"
+        urls = {"prints": base}
+        if render.state == CollageState.SUCCEEDED:
+            urls["file"] = f"{base}/{render.size}.png"
         return cls(id=render.id, collage_id=render.collage_id, size=render.size,
-                   state=render.state, error=render.error,
-                   url=f"/collages/{render.collage_id}/print?size={render.size}")
+                   state=render.state, percent=round(100.0 * render.progress, 1),
+                   error=render.error, attempts=render.attempts,
+                   created_at=render.created_at, started_at=render.started_at,
+                   finished_at=render.finished_at, urls=urls)
+
+
+class PrintList(BaseModel):
+    items: list[PrintOut]
+    sizes: list[int] = Field(description="The sizes one may ask for (long side, px).")

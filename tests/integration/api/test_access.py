@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 from fastapi.testclient import TestClient
 
-from backend.db.models import Collage, CollagePass, CollageState, Photo
+from backend.db.models import Collage, CollagePass, CollageState, Photo, PrintJob
 from backend.db.session import create_engine_for, session_factory
 from backend.main import create_app
 from backend.settings import Settings
@@ -164,6 +164,8 @@ def make_finished_collage(w: World) -> tuple[str, str]:
         job.layers_key = storage.put_bytes(layers.getvalue(), suffix=".npz")
         session.add(CollagePass(collage_id=collage_id, level=0, image_key=png,
                                 error_map_key=png, active_key=png, metrics={}))
+        session.add(PrintJob(collage_id=collage_id, size=12, state=CollageState.SUCCEEDED,
+                             result_key=png))
         events.publish(session, collage_id, events.DoneEvent(urls={}, metrics={}))
         session.commit()
     engine.dispose()
@@ -343,8 +345,13 @@ TABLE: dict[tuple[str, str], tuple[dict[str, Any], Prepare]] = {
     ("GET", "/collages/{collage_id}/animation.gif"): (TEAM_READ, fixed(collage_id="collage")),
     ("GET", "/collages/{collage_id}/labels.png"): (TEAM_READ, fixed(collage_id="collage")),
     ("GET", "/collages/{collage_id}/plan"): (TEAM_READ, fixed(collage_id="collage")),
-    ("GET", "/collages/{collage_id}/print"): (TEAM_READ, fixed(
-        collage_id="collage", _options={"params": {"size": 1000}})),
+    # a print is a job: only who may change the collage asks for one (not viewers);
+    # the world's print of the plan's own size (12 px) is finished, so asking answers it
+    ("POST", "/collages/{collage_id}/prints"): (TEAM_MANAGE, fixed(
+        collage_id="collage", _options={"json": {"size": 12}})),
+    ("GET", "/collages/{collage_id}/prints"): (TEAM_READ, fixed(collage_id="collage")),
+    ("GET", "/collages/{collage_id}/prints/{size}.png"): (TEAM_READ, lambda w, r: (
+        {"collage_id": w.ids["collage"], "size": "12"}, {})),
     ("GET", "/collages/{collage_id}/events"): (TEAM_READ, fixed(collage_id="collage")),
 }
 

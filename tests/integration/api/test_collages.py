@@ -109,7 +109,10 @@ def test_results_of_an_unfinished_job_are_not_ready(client: TestClient,
     assert client.get(f"/collages/{job['id']}/plan").status_code == 409
     assert client.get(f"/collages/{job['id']}/passes/0/collage.png").status_code == 404
     assert client.get(f"/collages/{job['id']}/passes/0/other.png").status_code == 404
-    assert client.get(f"/collages/{job['id']}/print").status_code == 409
+    early = client.post(f"/collages/{job['id']}/prints", json={"size": 4000})
+    assert early.status_code == 409 and error_of(early)["code"] == "not_ready"
+    assert client.get(f"/collages/{job['id']}/prints").json() == {"items": [], "sizes": []}
+    assert client.get(f"/collages/{job['id']}/prints/4000.png").status_code == 404
 
 
 def test_rerun_keeps_the_target_and_seed_and_applies_changes(client: TestClient,

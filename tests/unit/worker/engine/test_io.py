@@ -23,6 +23,7 @@ from worker.engine.io import (
     is_image_name,
     read_image,
     write_png,
+    write_png_strips,
 )
 
 
@@ -404,6 +405,33 @@ def test_write_png_round_trips(tmp_path: Path) -> None:
         write_png(tmp_path / "bad.png", labels.astype(np.int64))
     with pytest.raises(ValueError, match="shape"):
         write_png(tmp_path / "bad.png", np.zeros((4, 4, 2)))
+
+
+def test_png_written_in_strips_decodes_to_the_image_bit_for_bit() -> None:
+    image = np.concatenate([synthetic_photo(37, 23, seed=s) for s in range(3)])  # 111 rows
+    image[0, 0] = (255, 0, 1)  # the Sub filter wraps around: 0 - 255, 1 - 0
+    image[0, 1] = (0, 255, 0)
+    out = io.BytesIO()
+    strips = [image[top:top + 16] for top in range(0, image.shape[0], 16)]  # last one short
+    write_png_strips(out, image.shape[0], image.shape[1], strips, compress_level=1)
+    Image.open(io.BytesIO(out.getvalue())).verify()  # every chunk's CRC
+    decoded = Image.open(io.BytesIO(out.getvalue()))
+    assert decoded.mode == "RGB" and decoded.size == (23, 111)
+    np.testing.assert_array_equal(np.asarray(decoded), image)
+
+
+def test_png_strips_that_do_not_make_the_image_are_refused() -> None:
+    strip = np.zeros((4, 5, 3), np.uint8)
+    with pytest.raises(ValueError, match="have 4 rows, the image 8"):
+        write_png_strips(io.BytesIO(), 8, 5, [strip])
+    with pytest.raises(ValueError, match="more than the 3 rows"):
+        write_png_strips(io.BytesIO(), 3, 5, [strip])
+    with pytest.raises(ValueError, match=r"shape \(rows, 6, 3\)"):
+        write_png_strips(io.BytesIO(), 4, 6, [strip])
+    with pytest.raises(ValueError, match="uint8"):
+        write_png_strips(io.BytesIO(), 4, 5, [strip.astype(np.float32)])
+    with pytest.raises(ValueError, match="at least one pixel"):
+        write_png_strips(io.BytesIO(), 0, 5, [])
 
 
 def test_encode_jpeg_decodes_back_to_the_image() -> None:
