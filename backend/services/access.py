@@ -9,7 +9,8 @@ it exists); one they may see but not change answers :class:`Forbidden`.
   share); a team's viewers and members of teams it is shared with may *read* and *use*
   it in collages.
 - Collages are visible to their creator and, if made from a team library, to that
-  team's members; the creator and the team's owners and editors may cancel them.
+  team's members; the creator and the team's owners and editors may cancel them and ask
+  for print renders of them (``Action.WRITE``; a print also needs ``USE`` of the library).
 - Targets are visible to their owner and to whoever may see a collage made from them.
 - Administrators may do everything. A read-only token may only read.
 """

@@ -126,6 +126,31 @@ def test_open_a_tiles_source_photo(page, screenshot, state) -> None:
     assert page.console_errors == []
 
 
+def test_render_for_print_and_save_it(page, screenshot, state) -> None:
+    page.goto(state["collage_url"])
+    sizes = page.get_by_label("Print size (long side)")
+    page.wait_for_function("document.querySelectorAll('#print-size option').length > 0")
+    options = sizes.locator("option").all_inner_texts()
+    assert options == ["384 px", "4000 px", "8000 px", "12000 px", "16000 px"]  # own + set
+    assert sizes.input_value() == "8000"
+    sizes.select_option("384")  # the plan's own size: quick
+    page.get_by_role("button", name="Render for print").click()
+    save = page.get_by_role("link", name="Save 384 px PNG")
+    save.wait_for(timeout=TIMEOUT)
+    assert "384 px print ready" in page.locator(".print [role=status]").inner_text()
+    response = page.request.get(save.get_attribute("href"))
+    assert response.ok and response.headers["content-type"] == "image/png"
+    assert max(Image.open(io.BytesIO(response.body())).size) == 384
+    screenshot("print")
+    # a finished print is offered again on the next visit, without rendering anything
+    page.reload()
+    page.get_by_role("link", name="Save 384 px PNG").wait_for(timeout=10_000)
+    job_id = state["collage_url"].rsplit("/", 1)[1]
+    items = page.request.get(f"/collages/{job_id}/prints").json()["items"]
+    assert [(p["size"], p["attempts"]) for p in items] == [(384, 1)]
+    assert page.console_errors == []
+
+
 def test_change_a_parameter_and_rerun(page, screenshot, state) -> None:
     page.goto(state["collage_url"])
     page.get_by_role("link", name="Tweak and rerun").click()

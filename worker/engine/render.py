@@ -79,13 +79,37 @@ def _remap(image: np.ndarray, rows: np.ndarray, cols: np.ndarray, factor: float,
                      interpolation=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
 
 
-def _print_photo(source: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
-    """A tile's photo as uint8 at its print size ``(h, w)``: converted to 8 bits first
-    (one byte a value, no float copy of a large original), then resized."""
+def _print_photo(source: np.ndarray, shape: tuple[int, int],
+                 window: tuple[int, int, int, int]) -> np.ndarray:
+    """The ``window`` (r0, c0, r1, c1) of a tile's photo resized to its print size
+    ``(h, w)``, as uint8: converted to 8 bits first (no float copy of a large original);
+    an enlarged photo is resampled only where the print shows it (a tile reaching far
+    beyond the canvas costs the part on it, not its whole extent)."""
     pixels = cv2.convertScaleAbs(np.ascontiguousarray(source), alpha=255.0)  # [0, 1] -> 0..255
     del source
-    interp = cv2.INTER_AREA if pixels.shape[0] > shape[0] else cv2.INTER_CUBIC
-    return cv2.resize(pixels, (shape[1], shape[0]), interpolation=interp)
+    (ph, pw), (r0, c0, r1, c1) = shape, window
+    if pixels.shape[0] > ph:  # shrunk: no larger than the decoded original
+        return cv2.resize(pixels, (pw, ph), interpolation=cv2.INTER_AREA)[r0:r1, c0:c1].copy()
+    # cv2.resize's pixel-centre mapping, src = (dst + 0.5) * scale - 0.5, from the window on
+    sy, sx = pixels.shape[0] / ph, pixels.shape[1] / pw
+    matrix = np.array([[sx, 0.0, (c0 + 0.5) * sx - 0.5], [0.0, sy, (r0 + 0.5) * sy - 0.5]])
+    return cv2.warpAffine(pixels, matrix, (c1 - c0, r1 - r0),
+                          flags=cv2.INTER_CUBIC | cv2.WARP_INVERSE_MAP,
+                          borderMode=cv2.BORDER_REPLICATE)
+
+
+def _windows(boxes: Sequence[tuple[int, int, int, int]], weights: Sequence[Any],
+             factor: float, out_shape: tuple[int, int]) -> list[tuple[int, int, int, int]]:
+    """Per tile, the part of its photo the print shows, in photo pixels (r0, c0, r1, c1):
+    its box clipped to its weights' bounding box and to the canvas (may be empty)."""
+    windows = []
+    for (oy, ox, ph, pw), ((b0, c0, b1, c1), _weight) in zip(boxes, weights, strict=True):
+        y0 = max(oy, math.floor(b0 * factor), 0)
+        y1 = min(oy + ph, math.ceil(b1 * factor), out_shape[0])
+        x0 = max(ox, math.floor(c0 * factor), 0)
+        x1 = min(ox + pw, math.ceil(c1 * factor), out_shape[1])
+        windows.append((y0 - oy, x0 - ox, max(y1, y0) - oy, max(x1, x0) - ox))
+    return windows
 
 
 def render_strips(
@@ -137,6 +161,7 @@ def render_strips(
         h, w = tile["size"]
         print_boxes.append((round(r * factor), round(c * factor),
                             round(h * factor), round(w * factor)))
+    windows = _windows(print_boxes, weights, factor, (out_h, out_w))
     cache: dict[int, np.ndarray] = {}
     for top in range(0, out_h, strip_rows):
         bottom = min(out_h, top + strip_rows)
@@ -153,17 +178,20 @@ def render_strips(
                     cache.pop(k, None)
                 continue
             oy, ox, ph, pw = print_boxes[k]
-            photo = cache.get(k)
-            if photo is None:
-                photo = cache[k] = _print_photo(load_photo(tiles[k], (ph, pw)), (ph, pw))
+            r0, c0w, r1, c1w = windows[k]
             # the part of [p0, p1) x [q0, q1) the photo covers
-            y0, y1 = max(p0, oy), min(p1, oy + ph)
-            x0, x1 = max(q0, ox), min(q1, ox + pw)
+            y0, y1 = max(p0, oy + r0), min(p1, oy + r1)
+            x0, x1 = max(q0, ox + c0w), min(q1, ox + c1w)
             if y0 >= y1 or x0 >= x1:
                 continue
+            photo = cache.get(k)
+            if photo is None:
+                photo = cache[k] = _print_photo(load_photo(tiles[k], (ph, pw)), (ph, pw),
+                                                windows[k])
             w_k = _remap(weight, rows[y0 - top:y1 - top], cols[x0:x1], factor, (b0, c0))
             w_k = np.clip(w_k, 0.0, None)
-            pixels = photo[y0 - oy:y1 - oy, x0 - ox:x1 - ox].astype(np.float32) / 255.0
+            py, px = oy + r0, ox + c0w  # print pixel of the cached window's (0, 0)
+            pixels = photo[y0 - py:y1 - py, x0 - px:x1 - px].astype(np.float32) / 255.0
             accum[y0 - top:y1 - top, x0:x1] += pixels * w_k[..., None]
             total[y0 - top:y1 - top, x0:x1] += w_k
         strip = accum / np.maximum(total, 1e-6)[..., None]

@@ -135,10 +135,6 @@ function resultParts(job, plan) {
     h("canvas", { class: "tile-outline", width: String(width), height: String(height), "aria-hidden": "true" }));
   const tileInfo = h("aside", { class: "tile-info", "aria-live": "polite" },
     h("p", { class: "muted" }, "Hover or tap a tile to see which photo it came from."));
-  const printSize = h("select", { id: "print-size", "aria-label": "Print size (long side)" },
-    ...[4000, 8000, 12000].map((s) => h("option", { value: String(s), selected: s === 8000 }, `${s} px`)));
-  const printStatus = h("span", { class: "muted small", role: "status" });
-  const printButton = h("button", { type: "button", class: "ghost", onclick: () => renderPrint(job, printSize, printButton, printStatus) }, "Render for print");
   const views = h("fieldset", { class: "toggle" }, h("legend", { class: "visually-hidden" }, "Compare"),
     ...[["zoom", "Explore"], ["compare", "Before / after"], ["side", "Side by side"]].map(([key, label], i) => {
       const radio = h("input", { type: "radio", name: "result-view", id: `view-${key}`, value: key, checked: i === 0 });
@@ -168,33 +164,54 @@ function resultParts(job, plan) {
       h("a", { class: "button primary", href: job.urls.result, download: `collage-${job.id}.png` }, "Download PNG"),
       h("a", { class: "button ghost", href: job.urls.plan, download: `collage-${job.id}.json` }, "Download plan"),
       h("a", { class: "button ghost", href: job.urls.animation, download: `collage-${job.id}.gif` }, "Passes animation (GIF)"),
-      h("span", { class: "print" }, printSize, printButton, printStatus)),
+      printPanel(job)),
     h("figure", { class: "animation" }, h("img", { src: job.urls.animation, alt: "The passes, one after another", loading: "lazy" }),
       h("figcaption", { class: "muted small" }, "The passes, then the result")),
   ];
 }
 
-async function renderPrint(job, select, button, status) {
-  const size = select.value;
+/**
+ * Print renders: a size from the server's list, "Render for print" queues a render job
+ * (POST), then its state is polled until the PNG can be saved. Finished prints are
+ * offered at once; a GET never starts a render.
+ */
+function printPanel(job) {
+  const select = h("select", { id: "print-size", "aria-label": "Print size (long side)" });
+  const status = h("span", { class: "muted small", role: "status" });
+  const saved = h("span", { class: "print-files" });
+  const button = h("button", { type: "button", class: "ghost", disabled: true }, "Render for print");
+  button.addEventListener("click", () => renderPrint(job, Number(select.value), button, status, saved));
+  api(job.urls.prints).then((list) => {
+    select.replaceChildren(...list.sizes.map((s) => h("option", { value: String(s), selected: s === 8000 }, `${s} px`)));
+    for (const item of list.items) if (item.state === "succeeded") offerPrint(saved, job, item);
+    button.disabled = list.sizes.length === 0;
+  }).catch((error) => { status.textContent = error.message; });
+  return h("span", { class: "print" }, select, button, status, saved);
+}
+
+function offerPrint(saved, job, item) {
+  const name = `collage-${job.id}-${item.size}.png`;
+  if (saved.querySelector(`[download="${name}"]`)) return null;
+  const link = h("a", { href: item.urls.file, download: name, class: "button ghost" }, `Save ${item.size} px PNG`);
+  saved.append(link);
+  return link;
+}
+
+async function renderPrint(job, size, button, status, saved) {
   button.disabled = true;
-  status.textContent = "Rendering…";
-  const url = `${job.urls.print}?size=${size}`;
+  status.textContent = "Queued…";
   try {
-    for (;;) {
-      const response = await fetch(url);
-      if (response.status === 200) {
-        const blob = await response.blob();
-        const link = h("a", { href: URL.createObjectURL(blob), download: `collage-${job.id}-${size}.png`, class: "button ghost" }, `Save ${size} px PNG`);
-        status.replaceChildren(link);
-        link.focus();
-        return;
-      }
-      if (response.status !== 202) {
-        const body = await response.json().catch(() => ({}));
-        throw new Error((body.error && body.error.message) || `print render failed (${response.status})`);
-      }
+    let item = await api(job.urls.prints, { method: "POST", json: { size } });
+    while (item.state === "queued" || item.state === "running") {
+      status.textContent = item.state === "running" ? `Rendering ${size} px… ${Math.round(item.percent)}%` : "Queued…";
       await new Promise((r) => setTimeout(r, 1500));
+      const list = await api(job.urls.prints);
+      item = list.items.find((p) => p.id === item.id) || item;
     }
+    if (item.state !== "succeeded") throw new Error(item.error || `the print render ${item.state}`);
+    status.textContent = `${size} px print ready`;
+    const link = offerPrint(saved, job, item);
+    if (link) link.focus();
   } catch (error) {
     status.textContent = error.message;
   } finally {
