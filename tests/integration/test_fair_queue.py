@@ -11,7 +11,7 @@ import pytest
 import sqlalchemy as sa
 
 from backend.db.migrate import upgrade
-from backend.db.models import Collage, CollageState, Library, Team, User
+from backend.db.models import Collage, CollageState, Library, PrintJob, Team, User
 from backend.db.session import create_engine_for, session_factory
 from backend.services import job_lease
 
@@ -157,3 +157,39 @@ def test_a_cancelled_job_whose_worker_died_ends_cancelled(sessions) -> None:
     with sessions() as session:
         assert job_lease.claim(session, a, worker="w") is None
         assert session.get(Collage, a).state == CollageState.CANCELLED
+
+
+def test_a_print_render_is_held_with_the_same_lease(sessions) -> None:
+    (collage,) = queue_jobs(sessions, "A", 1)
+    with sessions() as session:
+        render = PrintJob(collage_id=collage, size=4000, enqueued_at=job_lease.now())
+        session.add(render)
+        session.commit()
+        print_id = render.id
+    with sessions() as session:
+        held = job_lease.claim_print(session, print_id, worker="dead")
+        assert (held.state, held.attempts, held.worker) == (CollageState.RUNNING, 1, "dead")
+    with sessions() as session:  # its worker is alive: another delivery waits
+        with pytest.raises(job_lease.Busy):
+            job_lease.claim_print(session, print_id, worker="w")
+        assert job_lease.heartbeat(session, print_id, 1, model=PrintJob)
+        session.execute(sa.update(PrintJob).where(PrintJob.id == print_id).values(
+            heartbeat_at=job_lease.now() - timedelta(minutes=5)))
+        session.commit()
+    with sessions() as session:  # the lease ran out: taken over, attempt 2
+        taken = job_lease.claim_print(session, print_id, worker="w2")
+        assert (taken.attempts, taken.worker) == (2, "w2")
+        # the first attempt no longer owns it: it can neither report nor finish
+        assert not job_lease.heartbeat(session, print_id, 1, model=PrintJob)
+        assert not job_lease.update_progress(session, print_id, 1, model=PrintJob,
+                                             progress=0.5)
+        assert not job_lease.finish(session, print_id, 1, CollageState.SUCCEEDED,
+                                    model=PrintJob)
+        assert job_lease.update_progress(session, print_id, 2, model=PrintJob, progress=0.5)
+        assert job_lease.finish(session, print_id, 2, CollageState.SUCCEEDED, model=PrintJob,
+                                result_key="k" * 64 + ".png")
+        session.commit()
+    with sessions() as session:  # finished: a late delivery does nothing
+        assert job_lease.claim_print(session, print_id, worker="w3") is None
+        row = session.get(PrintJob, print_id)
+        assert (row.state, row.attempts, row.progress) == (CollageState.SUCCEEDED, 2, 0.5)

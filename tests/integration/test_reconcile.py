@@ -10,9 +10,9 @@ import pytest
 from fastapi.testclient import TestClient
 
 from backend.db.migrate import upgrade
-from backend.db.models import Collage, CollageState
+from backend.db.models import Collage, CollageState, PrintJob
 from backend.main import create_app
-from backend.queue import TaskQueue
+from backend.queue import RENDER_PRINT, TaskQueue
 from backend.services import job_lease
 from backend.settings import Settings
 from tests.integration.api.conftest import as_token, jpeg_bytes, sign_up, token_for
@@ -66,6 +66,27 @@ def test_a_lost_queue_is_refilled_from_the_database(setup) -> None:
         job.heartbeat_at = job_lease.now() - timedelta(minutes=5)
         session.commit()
         assert job_lease.reconcile(session, queue, requeue_after=timedelta(0)) == [job_id]
+    queue.close()
+
+
+def test_a_print_no_worker_holds_is_sent_again(setup) -> None:
+    api, settings, library, redis = setup
+    job_id = post_job(api, library)
+    sessions = api.app.state.sessions
+    queue = TaskQueue(settings)
+    with sessions() as session:
+        session.get(Collage, job_id).state = CollageState.SUCCEEDED
+        render = PrintJob(collage_id=job_id, size=4000, state=CollageState.RUNNING,
+                          attempts=1, heartbeat_at=job_lease.now())
+        session.add(render)
+        session.commit()
+        redis.flushdb()
+        assert job_lease.reconcile(session, queue, requeue_after=timedelta(0)) == []
+        render.heartbeat_at = job_lease.now() - timedelta(minutes=5)  # its worker died
+        session.commit()
+        assert job_lease.reconcile(session, queue, requeue_after=timedelta(0)) == [render.id]
+    message = json.loads(redis.lindex("collage", 0))
+    assert message["headers"]["task"] == RENDER_PRINT
     queue.close()
 
 
