@@ -112,6 +112,24 @@ def _windows(boxes: Sequence[tuple[int, int, int, int]], weights: Sequence[Any],
     return windows
 
 
+def _accumulate(sums: tuple[np.ndarray, np.ndarray, int], photo: np.ndarray,
+                photo_origin: tuple[int, int], weight: np.ndarray,
+                weight_origin: tuple[int, int], span: tuple[int, int, int, int],
+                factor: float) -> None:
+    """Add a tile's photo times its (resampled) weight to a strip's sums, over the print
+    pixels ``span`` = (y0, y1, x0, x1). ``sums`` = (weighted colour, weight, the strip's
+    first row); the photo's and the weight's (0, 0) are at the given print / working
+    pixels."""
+    accum, total, top = sums
+    y0, y1, x0, x1 = span
+    w_k = np.clip(_remap(weight, np.arange(y0, y1), np.arange(x0, x1), factor, weight_origin),
+                  0.0, None)
+    py, px = photo_origin
+    pixels = photo[y0 - py:y1 - py, x0 - px:x1 - px].astype(np.float32) / 255.0
+    accum[y0 - top:y1 - top, x0:x1] += pixels * w_k[..., None]
+    total[y0 - top:y1 - top, x0:x1] += w_k
+
+
 def render_strips(
     plan: Mapping[str, Any],
     labels: np.ndarray,
@@ -155,12 +173,9 @@ def render_strips(
     feather = float(plan.get("params", {}).get("feather", 8.0))
     weights = feather_weights(labels, strength, radii=(1.0, max(1.0, feather / 3), feather),
                               n_labels=len(tiles))
-    print_boxes = []
-    for tile in tiles:
-        r, c = tile["translation"]
-        h, w = tile["size"]
-        print_boxes.append((round(r * factor), round(c * factor),
-                            round(h * factor), round(w * factor)))
+    print_boxes = [(round(tile["translation"][0] * factor), round(tile["translation"][1] * factor),
+                    round(tile["size"][0] * factor), round(tile["size"][1] * factor))
+                   for tile in tiles]
     windows = _windows(print_boxes, weights, factor, (out_h, out_w))
     cache: dict[int, np.ndarray] = {}
     for top in range(0, out_h, strip_rows):
@@ -188,12 +203,9 @@ def render_strips(
             if photo is None:
                 photo = cache[k] = _print_photo(load_photo(tiles[k], (ph, pw)), (ph, pw),
                                                 windows[k])
-            w_k = _remap(weight, rows[y0 - top:y1 - top], cols[x0:x1], factor, (b0, c0))
-            w_k = np.clip(w_k, 0.0, None)
-            py, px = oy + r0, ox + c0w  # print pixel of the cached window's (0, 0)
-            pixels = photo[y0 - py:y1 - py, x0 - px:x1 - px].astype(np.float32) / 255.0
-            accum[y0 - top:y1 - top, x0:x1] += pixels * w_k[..., None]
-            total[y0 - top:y1 - top, x0:x1] += w_k
+            # the cached window's (0, 0) is print pixel (oy + r0, ox + c0w)
+            _accumulate((accum, total, top), photo, (oy + r0, ox + c0w), weight, (b0, c0),
+                        (y0, y1, x0, x1), factor)
         strip = accum / np.maximum(total, 1e-6)[..., None]
         strip += _remap(correction, rows, cols, factor, (0, 0))
         yield top, np.clip(strip * 255.0 + 0.5, 0, 255).astype(np.uint8)
