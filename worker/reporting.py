@@ -21,7 +21,7 @@ import sqlalchemy as sa
 
 from backend import events
 from backend.db.models import Collage, CollagePass, CollageState, Photo
-from backend.services import jobs
+from backend.services import job_lease
 from worker.context import WorkerContext
 from worker.engine.io import encode_png
 from worker.engine.pipeline import Event, Finished, PassDone, Progress, StageStarted
@@ -40,7 +40,8 @@ class JobLost(Exception):
 
 
 class Heartbeat(threading.Thread):
-    """Renews the job's lease every few seconds; records cancellation and loss."""
+    """Renews the job's (or a print's) lease every few seconds; records cancellation
+    and loss."""
 
     def __init__(
         self,
@@ -48,9 +49,12 @@ class Heartbeat(threading.Thread):
         job_id: str,
         attempt: int,
         interval: float,
+        *,
+        model: job_lease.LeasedModel = Collage,
     ) -> None:
         super().__init__(name=f"heartbeat-{job_id}", daemon=True)
         self.context, self.job_id, self.attempt, self.interval = context, job_id, attempt, interval
+        self.model = model
         self.cancelled = threading.Event()
         self.lost = threading.Event()
         self._stop_event = threading.Event()
@@ -60,9 +64,14 @@ class Heartbeat(threading.Thread):
             self.beat()
 
     def beat(self) -> None:
+        if self.model is not Collage:  # a print: no cancelling, only the lease
+            with self.context.sessions() as session:
+                if not job_lease.heartbeat(session, self.job_id, self.attempt, model=self.model):
+                    self.lost.set()
+            return
         with self.context.sessions() as session:
             job = session.get(Collage, self.job_id)
-            owned = jobs.heartbeat(session, self.job_id, self.attempt)
+            owned = job_lease.heartbeat(session, self.job_id, self.attempt)
             if job is None or (
                 not owned and not (job.cancel_requested and job.attempts == self.attempt)
             ):
@@ -141,7 +150,7 @@ class Reporter:
 
     def _write(self, event: events._Event | None, **values: Any) -> None:
         with self.context.sessions() as session:
-            if not jobs.update_progress(session, self.job_id, self.attempt, **values):
+            if not job_lease.update_progress(session, self.job_id, self.attempt, **values):
                 session.rollback()
                 self.heartbeat.beat()
                 self.check()
@@ -219,7 +228,8 @@ class Reporter:
                 for name, value in keys.items():
                     setattr(row, name, value)
             row.metrics = record
-            if not jobs.update_progress(session, self.job_id, self.attempt, progress=pct / 100):
+            if not job_lease.update_progress(session, self.job_id, self.attempt,
+                                             progress=pct / 100):
                 session.rollback()
                 self.heartbeat.beat()
                 self.check()
@@ -260,7 +270,7 @@ class Reporter:
         with self.context.sessions() as session:
             plan = self._plan(session, event.plan)
             plan_key = storage.put_bytes(json.dumps(plan, default=float).encode(), suffix=".json")
-            if not jobs.finish(
+            if not job_lease.finish(
                 session,
                 self.job_id,
                 self.attempt,
