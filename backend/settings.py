@@ -7,11 +7,15 @@ them in their own start-up.
 
 from __future__ import annotations
 
+import ipaddress
 from functools import lru_cache
 from pathlib import Path
+from typing import Annotated
 
-from pydantic import Field
-from pydantic_settings import BaseSettings, SettingsConfigDict
+from pydantic import Field, field_validator
+from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
+
+Network = ipaddress.IPv4Network | ipaddress.IPv6Network
 
 
 class Settings(BaseSettings):
@@ -47,6 +51,10 @@ class Settings(BaseSettings):
                                             "per window before 429.")
     login_attempts_per_address: int = Field(20, ge=1)
     login_window_seconds: int = Field(900, ge=1)
+    trusted_proxies: Annotated[tuple[Network, ...], NoDecode] = Field(
+        (), description="Addresses or networks (CIDR) of the reverse proxies whose "
+        "X-Forwarded-For names the client (comma-separated; empty = trust none: the "
+        "address of the connection is the client's).")
     quota_storage_bytes: int = Field(50 * 2**30, ge=0, description="Default per team/person.")
     quota_photos: int = Field(100_000, ge=0, description="Default per team/person.")
     quota_jobs: int = Field(4, ge=1, description="Concurrent jobs per team/person (default).")
@@ -63,6 +71,25 @@ class Settings(BaseSettings):
     shutdown_grace_seconds: float = Field(5.0, ge=0.0, description="On SIGTERM/Ctrl-C, how "
                                           "long open requests and event streams may go on "
                                           "before they are closed (clients reconnect).")
+
+    @field_validator("trusted_proxies", mode="before")
+    @classmethod
+    def _networks(cls, value: object) -> object:
+        """``"10.0.0.1, 192.168.0.0/16"`` (or a list) -> networks; a bad entry is named."""
+        items = value.split(",") if isinstance(value, str) else value
+        if not isinstance(items, list | tuple):
+            return value
+        networks = []
+        for item in items:
+            text = str(item).strip()
+            if not text:
+                continue
+            try:
+                networks.append(ipaddress.ip_network(text, strict=False))
+            except ValueError:
+                msg = f"{text!r} is not an IP address or network (e.g. 10.0.0.1 or 10.0.0.0/8)"
+                raise ValueError(msg) from None
+        return tuple(networks)
 
     @property
     def resolved_database_url(self) -> str:

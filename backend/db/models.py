@@ -122,6 +122,9 @@ class User(Base):
     name: Mapped[str] = mapped_column(sa.String(200))
     password_hash: Mapped[str] = mapped_column(sa.String(255))
     is_admin: Mapped[bool] = mapped_column(default=False, server_default=sa.false())
+    #: True on the install's first account (its administrator), NULL on every other:
+    #: the unique constraint lets exactly one of concurrent first sign-ups have it.
+    first_account: Mapped[bool | None] = mapped_column(unique=True)
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
     last_login_at: Mapped[datetime | None]
 

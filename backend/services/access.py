@@ -19,6 +19,7 @@ from __future__ import annotations
 import enum
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from datetime import datetime
 
 import sqlalchemy as sa
 from sqlalchemy.orm import Session
@@ -50,6 +51,8 @@ class Principal:
     read_only: bool = False
     csrf_token: str | None = None
     via: str = "session"
+    #: When the API token speaking expires (None: a session, or a token that does not).
+    expires_at: datetime | None = None
 
     def role(self, team_id: str | None) -> Role | None:
         return self.roles.get(team_id) if team_id else None

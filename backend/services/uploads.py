@@ -5,6 +5,12 @@ Bytes are streamed into content-addressed storage (never the whole upload in
 memory); photo rows are added in the caller's transaction, so an upload that
 fails half-way leaves no row pointing at nothing, and objects that no row
 refers to are removed again.
+
+Quotas hold under concurrency: every file is first stored and checked without
+touching the database's write side; then the quota space is locked
+(:func:`backend.services.quotas.lock_space`), usage, the library's size and
+duplicates are counted again under the lock, and the files that fit are added, in
+order. Concurrent uploads to one space wait for each other only in that last step.
 """
 
 from __future__ import annotations
@@ -20,8 +26,8 @@ from typing import BinaryIO, Literal
 import sqlalchemy as sa
 from sqlalchemy.orm import Session
 
-from backend.db.models import Library, Photo, Target, Team
-from backend.services import archives, audit, teams
+from backend.db.models import Library, Photo, Target, Team, new_id
+from backend.services import archives, audit, quotas, teams
 from backend.services.errors import InvalidInput
 from backend.services.images import inspect_image
 from backend.settings import Settings
@@ -30,6 +36,9 @@ from backend.storage.base import digest_of, unwritable
 
 Status = Literal["accepted", "duplicate", "rejected"]
 _EXT = re.compile(r"\.[a-z0-9]{1,8}$")
+_DUPLICATE = "the library already has this photo"
+#: sha256 values per query when looking for duplicates (SQLite allows 32,766 parameters).
+_CHUNK = 500
 
 
 @dataclass(frozen=True, slots=True)
@@ -68,6 +77,45 @@ def discard_unreferenced(session: Session, storage: Storage, keys: Iterable[str]
             storage.delete(key)
 
 
+@dataclass(frozen=True, slots=True)
+class _Candidate:
+    """A stored, decodable file not known to the library when checked: added if it fits."""
+
+    index: int  # its place in the results
+    name: str
+    key: str
+    sha256: str
+    size: int
+
+
+@dataclass(slots=True)
+class _Room:
+    """What the quota space and the library still hold, counted under the lock."""
+
+    quota: teams.Quota
+    space: str  # "the team's" or "your"
+    used_bytes: int
+    used_photos: int
+    library_photos: int
+    library_limit: int
+
+    def refusal(self, size: int) -> str | None:
+        """Why a photo of ``size`` bytes does not fit (None: it does)."""
+        if self.library_photos >= self.library_limit:
+            return f"the library is full ({self.library_limit:,} photos)"
+        if self.used_photos + 1 > self.quota.max_photos:
+            return f"{self.space} photo quota of {self.quota.max_photos:,} photos is used up"
+        if self.used_bytes + size > self.quota.max_storage_bytes:
+            return (f"{self.space} storage quota of {self.quota.max_storage_bytes:,} bytes "
+                    "would be exceeded")
+        return None
+
+    def take(self, size: int) -> None:
+        self.used_bytes += size
+        self.used_photos += 1
+        self.library_photos += 1
+
+
 class _Batch:
     """One upload request adding photos to one library."""
 
@@ -75,20 +123,17 @@ class _Batch:
                  library: Library) -> None:
         self.session, self.storage, self.settings, self.library = (
             session, storage, settings, library)
-        self.results: list[FileResult] = []
+        self.results: list[FileResult | None] = []  # None: decided in add_rows
+        self.candidates: list[_Candidate] = []
+        self.repeats: list[tuple[int, str, int]] = []  # (index, name, index of first copy)
         self.new_keys: list[str] = []
-        self.seen: dict[str, str] = {}  # sha256 -> photo id, for this library
-        self.count = session.scalar(
-            sa.select(sa.func.count()).where(Photo.library_id == library.id)) or 0
-        team = session.get(Team, library.team_id) if library.team_id else None
-        self.quota = teams.quota(settings, team)
-        self.space = "the team's" if team else "your"
-        self.used_bytes, self.used_photos = teams.usage(session, library)
+        self.seen: dict[str, int] = {}  # sha256 -> index of its first copy in this batch
 
     def reject(self, name: str, reason: str) -> None:
         self.results.append(FileResult(name, "rejected", reason))
 
     def add_image(self, name: str, stream: BinaryIO) -> None:
+        """Store and check one file; a new one becomes a candidate (no row yet)."""
         name = name[-255:]
         try:
             key = self.storage.put_stream(stream, suffix=_suffix(name),
@@ -109,34 +154,53 @@ class _Batch:
             self.reject(name, exc.message)
             return
         sha = digest_of(key)
-        existing = self.seen.get(sha) or self.session.scalar(
-            sa.select(Photo.id).where(Photo.library_id == self.library.id, Photo.sha256 == sha))
+        if sha in self.seen:
+            self.repeats.append((len(self.results), name, self.seen[sha]))
+        else:
+            self.seen[sha] = len(self.results)
+            self.candidates.append(_Candidate(len(self.results), name, key, sha,
+                                              self.storage.size(key)))
+        self.results.append(None)
+
+    def _room(self) -> _Room:
+        team = (self.session.get(Team, self.library.team_id) if self.library.team_id
+                else None)
+        used_bytes, used_photos = teams.usage(self.session, self.library)
+        count = self.session.scalar(
+            sa.select(sa.func.count()).where(Photo.library_id == self.library.id)) or 0
+        return _Room(teams.quota(self.settings, team), "the team's" if team else "your",
+                     used_bytes, used_photos, count, self.settings.max_images_per_library)
+
+    def add_rows(self) -> None:
+        """Under the quota space's lock: add the candidates that are new and fit, in order;
+        then answer the repeats within the batch as their first copy was answered."""
+        if self.candidates:
+            quotas.lock_space(self.session, self.library)
+            room = self._room()
+            existing = _existing(self.session, self.library.id,
+                                 [c.sha256 for c in self.candidates])
+            for c in self.candidates:
+                self.results[c.index] = self._decide(c, room, existing.get(c.sha256))
+            self.session.flush()
+        for index, name, first in self.repeats:
+            answer = self.results[first]
+            assert answer is not None
+            self.results[index] = (FileResult(name, "rejected", answer.reason)
+                                   if answer.status == "rejected"
+                                   else FileResult(name, "duplicate", _DUPLICATE,
+                                                   answer.image_id))
+
+    def _decide(self, c: _Candidate, room: _Room, existing: str | None) -> FileResult:
         if existing is not None:
-            self.results.append(FileResult(name, "duplicate", "the library already has this "
-                                           "photo", existing))
-            return
-        if self.count >= self.settings.max_images_per_library:
-            self.reject(name, f"the library is full ({self.settings.max_images_per_library:,} "
-                        "photos)")
-            return
-        size = self.storage.size(key)
-        if self.used_photos + 1 > self.quota.max_photos:
-            self.reject(name, f"{self.space} photo quota of {self.quota.max_photos:,} photos "
-                        "is used up")
-            return
-        if self.used_bytes + size > self.quota.max_storage_bytes:
-            self.reject(name, f"{self.space} storage quota of "
-                        f"{self.quota.max_storage_bytes:,} bytes would be exceeded")
-            return
-        self.used_photos += 1
-        self.used_bytes += size
-        photo = Photo(library_id=self.library.id, sha256=sha, original_key=key,
-                      original_name=name, size_bytes=size)
-        self.session.add(photo)
-        self.session.flush()
-        self.seen[sha] = photo.id
-        self.count += 1
-        self.results.append(FileResult(name, "accepted", None, photo.id))
+            return FileResult(c.name, "duplicate", _DUPLICATE, existing)
+        reason = room.refusal(c.size)
+        if reason is not None:
+            return FileResult(c.name, "rejected", reason)
+        room.take(c.size)
+        photo_id = new_id()
+        self.session.add(Photo(id=photo_id, library_id=self.library.id, sha256=c.sha256,
+                               original_key=c.key, original_name=c.name, size_bytes=c.size))
+        return FileResult(c.name, "accepted", None, photo_id)
 
     def add_archive(self, name: str, stream: BinaryIO) -> None:
         tmp_dir = self.settings.data_dir / "tmp"
@@ -196,6 +260,16 @@ def _copy_limited(source: BinaryIO, out: BinaryIO, limit: int) -> int | None:
     return total
 
 
+def _existing(session: Session, library_id: str, shas: list[str]) -> dict[str, str]:
+    """sha256 -> photo id of those of ``shas`` that ``library_id`` already has."""
+    found: dict[str, str] = {}
+    for start in range(0, len(shas), _CHUNK):
+        rows = session.execute(sa.select(Photo.sha256, Photo.id).where(
+            Photo.library_id == library_id, Photo.sha256.in_(shas[start:start + _CHUNK])))
+        found.update((sha, photo_id) for sha, photo_id in rows)
+    return found
+
+
 def _is_archive(name: str, head: bytes) -> bool:
     return archives.is_zip(head) or PurePosixPath(name.lower()).suffix == ".zip"
 
@@ -216,11 +290,12 @@ def add_uploads(session: Session, storage: Storage, settings: Settings, library:
             batch.add_archive(name, stream)
         else:
             batch.add_image(name, stream)
-    session.flush()
+    batch.add_rows()
+    results = [r for r in batch.results if r is not None]
     # counted, not carried: concurrent uploads to one library must not undercount
     library.photo_count = session.scalar(
         sa.select(sa.func.count()).where(Photo.library_id == library.id)) or 0
-    accepted = [r for r in batch.results if r.status == "accepted"]
+    accepted = [r for r in results if r.status == "accepted"]
     if accepted:
         audit.record(session, library.team_id, user_id, "photos.uploaded", "library",
                      library.id, {"accepted": len(accepted),
@@ -228,7 +303,7 @@ def add_uploads(session: Session, storage: Storage, settings: Settings, library:
     session.flush()
     # objects of rejected files: no row refers to them (unless another library has them)
     discard_unreferenced(session, storage, batch.new_keys)
-    return batch.results
+    return results
 
 
 def _peek(stream: BinaryIO) -> bytes:

@@ -1,13 +1,18 @@
-"""Sign-up, log-in and log-out (session cookie + CSRF token), API tokens."""
+"""Sign-up, log-in and log-out (session cookie + CSRF token), changing one's password,
+signing out everywhere, API tokens."""
 
 from __future__ import annotations
 
 from fastapi import APIRouter, Request, Response, status
 
+from backend.api import client_address
 from backend.api.deps import SESSION_COOKIE, CurrentUser, PlainText, SessionDep, SettingsDep
 from backend.api.schemas.accounts import (
     LoginIn,
+    PasswordChangeIn,
     SessionOut,
+    SignedOutOut,
+    SignOutEverywhereIn,
     SignupIn,
     StatusOut,
     TeamBrief,
@@ -24,8 +29,9 @@ router = APIRouter(tags=["accounts"], responses=ERROR_RESPONSES,
                    dependencies=[PlainText])
 
 
-def _address(request: Request) -> str:
-    return request.client.host if request.client else "unknown"
+def _address(request: Request, settings) -> str:
+    """The client's address (X-Forwarded-For only from PHOTOCOLLAGE_TRUSTED_PROXIES)."""
+    return client_address.of_request(request, settings.trusted_proxies)
 
 
 def _session_answer(session, settings, response: Response, user: User,
@@ -57,7 +63,7 @@ def signup(body: SignupIn, response: Response, session: SessionDep,
 def login(body: LoginIn, request: Request, response: Response, session: SessionDep,
           settings: SettingsDep) -> SessionOut:
     user = auth.login(session, settings, email=body.email, password=body.password,
-                      address=_address(request))
+                      address=_address(request, settings))
     return _session_answer(session, settings, response, user, status.HTTP_200_OK)
 
 
@@ -70,6 +76,31 @@ def logout(request: Request, session: SessionDep, me: CurrentUser) -> Response:
     response = Response(status_code=status.HTTP_204_NO_CONTENT)
     response.delete_cookie(SESSION_COOKIE, path="/")
     return response
+
+
+@router.post("/auth/password", status_code=status.HTTP_204_NO_CONTENT)
+def change_password(body: PasswordChangeIn, request: Request, session: SessionDep,
+                    settings: SettingsDep, me: CurrentUser) -> Response:
+    """Set a new password (the current one is needed and counts against the log-in
+    limits); every other session of the account ends, this one stays signed in."""
+    auth.change_password(session, settings, me, current=body.current_password,
+                         new=body.new_password, address=_address(request, settings),
+                         keep=request.cookies.get(SESSION_COOKIE) if me.via == "session"
+                         else None)
+    session.commit()
+    return Response(status_code=status.HTTP_204_NO_CONTENT)
+
+
+@router.post("/auth/logout-everywhere", response_model=SignedOutOut)
+def logout_everywhere(response: Response, session: SessionDep, me: CurrentUser,
+                      body: SignOutEverywhereIn | None = None) -> SignedOutOut:
+    """End every session of the account (this one too) and, with ``revoke_tokens``,
+    revoke every API token."""
+    ended = auth.end_sessions(session, me.user_id)
+    revoked = auth.revoke_tokens(session, me.user_id) if body and body.revoke_tokens else 0
+    session.commit()
+    response.delete_cookie(SESSION_COOKIE, path="/")
+    return SignedOutOut(sessions_ended=ended, tokens_revoked=revoked)
 
 
 @router.get("/auth/me", response_model=SessionOut)

@@ -21,6 +21,20 @@ class LoginIn(RequestModel):
     password: str = Field(max_length=1024)
 
 
+class PasswordChangeIn(RequestModel):
+    current_password: str = Field(max_length=1024)
+    new_password: str = Field(max_length=1024)
+
+
+class SignOutEverywhereIn(RequestModel):
+    revoke_tokens: bool = Field(False, description="Also revoke every API token.")
+
+
+class SignedOutOut(BaseModel):
+    sessions_ended: int
+    tokens_revoked: int
+
+
 class UserOut(BaseModel):
     id: str
     email: str
