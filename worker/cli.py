@@ -205,7 +205,7 @@ def _serve(args: argparse.Namespace) -> int:
                              settings)
     supervisor.start()
     config = uvicorn.Config(create_app(settings), host=settings.host, port=settings.port,
-                            log_level="info", lifespan="on",
+                            log_level="info", lifespan="on", proxy_headers=False,
                             timeout_graceful_shutdown=settings.shutdown_grace_seconds)
     server = uvicorn.Server(config)
     print(f"Photocollage is running at http://{settings.host}:{settings.port}/ "
@@ -228,9 +228,11 @@ def _api(args: argparse.Namespace) -> int:
 
     settings = _settings_from(args)
     # an open event stream would hold a graceful shutdown forever: close it after
-    # the grace, its client resumes from Last-Event-ID on another (or the next) API
+    # the grace, its client resumes from Last-Event-ID on another (or the next) API.
+    # No proxy_headers: uvicorn would believe X-Forwarded-For from 127.0.0.1; the app
+    # believes it only from PHOTOCOLLAGE_TRUSTED_PROXIES (backend/api/client_address.py)
     uvicorn.run("backend.main:create_app", factory=True, host=settings.host,
-                port=settings.port, proxy_headers=True, workers=settings.api_workers,
+                port=settings.port, proxy_headers=False, workers=settings.api_workers,
                 timeout_graceful_shutdown=settings.shutdown_grace_seconds)
     return EXIT_OK
 

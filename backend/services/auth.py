@@ -179,17 +179,15 @@ def check_password(session: Session, settings: Settings, *, email: str, password
 
     The attempt is committed as a failure first and only then are the failures counted,
     so concurrent attempts cannot all see a count below the limit: the n-th attempt to
-    commit counts at least n. An attempt refused by the limits is removed again (it
-    checked nothing); a right password removes the account's failures.
+    commit counts at least n. An attempt refused by the limits stays a failure (a
+    burst of guesses locks the account for the window, however the burst interleaved);
+    a right password removes the account's failures.
     """
     email = email.strip().lower()
     address = address[:64]
-    attempt = LoginFailure(email=email, address=address)
-    session.add(attempt)
+    session.add(LoginFailure(email=email, address=address))
     session.commit()
     if _over_limits(session, settings, email, address):
-        session.execute(sa.delete(LoginFailure).where(LoginFailure.id == attempt.id))
-        session.commit()
         raise TooManyAttempts("too many failed log-ins: wait a few minutes and try again",
                               retry_after=settings.login_window_seconds)
     user = session.scalar(sa.select(User).where(User.email == email))
