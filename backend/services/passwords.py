@@ -19,8 +19,9 @@ MIN_LENGTH = 10
 #: zxcvbn's "somewhat guessable" and above: at least 10^6 guesses (with argon2 hashing
 #: and the log-in limits, out of reach online).
 MIN_SCORE = 2
-#: zxcvbn's work grows with the length; it advises scoring the first 100 characters.
-_SCORED = 100
+#: zxcvbn's work grows with the length and it refuses more than 72 characters: the
+#: first 72 are scored (a longer password is at least as strong as its start).
+_SCORED = 72
 
 #: The most common passwords of at least MIN_LENGTH characters in published leak lists.
 COMMON = frozenset({

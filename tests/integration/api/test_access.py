@@ -223,7 +223,17 @@ def _signup(w, role):
 
 
 def _login(w, role):
-    return {}, {"json": {"email": "viewer@x.org", "password": PASSWORD}}
+    return {}, {"json": {"email": "viewer@x.org",
+                         "password": w.ids.get("password_viewer", PASSWORD)}}
+
+
+def _password(w, role):
+    """Change the caller's password to a fresh one (and remember it: /auth/login needs it)."""
+    current = w.ids.get(f"password_{role}", PASSWORD)
+    new = f"{PASSWORD} {next(_unique)}"
+    if role != "anonymous":
+        w.ids[f"password_{role}"] = new
+    return {}, {"json": {"current_password": current, "new_password": new}}
 
 
 def _own_token(w, role):
@@ -292,6 +302,9 @@ TABLE: dict[tuple[str, str], tuple[dict[str, Any], Prepare]] = {
     ("POST", "/auth/login"): (PUBLIC, _login),
     ("POST", "/auth/logout"): (SIGNED_IN, fixed()),
     ("GET", "/auth/me"): (SIGNED_IN, fixed()),
+    ("POST", "/auth/password"): (SIGNED_IN, _password),
+    # without revoke_tokens: the callers here speak by token
+    ("POST", "/auth/logout-everywhere"): (SIGNED_IN, fixed(_options={"json": {}})),
     ("POST", "/tokens"): (SIGNED_IN, fixed(_options={"json": {"name": "t"}})),
     ("GET", "/tokens"): (SIGNED_IN, fixed()),
     ("DELETE", "/tokens/{token_id}"): (SIGNED_IN, _own_token),
