@@ -32,7 +32,7 @@ export async function render(view, _match, query) {
     autocomplete: "email", inputmode: "email", required: true }));
   const password = formField("Password", h("input", { id: "signup-password", name: "password",
     type: "password", autocomplete: "new-password", required: true, minlength: String(MIN_PASSWORD) }),
-  `At least ${MIN_PASSWORD} characters.`);
+  `At least ${MIN_PASSWORD} characters, not your e-mail address or name, not a common password.`);
   const fields = { name, email, password };
   const formError = h("p", { class: "form-error", id: "signup-error", role: "alert", hidden: true });
   const submit = h("button", { type: "submit", class: "primary big" }, first ? "Create the administrator account" : "Create the account");
@@ -43,7 +43,7 @@ export async function render(view, _match, query) {
     for (const f of Object.values(fields)) f.fail(null);
     if (!email.input.value.trim()) return [email, "enter your e-mail address"];
     if (!email.input.validity.valid) return [email, "enter a valid e-mail address"];
-    if (password.input.value.length < MIN_PASSWORD) return [password, `the password needs at least ${MIN_PASSWORD} characters`];
+    if (password.input.value.trim().length < MIN_PASSWORD) return [password, `the password needs at least ${MIN_PASSWORD} characters (spaces at the start and end do not count)`];
     return null;
   }
 

@@ -1,6 +1,8 @@
 // API tokens: create one (name, read-only, expiry), see its secret once with a Copy button,
-// list them (prefix, last use, expiry) and revoke.
+// list them (prefix, last use, expiry) and revoke. Below: change the password, sign out
+// everywhere (components/pc-account-security.js).
 import { api } from "../api.js";
+import "../components/pc-account-security.js";
 import { formatDate, formField, h, mount, toast } from "../ui.js";
 
 const EXPIRY = [["7", "7 days"], ["30", "30 days"], ["90", "90 days"], ["365", "1 year"], ["", "Never"]];
@@ -94,6 +96,7 @@ export async function render(view) {
 
   mount(view, "API tokens", h("h1", null, "API tokens"),
     h("p", { class: "lede" }, "For scripts and other programs: a token acts as you, or only looks when it is read-only."),
-    form, created, h("h2", null, "Your tokens"), list);
+    form, created, h("h2", null, "Your tokens"), list,
+    h("h2", null, "Your account"), h("pc-password-change"), h("pc-sign-out-everywhere"));
   await refresh();
 }
