@@ -1,7 +1,8 @@
 """Issue 13's races, as an attacker runs them: parallel requests (threads) against a live
 ``photocollage serve``, on SQLite and on PostgreSQL, each shown refused.
 
-- 5 sign-ups at once on a fresh install: exactly one becomes the administrator;
+- 5 sign-ups at once on a fresh install: exactly one becomes the administrator (and 5
+  at once with one e-mail address make one account, the others a clear 409);
 - 10 single-file uploads at once against ``max_photos = 2``: exactly 2 photos stored;
 - 10 uploads at once against a storage quota that holds 3 of them: the quota is never
   exceeded;
@@ -202,3 +203,13 @@ def test_wrong_passwords_at_once_from_one_address_cannot_pass_its_limit(
         elsewhere = _login(http, "racer101@example.com", PASSWORD, "203.0.113.10")
     assert refused.status_code == 429, refused.text
     assert elsewhere.status_code == 200, elsewhere.text
+
+
+def test_sign_ups_at_once_with_one_address_make_one_account(served: Served) -> None:
+    with served.client() as http:
+        answers = at_once(5, lambda i: http.post("/auth/signup", json={
+            "email": "twin@example.com", "password": PASSWORD, "name": f"Twin {i}"}))
+    codes = sorted(a.status_code for a in answers)
+    assert codes == [201, 409, 409, 409, 409], [a.text for a in answers]
+    assert {a.json()["error"]["code"] for a in answers if a.status_code == 409} == {
+        "email_taken"}
