@@ -163,8 +163,9 @@ class _Batch:
         self.results.append(None)
 
     def _room(self) -> _Room:
-        team = (self.session.get(Team, self.library.team_id) if self.library.team_id
-                else None)
+        """Usage and quotas as they are now (call under the lock: read afresh)."""
+        team = (self.session.get(Team, self.library.team_id, populate_existing=True)
+                if self.library.team_id else None)
         used_bytes, used_photos = teams.usage(self.session, self.library)
         count = self.session.scalar(
             sa.select(sa.func.count()).where(Photo.library_id == self.library.id)) or 0
@@ -191,6 +192,7 @@ class _Batch:
                                                    answer.image_id))
 
     def _decide(self, c: _Candidate, room: _Room, existing: str | None) -> FileResult:
+        """A duplicate, a refusal, or the photo row added (taking its room)."""
         if existing is not None:
             return FileResult(c.name, "duplicate", _DUPLICATE, existing)
         reason = room.refusal(c.size)
