@@ -194,7 +194,9 @@ class Membership(Base):
 
 
 class Invite(Base):
-    """An invitation link to a team (the link's secret stored as its SHA-256)."""
+    """An invitation to a team: a link (its secret stored as its SHA-256) or, with
+    ``email``, one addressed to whoever holds (or signs up with) that address, who
+    accepts or declines it when signed in."""
 
     __tablename__ = "invites"
 
@@ -208,10 +210,18 @@ class Invite(Base):
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
     expires_at: Mapped[datetime]
     accepted_at: Mapped[datetime | None]
+    #: Lower-cased; ``None`` for a link invite.
+    email: Mapped[str | None] = mapped_column(sa.String(320))
+
+    __table_args__ = (sa.Index("ix_invites_email", "email"),)
 
 
 class LibraryShare(Base):
-    """A library shared read-only with another team."""
+    """A library shared read-only with another team: an offer until ``accepted_at``.
+
+    A manager of the library who is an owner or editor of the receiving team shares at
+    once; anyone else's share waits for one of the receiving team's owners to accept it.
+    """
 
     __tablename__ = "library_shares"
 
@@ -222,6 +232,13 @@ class LibraryShare(Base):
         sa.ForeignKey("teams.id", ondelete="CASCADE"), primary_key=True
     )
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
+    offered_by: Mapped[str | None] = mapped_column(
+        sa.ForeignKey("users.id", ondelete="SET NULL")
+    )
+    #: ``None`` while the share is an offer the receiving team has not accepted.
+    accepted_at: Mapped[datetime | None]
+
+    __table_args__ = (sa.Index("ix_library_shares_team_id", "team_id"),)
 
 
 class LoginFailure(Base):
@@ -360,6 +377,12 @@ class Collage(Base):
     created_by: Mapped[str | None] = mapped_column(
         sa.ForeignKey("users.id", ondelete="SET NULL")
     )
+    #: The team whose members see the collage (besides its creator): the team the
+    #: creator used the library as a member of (its own team, or one it is shared with);
+    #: ``None`` = only the creator (and administrators).
+    team_id: Mapped[str | None] = mapped_column(
+        sa.ForeignKey("teams.id", ondelete="SET NULL")
+    )
     #: The job this one was rerun from, if any.
     parent_id: Mapped[str | None] = mapped_column(sa.String(36))
     preset: Mapped[str] = mapped_column(
@@ -411,6 +434,7 @@ class Collage(Base):
     __table_args__ = (
         sa.Index("ix_collages_library_id_created_at", "library_id", "created_at"),
         sa.Index("ix_collages_state_created_at", "state", "created_at"),
+        sa.Index("ix_collages_team_id", "team_id"),
     )
 
 

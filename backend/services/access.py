@@ -7,9 +7,15 @@ it exists); one they may see but not change answers :class:`Forbidden`.
 - Libraries belong to a person (``owner_id``) or a team (``team_id``). The owner, and a
   team's owners and editors, *manage* it (upload, delete photos, rename, delete,
   share); a team's viewers and members of teams it is shared with may *read* and *use*
-  it in collages.
-- Collages are visible to their creator and, if made from a team library, to that
-  team's members; the creator and the team's owners and editors may cancel them.
+  it in collages. A share counts once the receiving team accepted it (see
+  :mod:`backend.services.shares`); a pending offer grants nothing.
+- A share is seen and removed by the library's managers and by the receiving team's
+  owners; members of the receiving team who see the library may not remove it (403).
+- Collages are visible to their creator and to the members of the team they were made
+  in (:func:`collage_team`: the library's own team, or the team it is shared with that
+  the creator used it through). So the sharer does not see what the receiving team makes
+  unless they belong to that team. The creator and that team's owners and editors may
+  cancel them.
 - Targets are visible to their owner and to whoever may see a collage made from them.
 - Administrators may do everything. A read-only token may only read.
 """
@@ -70,9 +76,13 @@ def _enforce(level: str | None, noun: str, ident: str, action: Action) -> None:
 # --------------------------------------------------------------------------- libraries
 
 
+_ACCEPTED = LibraryShare.accepted_at.is_not(None)
+
+
 def shared_teams(session: Session, library_id: str) -> set[str]:
+    """The teams that accepted a share of the library."""
     return set(session.scalars(sa.select(LibraryShare.team_id)
-                               .where(LibraryShare.library_id == library_id)))
+                               .where(LibraryShare.library_id == library_id, _ACCEPTED)))
 
 
 def library_level(session: Session, principal: Principal, library: Library) -> str | None:
@@ -102,9 +112,27 @@ def visible_libraries(principal: Principal) -> sa.ColumnElement[bool]:
     if principal.is_admin:
         return sa.true()
     teams = list(principal.roles)
-    shared = sa.select(LibraryShare.library_id).where(LibraryShare.team_id.in_(teams))
+    shared = sa.select(LibraryShare.library_id).where(LibraryShare.team_id.in_(teams),
+                                                      _ACCEPTED)
     return sa.or_(Library.owner_id == principal.user_id, Library.team_id.in_(teams),
                   Library.id.in_(shared))
+
+
+def library_share(session: Session, principal: Principal, library_id: str, team_id: str
+                  ) -> LibraryShare:
+    """A share (or offer) the caller may remove: a manager of the library, an owner of the
+    receiving team. Others who see the library get 403, everyone else 404."""
+    row = session.get(LibraryShare, (library_id, team_id))
+    lib = session.get(Library, library_id)
+    level = library_level(session, principal, lib) if lib else None
+    if row is not None and (level == "manage" or principal.role(team_id) is Role.OWNER):
+        return row
+    if level is None:
+        raise _hidden("library", library_id)
+    if row is None:
+        raise NotFound("the library is not shared with this team", code="share_not_found")
+    raise Forbidden("only the library's managers and the team's owners may remove a share",
+                    code="forbidden")
 
 
 def photo(session: Session, principal: Principal, library_id: str, photo_id: str,
@@ -120,11 +148,24 @@ def photo(session: Session, principal: Principal, library_id: str, photo_id: str
 # --------------------------------------------------------------------------- collages
 
 
+def collage_team(session: Session, principal: Principal, library: Library) -> str | None:
+    """The team a new collage of ``principal`` from ``library`` is made in (and seen by).
+
+    The library's own team if the caller belongs to it (or is an administrator), else the
+    first team, by id, that accepted a share of it and that the caller belongs to; None
+    for a personal library used by its owner.
+    """
+    if library.team_id is not None and (principal.role(library.team_id) is not None
+                                        or principal.is_admin):
+        return library.team_id
+    through = sorted(shared_teams(session, library.id) & set(principal.roles))
+    return through[0] if through else None
+
+
 def collage_level(session: Session, principal: Principal, job: Collage) -> str | None:
     if principal.is_admin or job.created_by == principal.user_id:
         return "manage"
-    team_id = session.scalar(sa.select(Library.team_id).where(Library.id == job.library_id))
-    role = principal.role(team_id)
+    role = principal.role(job.team_id)
     if role in MANAGERS:
         return "manage"
     return "read" if role is not None else None
@@ -141,9 +182,8 @@ def collage(session: Session, principal: Principal, collage_id: str,
 def visible_collages(principal: Principal) -> sa.ColumnElement[bool]:
     if principal.is_admin:
         return sa.true()
-    team_libraries = sa.select(Library.id).where(Library.team_id.in_(list(principal.roles)))
     return sa.or_(Collage.created_by == principal.user_id,
-                  Collage.library_id.in_(team_libraries))
+                  Collage.team_id.in_(list(principal.roles)))
 
 
 def print_job(session: Session, principal: Principal, print_id: str) -> PrintJob:

@@ -174,6 +174,7 @@ def create_collage(session: Session, principal: Principal, settings: Settings,
     job = Collage(library_id=library.id, params=params, preset=request.preset, seed=seed,
                   target_key=target.key, target_id=target.id, parent_id=parent_id,
                   created_by=principal.user_id, enqueued_at=now(),
+                  team_id=access.collage_team(session, principal, library),
                   levels=int(params["levels"]))
     session.add(job)
     session.flush()

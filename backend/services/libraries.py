@@ -9,9 +9,9 @@ from dataclasses import dataclass
 import sqlalchemy as sa
 from sqlalchemy.orm import Session
 
-from backend.db.models import Library, LibraryShare, Photo, PhotoState, Role, Team, User
+from backend.db.models import Library, Photo, PhotoState, Role, Team, User
 from backend.queue import INDEX_LIBRARY, TaskQueue
-from backend.services import access, audit, teams
+from backend.services import access, audit, shares, teams
 from backend.services.access import Action, Principal
 from backend.services.errors import InvalidInput
 from backend.services.uploads import discard_unreferenced
@@ -82,11 +82,8 @@ def describe(session: Session, principal: Principal, library: Library) -> dict:
     else:
         user = session.get(User, library.owner_id) if library.owner_id else None
         owner = {"type": "user", "id": library.owner_id, "name": user.name if user else None}
-    shared = session.execute(sa.select(Team.id, Team.name).join(
-        LibraryShare, LibraryShare.team_id == Team.id).where(
-        LibraryShare.library_id == library.id).order_by(Team.name)).all()
     manage = access.library_level(session, principal, library) == "manage"
-    return {"owner": owner, "shared_with": [{"id": i, "name": n} for i, n in shared],
+    return {"owner": owner, "shared_with": shares.of_library(session, principal, library),
             "permissions": {"write": manage and not principal.read_only,
                             "share": manage and not principal.read_only,
                             "delete": manage and not principal.read_only}}

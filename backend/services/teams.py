@@ -1,10 +1,8 @@
-"""Teams: create, rename, delete; members and roles; invites; ownership; quotas and usage."""
+"""Teams: create, rename, delete; members and roles; ownership; quotas and usage."""
 
 from __future__ import annotations
 
-import secrets
 from dataclasses import dataclass
-from datetime import UTC, datetime, timedelta
 
 import sqlalchemy as sa
 from sqlalchemy.orm import Session
@@ -12,9 +10,7 @@ from sqlalchemy.orm import Session
 from backend.db.models import (
     Collage,
     CollageState,
-    Invite,
     Library,
-    LibraryShare,
     Membership,
     Photo,
     Role,
@@ -23,11 +19,8 @@ from backend.db.models import (
 )
 from backend.services import audit
 from backend.services.access import Principal
-from backend.services.auth import digest
 from backend.services.errors import Conflict, Forbidden, InvalidInput, NotFound
 from backend.settings import Settings
-
-INVITE_DAYS = 7
 
 
 def _name(raw: str) -> str:
@@ -100,43 +93,6 @@ def _owners(session: Session, team_id: str) -> int:
         Membership.team_id == team_id, Membership.role == Role.OWNER)) or 0
 
 
-def add_member_by_email(session: Session, principal: Principal, team_id: str, email: str,
-                        role: Role) -> tuple[User, Role]:
-    team(session, principal, team_id, need=Role.OWNER)
-    user = session.scalar(sa.select(User).where(User.email == email.strip().lower()))
-    if user is None:
-        raise NotFound("no account with this e-mail address: send an invite link instead",
-                       code="user_not_found", details={"field": "email"})
-    existing = session.get(Membership, (team_id, user.id))
-    if existing is not None:
-        raise Conflict(f"{user.email} is already a member", code="already_member")
-    session.add(Membership(team_id=team_id, user_id=user.id, role=role))
-    audit.record(session, team_id, principal.user_id, "member.added", "user", user.id,
-                 {"email": user.email, "role": role.value})
-    session.flush()
-    return user, role
-
-
-@dataclass(frozen=True, slots=True)
-class NewInvite:
-    invite: Invite
-    token: str
-
-
-def create_invite(session: Session, principal: Principal, team_id: str, role: Role
-                  ) -> NewInvite:
-    team(session, principal, team_id, need=Role.OWNER)
-    token = secrets.token_urlsafe(24)
-    row = Invite(team_id=team_id, token_hash=digest(token), role=role,
-                 created_by=principal.user_id,
-                 expires_at=datetime.now(UTC) + timedelta(days=INVITE_DAYS))
-    session.add(row)
-    audit.record(session, team_id, principal.user_id, "invite.created", "team", team_id,
-                 {"role": role.value})
-    session.flush()
-    return NewInvite(row, token)
-
-
 def set_role(session: Session, principal: Principal, team_id: str, user_id: str,
              role: Role) -> Membership:
     team(session, principal, team_id, need=Role.OWNER)
@@ -175,17 +131,6 @@ def transfer(session: Session, principal: Principal, team_id: str, user_id: str)
     if mine is not None and mine.user_id != user_id:
         mine.role = Role.EDITOR
     audit.record(session, team_id, principal.user_id, "team.transferred", "user", user_id, {})
-
-
-def accept(session: Session, principal: Principal, token: str) -> Team:
-    from backend.services.auth import _valid_invite, accept_invite
-
-    invite = _valid_invite(session, token)
-    if invite is None:
-        raise NotFound("this invitation is unknown, used or expired", code="invite_not_found")
-    user = session.get(User, principal.user_id)
-    accept_invite(session, user, invite)
-    return session.get(Team, invite.team_id)
 
 
 # --------------------------------------------------------------------------- quotas
@@ -235,27 +180,3 @@ def team_usage(session: Session, team_id: str) -> dict[str, int]:
     probe = Library(team_id=team_id)
     stored, photos = usage(session, probe)
     return {"storage_bytes": stored, "photos": photos, "active_jobs": active_jobs(session, probe)}
-
-
-def share(session: Session, principal: Principal, library: Library, team_id: str) -> None:
-    if session.get(Team, team_id) is None:
-        raise NotFound(f"no team with id {team_id!r}", code="team_not_found",
-                       details={"field": "team_id"})
-    if team_id == library.team_id:
-        raise Conflict("the library already belongs to this team", code="own_team")
-    if session.get(LibraryShare, (library.id, team_id)) is None:
-        session.add(LibraryShare(library_id=library.id, team_id=team_id))
-        audit.record(session, library.team_id, principal.user_id, "library.shared",
-                     "library", library.id, {"team_id": team_id})
-        if library.team_id != team_id:
-            audit.record(session, team_id, principal.user_id, "library.shared_with_us",
-                         "library", library.id, {"name": library.name})
-
-
-def unshare(session: Session, principal: Principal, library: Library, team_id: str) -> None:
-    row = session.get(LibraryShare, (library.id, team_id))
-    if row is None:
-        raise NotFound("the library is not shared with this team", code="share_not_found")
-    session.delete(row)
-    audit.record(session, library.team_id, principal.user_id, "library.unshared", "library",
-                 library.id, {"team_id": team_id})

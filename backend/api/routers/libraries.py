@@ -28,7 +28,7 @@ from backend.api.schemas.libraries import (
     UploadOut,
 )
 from backend.db.models import PhotoState
-from backend.services import access, libraries, teams, uploads
+from backend.services import access, libraries, shares, uploads
 from backend.services.access import Action
 from backend.services.errors import NotFound
 
@@ -151,8 +151,10 @@ def image_original(library_id: str, image_id: str, session: SessionDep, storage:
              response_model=LibraryOut)
 def share_library(library_id: str, body: ShareCreate, session: SessionDep,
                   me: CurrentUser) -> LibraryOut:
+    """Share with a team: at once if I am an owner or editor of it, else an offer that
+    its owners accept (``shared_with`` tells ``active`` or ``pending``)."""
     library = access.library(session, me, library_id, Action.SHARE)
-    teams.share(session, me, library, body.team_id)
+    shares.offer(session, me, library, body.team_id)
     session.commit()
     return _out(session, me, library)
 
@@ -160,7 +162,8 @@ def share_library(library_id: str, body: ShareCreate, session: SessionDep,
 @router.delete("/{library_id}/shares/{team_id}", status_code=status.HTTP_204_NO_CONTENT)
 def unshare_library(library_id: str, team_id: str, session: SessionDep,
                     me: CurrentUser) -> Response:
-    library = access.library(session, me, library_id, Action.SHARE)
-    teams.unshare(session, me, library, team_id)
+    """Stop sharing (the library's managers), or decline or remove a share into my team
+    (the receiving team's owners)."""
+    shares.remove(session, me, library_id, team_id)
     session.commit()
     return Response(status_code=status.HTTP_204_NO_CONTENT)

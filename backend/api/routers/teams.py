@@ -23,8 +23,9 @@ from backend.api.schemas.accounts import (
     UserOut,
 )
 from backend.api.schemas.errors import ERROR_RESPONSES
+from backend.api.schemas.sharing import PendingInviteOut, PendingInvitePage, ShareOut, SharePage
 from backend.db.models import Role
-from backend.services import audit, auth, teams
+from backend.services import audit, auth, invites, shares, teams
 
 router = APIRouter(tags=["teams"], responses=ERROR_RESPONSES,
                    dependencies=[PlainText])
@@ -92,23 +93,65 @@ def delete_team(team_id: str, session: SessionDep, me: CurrentUser) -> Response:
 @router.post("/teams/{team_id}/invites", response_model=InviteOut,
              status_code=status.HTTP_201_CREATED)
 def invite(team_id: str, body: InviteIn, session: SessionDep, me: CurrentUser) -> InviteOut:
+    """A link (no ``email``) or an invite addressed to ``email``: the same answer whether
+    or not the address has an account; its holder accepts it (``GET /invites``)."""
     if body.email:
-        user, role = teams.add_member_by_email(session, me, team_id, body.email, body.role)
+        row = invites.invite_email(session, me, team_id, body.email, body.role)
         session.commit()
-        return InviteOut(member=MemberOut(user=UserOut.of(user), role=role))
-    new = teams.create_invite(session, me, team_id, body.role)
+        return InviteOut(invite={"email": row.email, "role": row.role,
+                                 "expires_at": row.expires_at})
+    new = invites.create_link(session, me, team_id, body.role)
     session.commit()
     return InviteOut(invite={"token": new.token, "url": f"/#/invite/{new.token}",
                              "role": new.invite.role, "expires_at": new.invite.expires_at})
 
 
-@router.post("/invites/accept", response_model=AcceptOut)
-def accept_invite(body: AcceptIn, session: SessionDep, me: CurrentUser) -> AcceptOut:
-    """Join a team with an invitation link's token (in the body: paths end up in logs)."""
-    row = teams.accept(session, me, body.token)
+def _joined(session, me, row) -> AcceptOut:
     session.commit()
     role = _refresh(session, me).role(row.id)
     return AcceptOut(team=TeamBrief(id=row.id, name=row.name, role=role))
+
+
+@router.post("/invites/accept", response_model=AcceptOut)
+def accept_invite(body: AcceptIn, session: SessionDep, me: CurrentUser) -> AcceptOut:
+    """Join a team with an invitation link's token (in the body: paths end up in logs)."""
+    return _joined(session, me, invites.accept_link(session, me, body.token))
+
+
+@router.get("/invites", response_model=PendingInvitePage)
+def my_invites(session: SessionDep, me: CurrentUser) -> PendingInvitePage:
+    """The invitations addressed to my e-mail address that I have not answered."""
+    return PendingInvitePage(items=[PendingInviteOut.of(p)
+                                    for p in invites.pending(session, me)])
+
+
+@router.post("/invites/{invite_id}/accept", response_model=AcceptOut)
+def accept_my_invite(invite_id: str, session: SessionDep, me: CurrentUser) -> AcceptOut:
+    return _joined(session, me, invites.accept_mine(session, me, invite_id))
+
+
+@router.post("/invites/{invite_id}/decline", status_code=status.HTTP_204_NO_CONTENT)
+def decline_my_invite(invite_id: str, session: SessionDep, me: CurrentUser) -> Response:
+    invites.decline_mine(session, me, invite_id)
+    session.commit()
+    return Response(status_code=status.HTTP_204_NO_CONTENT)
+
+
+@router.get("/teams/{team_id}/shares", response_model=SharePage)
+def team_shares(team_id: str, session: SessionDep, me: CurrentUser) -> SharePage:
+    """Libraries shared with the team; its owners also see the offers waiting for them.
+    Declining or removing one: ``DELETE /libraries/{library_id}/shares/{team_id}``."""
+    return SharePage(items=[ShareOut.of(v) for v in shares.into_team(session, me, team_id)])
+
+
+@router.post("/teams/{team_id}/shares/{library_id}/accept", response_model=ShareOut)
+def accept_share(team_id: str, library_id: str, session: SessionDep,
+                 me: CurrentUser) -> ShareOut:
+    """An owner of the team accepts a library offered to it."""
+    shares.accept(session, me, team_id, library_id)
+    session.commit()
+    view = next(v for v in shares.into_team(session, me, team_id) if v.library.id == library_id)
+    return ShareOut.of(view)
 
 
 @router.patch("/teams/{team_id}/members/{user_id}", response_model=MemberOut)

@@ -103,6 +103,13 @@ def _make_admin(w: World) -> None:
     engine.dispose()
 
 
+def accept_invite_to(client: TestClient, team: str) -> None:
+    """``client`` accepts its pending invite to ``team``."""
+    mine = [i["id"] for i in client.get("/invites").json()["items"] if i["team"]["id"] == team]
+    assert len(mine) == 1, mine
+    assert client.post(f"/invites/{mine[0]}/accept").status_code == 200
+
+
 def make_team(w: World) -> str:
     owner = w.as_("owner")
     team = owner.post("/teams", json={"name": f"Team {next(_unique)}"}).json()["id"]
@@ -111,6 +118,7 @@ def make_team(w: World) -> str:
         response = owner.post(f"/teams/{team}/invites", json={"email": emails[role],
                                                               "role": role})
         assert response.status_code == 201, response.text
+        accept_invite_to(w.as_(role), team)
     return team
 
 
@@ -175,9 +183,35 @@ def make_team_with_extra(w: World) -> tuple[str, str]:
     extra = f"extra{next(_unique)}@x.org"
     with TestClient(w.app) as c:
         user = sign_up(c, extra)["user"]["id"]
-    added = w.as_("owner").post(f"/teams/{team}/invites", json={"email": extra, "role": "viewer"})
-    assert added.status_code == 201
+        added = w.as_("owner").post(f"/teams/{team}/invites",
+                                    json={"email": extra, "role": "viewer"})
+        assert added.status_code == 201
+        c.headers["X-CSRF-Token"] = c.get("/auth/me").json()["csrf_token"]
+        accept_invite_to(c, team)
     return team, user
+
+
+def make_addressed_invite(w: World, role: str) -> str:
+    """An invite to a fresh team of the owner's, addressed to ``role``'s e-mail address.
+    The owner cannot invite themselves: theirs is the viewer's (someone else's) invite."""
+    addressee = "viewer" if role in ("anonymous", "owner") else role
+    owner = w.as_("owner")
+    team = owner.post("/teams", json={"name": f"Team {next(_unique)}"}).json()["id"]
+    email = json.loads(w.ids["emails"])[addressee]
+    assert owner.post(f"/teams/{team}/invites", json={"email": email}).status_code == 201
+    return next(i["id"] for i in w.as_(addressee).get("/invites").json()["items"]
+                if i["team"]["id"] == team)
+
+
+def make_offer(w: World) -> str:
+    """An outsider's personal library offered to the world's team (pending)."""
+    with TestClient(w.app) as outsider:
+        sign_up(outsider, f"offerer{next(_unique)}@x.org")
+        outsider.headers["X-CSRF-Token"] = outsider.get("/auth/me").json()["csrf_token"]
+        library = outsider.post("/libraries", json={"name": "Offered"}).json()["id"]
+        offered = outsider.post(f"/libraries/{library}/shares", json={"team_id": w.ids["team"]})
+        assert offered.json()["shared_with"][0]["state"] == "pending", offered.text
+    return library
 
 
 def make_invite(w: World) -> str:
@@ -187,7 +221,7 @@ def make_invite(w: World) -> str:
 
 
 def make_share(w: World) -> tuple[str, str]:
-    """A library shared with a team of an outsider (none of the roles belongs to it)."""
+    """A library offered to a team of an outsider (none of the roles belongs to it)."""
     library = make_library(w)
     with TestClient(w.app) as outsider:
         sign_up(outsider, f"outsider{next(_unique)}@x.org")
@@ -251,6 +285,14 @@ def _accept(w, role):
     return {}, {"json": {"token": make_invite(w)}}
 
 
+def _my_invite(w, role):
+    return {"invite_id": make_addressed_invite(w, role)}, {}
+
+
+def _offer(w, role):
+    return {"team_id": w.ids["team"], "library_id": make_offer(w)}, {}
+
+
 def _fresh_library(w, role):
     return {"library_id": make_library(w)}, {}
 
@@ -304,6 +346,11 @@ TABLE: dict[tuple[str, str], tuple[dict[str, Any], Prepare]] = {
     ("POST", "/teams/{team_id}/invites"): (TEAM_OWN, fixed(
         team_id="team", _options={"json": {"role": "viewer"}})),
     ("POST", "/invites/accept"): (SIGNED_IN, _accept),
+    ("GET", "/invites"): (SIGNED_IN, fixed()),
+    ("POST", "/invites/{invite_id}/accept"): ({**SIGNED_IN, "owner": 404}, _my_invite),
+    ("POST", "/invites/{invite_id}/decline"): ({**SIGNED_IN, "owner": 404}, _my_invite),
+    ("GET", "/teams/{team_id}/shares"): (TEAM_READ, fixed(team_id="team")),
+    ("POST", "/teams/{team_id}/shares/{library_id}/accept"): (TEAM_OWN, _offer),
     ("PATCH", "/teams/{team_id}/members/{user_id}"): (TEAM_OWN, fixed(
         team_id="team", user_id="user_viewer", _options={"json": {"role": "viewer"}})),
     ("DELETE", "/teams/{team_id}/members/{user_id}"): (TEAM_OWN, _member_of_fresh_team),

@@ -211,6 +211,10 @@ def test_sharing_roles_leaving_and_the_audit_log(app) -> None:
                  headers=csrf(a_owner))
     b_owner.post(f"/teams/{team_b}/invites", json={"email": "bm@x.org", "role": "editor"},
                  headers=csrf(b_owner))
+    for invitee in (a_viewer, b_member):
+        (pending,) = invitee.get("/invites").json()["items"]
+        assert invitee.post(f"/invites/{pending['id']}/accept",
+                            headers=csrf(invitee)).status_code == 200
     library = a_owner.post("/libraries", json={"name": "Shared", "team_id": team_a},
                            headers=csrf(a_owner)).json()["id"]
     a_owner.post(f"/libraries/{library}/images", headers=csrf(a_owner),
@@ -218,7 +222,10 @@ def test_sharing_roles_leaving_and_the_audit_log(app) -> None:
     assert b_owner.get(f"/libraries/{library}").status_code == 404  # not shared yet
     shared = a_owner.post(f"/libraries/{library}/shares", json={"team_id": team_b},
                           headers=csrf(a_owner))
-    assert shared.json()["shared_with"] == [{"id": team_b, "name": "B"}]
+    assert shared.json()["shared_with"] == [{"id": team_b, "name": "B", "state": "pending"}]
+    assert b_owner.get(f"/libraries/{library}").status_code == 404  # an offer, not a share
+    assert b_owner.post(f"/teams/{team_b}/shares/{library}/accept",
+                        headers=csrf(b_owner)).json()["state"] == "active"
     seen = b_owner.get(f"/libraries/{library}").json()
     assert seen["permissions"] == {"write": False, "share": False, "delete": False}
     upload = b_owner.post(f"/libraries/{library}/images", headers=csrf(b_owner),
@@ -227,14 +234,14 @@ def test_sharing_roles_leaving_and_the_audit_log(app) -> None:
     assert a_viewer.post(f"/libraries/{library}/images", headers=csrf(a_viewer),
                          files=[("files", ("y.jpg", jpeg_bytes(71), "image/jpeg"))]
                          ).status_code == 403
-    # B's owner makes a collage from A's library: visible to them and to A's members only
+    # B's owner makes a collage from A's library: made in B, seen by B's members, not A's
     job = b_owner.post("/collages", headers=csrf(b_owner),
                        data={"library_id": library, "params": json.dumps({"size": 256})},
                        files={"target": ("t.jpg", jpeg_bytes(5), "image/jpeg")}).json()
-    assert a_viewer.get(f"/collages/{job['id']}").status_code == 200
-    assert b_member.get(f"/collages/{job['id']}").status_code == 404
-    assert b_member.get(f"/targets/{job['target_id']}/image").status_code == 404
-    assert a_viewer.get(f"/targets/{job['target_id']}/image").status_code == 200
+    assert a_viewer.get(f"/collages/{job['id']}").status_code == 404
+    assert b_member.get(f"/collages/{job['id']}").status_code == 200
+    assert b_member.get(f"/targets/{job['target_id']}/image").status_code == 200
+    assert a_viewer.get(f"/targets/{job['target_id']}/image").status_code == 404
     # roles, transfer, leaving
     assert a_viewer.delete(f"/teams/{team_a}/members/{users['ao@x.org']}",
                            headers=csrf(a_viewer)).status_code == 403
@@ -250,8 +257,9 @@ def test_sharing_roles_leaving_and_the_audit_log(app) -> None:
     assert a_owner.get(f"/teams/{team_a}").status_code == 404
     assert a_owner.get(f"/libraries/{library}").status_code == 404
     actions = [e["action"] for e in a_viewer.get(f"/teams/{team_a}/audit").json()["items"]]
-    for expected in ("team.created", "member.added", "library.created", "photos.uploaded",
-                     "library.shared", "member.role", "team.transferred", "member.left"):
+    for expected in ("team.created", "member.joined", "library.created", "photos.uploaded",
+                     "library.share_offered", "library.share_accepted", "member.role",
+                     "team.transferred", "member.left"):
         assert expected in actions, actions
     assert b_member.get(f"/teams/{team_b}/audit").status_code == 403
 
