@@ -23,6 +23,7 @@ from tests.conftest import synthetic_photo
 TIMEOUT = 60_000
 MEMBER = {"name": "Vera Viewer", "email": "vera@example.com", "password": "a long passphrase"}
 OTTO = {"name": "Otto Other", "email": "otto@example.com", "password": "another passphrase"}
+NINA = {"name": "Nina Outsider", "email": "nina@example.com", "password": "a third passphrase"}
 
 
 @pytest.fixture(scope="module")
@@ -180,7 +181,7 @@ def test_the_owner_makes_the_member_a_viewer(page, screenshot, state) -> None:
     assert page.console_errors == []
 
 
-def test_an_existing_account_logs_in_to_accept_a_link_then_is_added_by_email(
+def test_an_existing_account_logs_in_to_accept_a_link_then_accepts_an_email_invite(
         page, new_page, screenshot, state) -> None:
     # a third person with an account of their own (sign-up is open on the embedded default)
     other = new_page()
@@ -206,23 +207,90 @@ def test_an_existing_account_logs_in_to_accept_a_link_then_is_added_by_email(
     # the link works once
     other.reload()
     expect(other.get_by_role("heading", level=1)).to_have_text("This invitation cannot be used")
-    # adding by e-mail someone who is already in the team is refused at the field
+    # inviting by e-mail someone who is already in the team is refused at the field
     page.reload()
-    page.get_by_label("E-mail of an existing account").fill(OTTO["email"])
-    page.get_by_role("button", name="Add member").click()
-    expect(page.locator(".invite-result")).to_contain_text("already a member")
+    page.get_by_label("E-mail address").fill(OTTO["email"])
+    page.get_by_role("button", name="Send invitation").click()
+    expect(page.locator("#invite-email-error")).to_contain_text("already a member")
     # an owner removes a member
     page.once("dialog", lambda dialog: dialog.accept())
     page.get_by_role("button", name=f"Remove {OTTO['name']}").click()
     expect(page.get_by_role("button", name=f"Remove {OTTO['name']}")).to_have_count(0)
-    # and adds them back by the e-mail of their account, at once, as an editor
-    page.get_by_label("E-mail of an existing account").fill(OTTO["email"])
+    # and invites them back by the e-mail of their account, as an editor: not a member yet
+    page.get_by_label("E-mail address").fill(OTTO["email"])
     page.get_by_label("Role", exact=True).select_option("editor")
-    page.get_by_role("button", name="Add member").click()
-    expect(page.locator(".invite-result")).to_contain_text(f"{OTTO['name']} joined as editor")
+    page.get_by_role("button", name="Send invitation").click()
+    expect(page.locator(".invite-result")).to_contain_text(f"Invitation sent to {OTTO['email']}")
+    expect(page.get_by_label(f"Role of {OTTO['name']}")).to_have_count(0)
+    screenshot("invite-by-email-sent")
+    # Otto sees the invitation under Teams and accepts it: now an editor of Darkroom
+    other.goto("/#/teams")
+    invitation = other.locator("pc-invites .card", has_text="Darkroom")
+    expect(invitation).to_contain_text(f"{ADMIN_NAME} invites you as editor")
+    screenshot("invite-pending", other)
+    other.get_by_role("button", name="Accept the invitation to Darkroom").click()
+    other.wait_for_url(state["team_url"])
+    expect(other.get_by_role("heading", level=1)).to_have_text(re.compile(r"^Darkroom"))
+    expect(other.locator("main")).to_contain_text("You are an editor")
+    other.goto("/#/teams")
+    expect(other.locator("pc-invites")).to_be_hidden()
+    page.reload()
     expect(page.get_by_label(f"Role of {OTTO['name']}")).to_have_value("editor")
+    expect(page.locator("table.audit")).to_contain_text(f"sent an invitation to {OTTO['email']}")
     assert unexpected(page.console_errors, r"status of 409 .*/invites\)$") == []
     assert unexpected(other.console_errors, SIGNED_OUT, r"status of 404 .*/accept\)$") == []
+
+
+def test_an_outsider_offers_a_library_and_the_owner_accepts_then_removes_it(
+        page, new_page, screenshot, state) -> None:
+    nina = new_page()
+    signed_up = nina.request.post("/auth/signup", data=NINA)
+    assert signed_up.status == 201, signed_up.text()
+    nina.goto("/#/libraries")
+    nina.get_by_label("Workspace").select_option("personal")
+    nina.get_by_label("New library").fill("Nina's street photos")
+    nina.get_by_role("button", name="Create").click()
+    nina.wait_for_url(re.compile(r"#/libraries/[\w-]+$"))
+    library_id = nina.url.rsplit("/", 1)[1]
+    # Nina is not in Darkroom: sharing into it by its id is only an offer
+    nina.get_by_role("button", name="Share").click()
+    dialog = nina.get_by_role("dialog")
+    dialog.get_by_label("Team", exact=True).select_option(label="Another team, by its id…")
+    dialog.get_by_label("Team id").fill(state["team_id"])
+    dialog.get_by_role("button", name="Share", exact=True).click()
+    expect(dialog.get_by_role("status")).to_have_text(
+        "Offered to Darkroom: its owners accept or decline")
+    dialog.get_by_role("button", name="Withdraw the offer to Darkroom").wait_for()
+    screenshot("share-offered", nina)
+    dialog.get_by_role("button", name="Done").click()
+    expect(nina.locator(".owner-box")).to_contain_text("offered to Darkroom")
+    # the team's viewer does not see it; the owner sees the offer and accepts it
+    viewer = new_page(storage_state=state["member_state"])
+    assert viewer.request.get(f"/libraries/{library_id}").status == 404
+    page.goto(state["team_url"])
+    offer = page.locator(".offer-list .card", has_text="Nina's street photos")
+    expect(offer).to_contain_text(f"offered by {NINA['name']}")
+    screenshot("share-offer-waiting")
+    page.get_by_role("button", name="Accept Nina's street photos").click()
+    shared = page.locator(".shared-into-list .card", has_text="Nina's street photos")
+    expect(shared).to_contain_text(f"shared by {NINA['name']}")
+    expect(page.locator(".offer-list .card")).to_have_count(0)
+    expect(page.locator("table.audit")).to_contain_text("accepted the library")
+    assert viewer.request.get(f"/libraries/{library_id}").status == 200
+    viewer.goto(state["team_url"])
+    viewer_card = viewer.locator(".shared-into-list .card", has_text="Nina's street photos")
+    expect(viewer_card).to_be_visible()
+    assert viewer_card.get_by_role("button").count() == 0  # only owners remove shares
+    # the owner removes it from the team: the viewer no longer sees it
+    page.once("dialog", lambda d: d.accept())
+    page.get_by_role("button", name="Remove Nina's street photos from the team").click()
+    expect(shared).to_have_count(0)
+    assert viewer.request.get(f"/libraries/{library_id}").status == 404
+    nina.reload()
+    expect(nina.locator(".owner-box")).not_to_contain_text("Darkroom")
+    assert unlabelled_controls(page) == []
+    assert page.console_errors == []
+    assert nina.console_errors == [] and viewer.console_errors == []
 
 
 def test_a_viewer_sees_no_upload_controls(new_page, screenshot, state) -> None:

@@ -1,6 +1,8 @@
 // The "Share" dialog of a library: a modal <dialog> (focus moves in, Escape closes, the focus
 // goes back to the Share button) listing the teams it is shared with, each with "Stop sharing",
-// and a form to share it read-only with one of my teams or with any team by its id.
+// and the offers waiting for a team's answer, each with "Withdraw"; a form shares it read-only
+// with one of my teams (at once where I am an owner or editor) or offers it to any team by its
+// id (its owners accept or decline).
 import { api } from "../api.js";
 import { session } from "../session.js";
 import { h, openDialog } from "../ui.js";
@@ -29,7 +31,8 @@ export function openShareDialog(lib, opener, onChange) {
   const dialog = h("dialog", { class: "dialog", "aria-labelledby": "share-title", "aria-describedby": "share-help" },
     h("div", { class: "dialog-head" }, h("h2", { id: "share-title" }, `Share “${lib.name}”`), close),
     h("p", { id: "share-help", class: "muted" },
-      "Members of a team you share with can see the photos and use them in collages; they cannot change them."),
+      "Members of a team you share with can see the photos and use them in collages; they cannot change them. ",
+      "A team you are not an owner or editor of gets an offer: it sees the library once one of its owners accepts."),
     h("h3", null, "Shared with"), current,
     h("h3", null, "Share with a team"), form, status,
     h("div", { class: "dialog-foot" }, h("button", { type: "button", class: "ghost", onclick: () => dialog.close() }, "Done")));
@@ -37,10 +40,15 @@ export function openShareDialog(lib, opener, onChange) {
 
   function draw() {
     const shared = lib.shared_with || [];
-    current.replaceChildren(...(shared.length ? shared.map((t) => h("li", null,
-      h("span", null, t.name),
-      h("button", { type: "button", class: "ghost danger", "aria-label": `Stop sharing with ${t.name}`,
-        onclick: () => unshare(t) }, "Stop sharing")))
+    current.replaceChildren(...(shared.length ? shared.map((t) => (t.state === "pending"
+      ? h("li", { class: "pending" },
+        h("span", null, t.name, h("span", { class: "muted small" }, " · offered, waiting for its owners")),
+        h("button", { type: "button", class: "ghost danger", "aria-label": `Withdraw the offer to ${t.name}`,
+          onclick: () => unshare(t, `Withdrew the offer to ${t.name}`) }, "Withdraw"))
+      : h("li", null,
+        h("span", null, t.name),
+        h("button", { type: "button", class: "ghost danger", "aria-label": `Stop sharing with ${t.name}`,
+          onclick: () => unshare(t, `No longer shared with ${t.name}`) }, "Stop sharing"))))
       : [h("li", { class: "muted" }, "No team yet.")]));
     const taken = new Set(shared.map((t) => t.id));
     if (lib.owner && lib.owner.type === "team") taken.add(lib.owner.id);
@@ -59,11 +67,11 @@ export function openShareDialog(lib, opener, onChange) {
     onChange(lib);
   }
 
-  async function unshare(t) {
+  async function unshare(t, message) {
     error.hidden = true;
     try {
       await api(`/libraries/${lib.id}/shares/${t.id}`, { method: "DELETE" });
-      await changed(`No longer shared with ${t.name}`);
+      await changed(message);
       select.focus();
     } catch (e) {
       error.textContent = e.message;
@@ -91,7 +99,11 @@ export function openShareDialog(lib, opener, onChange) {
     try {
       await api(`/libraries/${lib.id}/shares`, { method: "POST", json: { team_id: id } });
       teamId.value = "";
-      await changed((now) => `Shared with ${((now.shared_with || []).find((t) => t.id === id) || {}).name || "the team"}`);
+      await changed((now) => {
+        const share = (now.shared_with || []).find((t) => t.id === id) || { name: "the team" };
+        return share.state === "pending" ? `Offered to ${share.name}: its owners accept or decline`
+          : `Shared with ${share.name}`;
+      });
     } catch (e) {
       if (select.value === BY_ID) teamId.setAttribute("aria-invalid", "true");
       error.textContent = e.message;

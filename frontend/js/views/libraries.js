@@ -30,16 +30,19 @@ export function ownerText(lib) {
 }
 
 export function sharingLine(lib) {
-  const shared = (lib.shared_with || []).map((t) => t.name);
+  const teams = lib.shared_with || [];
+  const shared = teams.filter((t) => t.state !== "pending").map((t) => t.name);
+  const offered = teams.filter((t) => t.state === "pending").map((t) => t.name);
   return h("p", { class: "muted small owner-line" }, `Owner: ${ownerText(lib)}`,
-    shared.length ? ` · shared with ${shared.join(", ")}` : "");
+    shared.length ? ` · shared with ${shared.join(", ")}` : "",
+    offered.length ? ` · offered to ${offered.join(", ")} (waiting for its owners)` : "");
 }
 
 /** The libraries of one workspace: "personal" = mine; a team id = the team's and those shared with it. */
 export function inWorkspace(lib, space) {
   if (space === "personal") return lib.owner && lib.owner.type === "user" && session.user && lib.owner.id === session.user.id;
   return (lib.owner && lib.owner.type === "team" && lib.owner.id === space)
-    || (lib.shared_with || []).some((t) => t.id === space);
+    || (lib.shared_with || []).some((t) => t.id === space && t.state !== "pending");
 }
 
 export async function render(view) {

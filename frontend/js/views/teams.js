@@ -1,5 +1,7 @@
-// Teams: the teams I belong to with my role in each, and a form to create one.
+// Teams: the invitations waiting for my answer (<pc-invites>), the teams I belong to with my
+// role in each, and a form to create one.
 import { api } from "../api.js";
+import "../components/pc-invites.js";
 import { loadSession } from "../session.js";
 import { h, mount, roleBadge, toast } from "../ui.js";
 
@@ -32,5 +34,5 @@ export async function render(view) {
   }
   mount(view, "Teams", h("h1", null, "Teams"),
     h("p", { class: "lede" }, "Work on libraries together. Owners manage members; editors add and remove photos; viewers make collages from them."),
-    form, list);
+    h("pc-invites"), form, list);
 }
