@@ -85,3 +85,10 @@ def test_downgrade_and_upgrade_again(migrated: sa.Engine, schema_url: str) -> No
     assert set(sa.inspect(migrated).get_table_names()) == {"alembic_version"}
     upgrade(schema_url)
     assert set(sa.inspect(migrated).get_table_names()) == TABLES | {"alembic_version"}
+
+
+def test_revision_0004_backfills_collage_teams_and_keeps_old_shares(database_url: str) -> None:
+    from tests.unit.backend.db.test_migrations import check_consent_backfill
+
+    with throwaway_schema(database_url) as url:
+        check_consent_backfill(url)

@@ -56,3 +56,51 @@ def test_migrated_sqlite_keeps_foreign_keys_on_and_uses_wal(engine: sa.Engine) -
     with engine.connect() as connection:
         assert connection.exec_driver_sql("PRAGMA foreign_keys").scalar_one() == 1
         assert connection.exec_driver_sql("PRAGMA journal_mode").scalar_one() == "wal"
+
+
+def check_consent_backfill(url: str) -> None:
+    """Revision 0004 on data made at 0003: old shares stay accepted; each collage gets the
+    team its creator used the library through (own team, else a shared one, else none)."""
+    upgrade(url, "0003")
+    engine = create_engine_for(url)
+    now = "2026-12-01 10:00:00"
+    rows = {
+        "users": [("u-member", "m@x.org"), ("u-shared", "s@x.org"), ("u-owner", "o@x.org")],
+        "teams": [("t-lib",), ("t-other",)],
+    }
+    with engine.begin() as db:
+        for ident, email in rows["users"]:
+            db.execute(sa.text("insert into users (id, email, name, password_hash, is_admin, "
+                               "created_at) values (:i, :e, 'n', 'h', false, :t)"),
+                       {"i": ident, "e": email, "t": now})
+        for (ident,) in rows["teams"]:
+            db.execute(sa.text("insert into teams (id, name, created_at) values (:i, 'T', :t)"),
+                       {"i": ident, "t": now})
+        for team, user in (("t-lib", "u-member"), ("t-other", "u-shared")):
+            db.execute(sa.text("insert into memberships (team_id, user_id, role, created_at) "
+                               "values (:t, :u, 'viewer', :n)"), {"t": team, "u": user, "n": now})
+        for ident, team, owner in (("l-team", "t-lib", None), ("l-own", None, "u-owner")):
+            db.execute(sa.text("insert into libraries (id, name, owner_id, team_id, photo_count,"
+                               " created_at, updated_at) values (:i, 'L', :o, :t, 0, :n, :n)"),
+                       {"i": ident, "o": owner, "t": team, "n": now})
+        db.execute(sa.text("insert into library_shares (library_id, team_id, created_at) "
+                           "values ('l-team', 't-other', :n)"), {"n": now})
+        for ident, library, user in (("c-own-team", "l-team", "u-member"),
+                                     ("c-shared", "l-team", "u-shared"),
+                                     ("c-personal", "l-own", "u-owner")):
+            db.execute(sa.text("insert into collages (id, library_id, state, params, "
+                               "target_key, created_by, preset, progress, levels, "
+                               "cancel_requested, attempts, created_at) values (:i, :l, "
+                               "'succeeded', '{}', 'k', :u, 'balanced', 1, 1, false, 0, :n)"),
+                       {"i": ident, "l": library, "u": user, "n": now})
+    upgrade(url)
+    with engine.connect() as db:
+        teams = dict(db.execute(sa.text("select id, team_id from collages")).all())
+        accepted = db.execute(sa.text("select accepted_at from library_shares")).scalar_one()
+    engine.dispose()
+    assert teams == {"c-own-team": "t-lib", "c-shared": "t-other", "c-personal": None}
+    assert accepted is not None
+
+
+def test_revision_0004_backfills_collage_teams_and_keeps_old_shares(sqlite_url: str) -> None:
+    check_consent_backfill(sqlite_url)
