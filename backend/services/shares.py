@@ -75,9 +75,11 @@ def remove(session: Session, principal: Principal, library_id: str, team_id: str
     the team (an owner of the receiving team)."""
     row = access.library_share(session, principal, library_id, team_id)
     library = session.get(Library, library_id)
-    declined = row.accepted_at is None
     session.delete(row)
-    action = "library.share_declined" if declined else "library.unshared"
+    action = "library.unshared"
+    if row.accepted_at is None:
+        mine = access.library_level(session, principal, library) == "manage"
+        action = "library.share_withdrawn" if mine else "library.share_declined"
     details = {"team_id": team_id, "name": library.name}
     audit.record(session, library.team_id, principal.user_id, action, "library", library_id,
                  details)

@@ -157,6 +157,15 @@ def test_an_outsider_can_only_offer_a_share_that_the_teams_owner_accepts(served)
     assert _shared_with(outsider, other) == []
     assert [s["library"]["id"] for s in owner.http.get(f"/teams/{team}/shares").json()[
         "items"]] == [library]
+    # a third, withdrawn by the sharer before A answered
+    third = outsider.library("Withdrawn")
+    outsider.http.post(f"/libraries/{third}/shares", json={"team_id": team})
+    assert outsider.http.delete(f"/libraries/{third}/shares/{team}").status_code == 204
+    assert len(owner.http.get(f"/teams/{team}/shares").json()["items"]) == 1
+    audit = [e["action"] for e in owner.http.get(f"/teams/{team}/audit").json()["items"]]
+    for action in ("library.share_offered_with_us", "library.share_accepted",
+                   "library.share_declined", "library.share_withdrawn"):
+        assert action in audit, audit
 
 
 def test_an_editor_of_the_team_shares_at_once_a_viewer_only_offers(served) -> None:

@@ -112,8 +112,10 @@ class InviteIn(RequestModel):
 
 
 class InviteOut(BaseModel):
-    member: MemberOut | None = None
-    invite: dict[str, Any] | None = None
+    """A link (``token``, ``url``, ``role``, ``expires_at``) or an invite addressed to an
+    e-mail address (``email``, ``role``, ``expires_at``), waiting for its holder's answer."""
+
+    invite: dict[str, Any]
 
 
 class RoleIn(RequestModel):

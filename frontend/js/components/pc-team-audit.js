@@ -16,6 +16,7 @@ const ACTIONS = {
   "library.shared_with_us": "shared with the team the library", "library.unshared": "stopped sharing the library",
   "library.share_offered": "offered to share the library", "library.share_offered_with_us": "offered the team the library",
   "library.share_accepted": "accepted the library", "library.share_declined": "declined the library",
+  "library.share_withdrawn": "withdrew the offer of the library",
   "photos.uploaded": "uploaded photos to", "photo.deleted": "removed the photo",
 };
 const NO_SUBJECT = new Set(["member.left", "member.joined", "invite.declined"]);
