@@ -119,6 +119,7 @@ def decline_mine(session: Session, principal: Principal, invite_id: str) -> None
     audit.record(session, row.team_id, principal.user_id, "invite.declined", "user",
                  principal.user_id, {"email": row.email})
     session.delete(row)
+    session.flush()
 
 
 def accept_link(session: Session, principal: Principal, token: str) -> Team:

@@ -85,6 +85,7 @@ def remove(session: Session, principal: Principal, library_id: str, team_id: str
                  details)
     audit.record(session, team_id, principal.user_id, action, "library", library_id,
                  details)
+    session.flush()
 
 
 def accept(session: Session, principal: Principal, team_id: str, library_id: str
