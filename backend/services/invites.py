@@ -122,6 +122,30 @@ def decline_mine(session: Session, principal: Principal, invite_id: str) -> None
     session.flush()
 
 
+def _open(team_id: str) -> sa.Select:
+    return sa.select(Invite).where(Invite.team_id == team_id, Invite.accepted_at.is_(None),
+                                   Invite.expires_at > _now())
+
+
+def of_team(session: Session, principal: Principal, team_id: str) -> Sequence[Invite]:
+    """The team's open invites, addressed and links (owners), newest first."""
+    teams.team(session, principal, team_id, need=Role.OWNER)
+    return list(session.scalars(_open(team_id).order_by(Invite.created_at.desc())))
+
+
+def revoke(session: Session, principal: Principal, team_id: str, invite_id: str) -> None:
+    """An owner withdraws an open invite (a link stops working; an addressee no longer
+    sees it)."""
+    teams.team(session, principal, team_id, need=Role.OWNER)
+    row = session.scalar(_open(team_id).where(Invite.id == invite_id))
+    if row is None:
+        raise NotFound("this invitation is unknown, used or expired", code="invite_not_found")
+    audit.record(session, team_id, principal.user_id, "invite.revoked", "team", team_id,
+                 {"email": row.email, "role": Role(row.role).value})
+    session.delete(row)
+    session.flush()
+
+
 def accept_link(session: Session, principal: Principal, token: str) -> Team:
     """Join a team with an invitation link's token."""
     invite = _valid_invite(session, token)

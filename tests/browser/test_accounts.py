@@ -222,6 +222,7 @@ def test_an_existing_account_logs_in_to_accept_a_link_then_accepts_an_email_invi
     page.get_by_role("button", name="Send invitation").click()
     expect(page.locator(".invite-result")).to_contain_text(f"Invitation sent to {OTTO['email']}")
     expect(page.get_by_label(f"Role of {OTTO['name']}")).to_have_count(0)
+    expect(page.locator(".open-invites")).to_contain_text(OTTO["email"])
     screenshot("invite-by-email-sent")
     # Otto sees the invitation under Teams and accepts it: now an editor of Darkroom
     other.goto("/#/teams")
@@ -236,6 +237,18 @@ def test_an_existing_account_logs_in_to_accept_a_link_then_accepts_an_email_invi
     expect(other.locator("pc-invites")).to_be_hidden()
     page.reload()
     expect(page.get_by_label(f"Role of {OTTO['name']}")).to_have_value("editor")
+    expect(page.locator(".open-invites li")).to_have_count(0)  # accepted: no longer open
+    # a link made by mistake is revoked: it no longer works
+    page.get_by_role("button", name="Create invite link").click()
+    revoked_url = page.get_by_role("textbox", name="Invite link").input_value()
+    page.get_by_role("button", name="Revoke the invitation of a link").click()
+    expect(page.locator(".invite-result")).to_contain_text("Revoked the invitation of a link")
+    expect(page.locator(".open-invites li")).to_have_count(0)
+    token = revoked_url.rsplit("/", 1)[1]
+    refused = other.request.post("/invites/accept", data={"token": token},
+                                 headers={"X-CSRF-Token": other.request.get(
+                                     "/auth/me").json()["csrf_token"]})
+    assert refused.status == 404
     expect(page.locator("table.audit")).to_contain_text(f"sent an invitation to {OTTO['email']}")
     assert unexpected(page.console_errors, r"status of 409 .*/invites\)$") == []
     assert unexpected(other.console_errors, SIGNED_OUT, r"status of 404 .*/accept\)$") == []

@@ -279,7 +279,7 @@ def _invite_answer(owner: Person, team: str, email: str) -> tuple[int, dict, flo
 
 def _shape(body: dict, email: str) -> str:
     """The body with the address (the caller's own input) and the date blanked."""
-    invite = {**body["invite"], "email": "*", "expires_at": "*"}
+    invite = {**body["invite"], "email": "*", "expires_at": "*", "id": "*"}
     assert body["invite"]["email"] == email
     return json.dumps({**body, "invite": invite}, sort_keys=True)
 
@@ -304,3 +304,26 @@ def test_the_invite_answer_tells_nothing_about_the_address(served) -> None:
     # the same statements run for both (no account is looked up): medians within noise
     assert abs(known_ms - unknown_ms) <= max(3.0, 0.5 * spread, 0.2 * unknown_ms), (
         known_ms, unknown_ms, spread)
+
+
+def test_an_owner_revokes_an_open_invite(served) -> None:
+    owner, editor = served.person("owner"), served.person("editor")
+    team = owner.team("A")
+    editor.join(owner, team, "editor")
+    email = f"mistyped{next(_unique)}@x.org"
+    addressed = owner.http.post(f"/teams/{team}/invites", json={"email": email}).json()
+    link = owner.http.post(f"/teams/{team}/invites", json={"role": "viewer"}).json()
+    listed = owner.http.get(f"/teams/{team}/invites").json()["items"]
+    assert {(i["id"], i["email"]) for i in listed} == {(addressed["invite"]["id"], email),
+                                                       (link["invite"]["id"], None)}
+    assert editor.http.get(f"/teams/{team}/invites").status_code == 403
+    for invite in (addressed, link):
+        url = f"/teams/{team}/invites/{invite['invite']['id']}"
+        assert editor.http.delete(url).status_code == 403
+        assert owner.http.delete(url).status_code == 204
+        assert owner.http.delete(url).status_code == 404
+    assert owner.http.get(f"/teams/{team}/invites").json()["items"] == []
+    later = Person(served.base, email)
+    assert later.invites() == []
+    joined = later.http.post("/invites/accept", json={"token": link["invite"]["token"]})
+    assert joined.status_code == 404

@@ -23,7 +23,14 @@ from backend.api.schemas.accounts import (
     UserOut,
 )
 from backend.api.schemas.errors import ERROR_RESPONSES
-from backend.api.schemas.sharing import PendingInviteOut, PendingInvitePage, ShareOut, SharePage
+from backend.api.schemas.sharing import (
+    PendingInviteOut,
+    PendingInvitePage,
+    ShareOut,
+    SharePage,
+    TeamInviteOut,
+    TeamInvitePage,
+)
 from backend.db.models import Role
 from backend.services import audit, auth, invites, shares, teams
 
@@ -98,12 +105,28 @@ def invite(team_id: str, body: InviteIn, session: SessionDep, me: CurrentUser) -
     if body.email:
         row = invites.invite_email(session, me, team_id, body.email, body.role)
         session.commit()
-        return InviteOut(invite={"email": row.email, "role": row.role,
+        return InviteOut(invite={"id": row.id, "email": row.email, "role": row.role,
                                  "expires_at": row.expires_at})
     new = invites.create_link(session, me, team_id, body.role)
     session.commit()
-    return InviteOut(invite={"token": new.token, "url": f"/#/invite/{new.token}",
+    return InviteOut(invite={"id": new.invite.id, "token": new.token,
+                             "url": f"/#/invite/{new.token}",
                              "role": new.invite.role, "expires_at": new.invite.expires_at})
+
+
+@router.get("/teams/{team_id}/invites", response_model=TeamInvitePage)
+def team_invites(team_id: str, session: SessionDep, me: CurrentUser) -> TeamInvitePage:
+    """The team's open invites (owners): addressed ones and links."""
+    return TeamInvitePage(items=[TeamInviteOut.of(r)
+                                 for r in invites.of_team(session, me, team_id)])
+
+
+@router.delete("/teams/{team_id}/invites/{invite_id}", status_code=status.HTTP_204_NO_CONTENT)
+def revoke_invite(team_id: str, invite_id: str, session: SessionDep,
+                  me: CurrentUser) -> Response:
+    invites.revoke(session, me, team_id, invite_id)
+    session.commit()
+    return Response(status_code=status.HTTP_204_NO_CONTENT)
 
 
 def _joined(session, me, row) -> AcceptOut:

@@ -112,8 +112,9 @@ class InviteIn(RequestModel):
 
 
 class InviteOut(BaseModel):
-    """A link (``token``, ``url``, ``role``, ``expires_at``) or an invite addressed to an
-    e-mail address (``email``, ``role``, ``expires_at``), waiting for its holder's answer."""
+    """A link (``id``, ``token``, ``url``, ``role``, ``expires_at``) or an invite addressed
+    to an e-mail address (``id``, ``email``, ``role``, ``expires_at``), waiting for its
+    holder's answer."""
 
     invite: dict[str, Any]
 

@@ -8,7 +8,7 @@ from typing import Literal
 from pydantic import BaseModel
 
 from backend.api.schemas.accounts import TeamBrief, UserOut
-from backend.db.models import Role
+from backend.db.models import Invite, Role
 from backend.services.invites import PendingInvite
 from backend.services.shares import ShareView
 
@@ -61,3 +61,22 @@ class PendingInviteOut(BaseModel):
 
 class PendingInvitePage(BaseModel):
     items: list[PendingInviteOut]
+
+
+class TeamInviteOut(BaseModel):
+    """An open invite of the team: addressed (``email``) or a link (``email`` null)."""
+
+    id: str
+    email: str | None
+    role: Role
+    created_at: datetime
+    expires_at: datetime
+
+    @classmethod
+    def of(cls, row: Invite) -> TeamInviteOut:
+        return cls(id=row.id, email=row.email, role=row.role, created_at=row.created_at,
+                   expires_at=row.expires_at)
+
+
+class TeamInvitePage(BaseModel):
+    items: list[TeamInviteOut]

@@ -11,6 +11,7 @@ const ACTIONS = {
   "member.added": "added", "member.joined": "joined", "member.role": "changed the role of",
   "member.removed": "removed", "member.left": "left the team", "invite.created": "created an invite link",
   "invite.emailed": "sent an invitation to", "invite.declined": "declined the invitation",
+  "invite.revoked": "revoked the invitation of",
   "library.created": "created the library", "library.renamed": "renamed the library",
   "library.deleted": "deleted the library", "library.shared": "shared the library",
   "library.shared_with_us": "shared with the team the library", "library.unshared": "stopped sharing the library",
@@ -46,6 +47,7 @@ class PcTeamAudit extends HTMLElement {
     const d = entry.details || {};
     if (NO_SUBJECT.has(entry.action)) return "";
     if (entry.action === "invite.emailed") return d.email || "";
+    if (entry.action === "invite.revoked") return d.email || "a link";
     if (entry.subject_type === "user") return this.names.get(entry.subject_id) || d.email || "a former member";
     if (entry.subject_type === "library") return d.name || this.libraryNames.get(entry.subject_id) || "";
     if (entry.subject_type === "photo") return d.name || "";

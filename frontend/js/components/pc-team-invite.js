@@ -1,7 +1,8 @@
 // <pc-team-invite team-id="…">: an owner's invite form. With an e-mail address it invites
 // whoever holds (or signs up with) it: they see the invitation and accept or decline it, and
 // the answer is the same whether or not the address has an account. Without one it makes a
-// link anyone can use once, shown with a Copy button. Fires a bubbling "pc-team-changed".
+// link anyone can use once, shown with a Copy button. Below, the open invites, each with
+// Revoke. Fires a bubbling "pc-team-changed".
 import { formatDate, formField, h } from "../ui.js";
 import { api } from "../api.js";
 
@@ -27,8 +28,42 @@ class PcTeamInvite extends HTMLElement {
       h("div", { class: "form-field" }, h("label", { for: "invite-role" }, "Role"), this.roleSelect),
       h("div", { class: "card-actions" }, h("button", { type: "submit", class: "primary" }, "Send invitation"), link),
       this.result);
+    this.openList = h("ul", { class: "share-list open-invites", "aria-label": "Open invitations" });
+    this.openBox = h("div", { hidden: true }, h("h3", null, "Open invitations"), this.openList);
+    this.form.append(this.openBox);
     this.form.addEventListener("submit", (event) => { event.preventDefault(); this.invite(true); });
     this.replaceChildren(this.form);
+    this.refresh();
+  }
+
+  /** Fetch the open invites again. */
+  async refresh() {
+    try {
+      const { items } = await api(`/teams/${this.teamId}/invites`);
+      this.openList.replaceChildren(...items.map((invite) => this.openInvite(invite)));
+      this.openBox.hidden = !items.length;
+    } catch (error) {
+      this.result.replaceChildren(h("p", { class: "form-error", role: "alert" }, error.message));
+    }
+  }
+
+  openInvite(invite) {
+    const what = invite.email || "a link";
+    return h("li", { dataset: { inviteId: invite.id } },
+      h("span", null, what, h("span", { class: "muted small" }, ` · ${invite.role} · until ${formatDate(invite.expires_at)}`)),
+      h("button", { type: "button", class: "ghost danger", "aria-label": `Revoke the invitation of ${what}`,
+        onclick: () => this.revoke(invite, what) }, "Revoke"));
+  }
+
+  async revoke(invite, what) {
+    try {
+      await api(`/teams/${this.teamId}/invites/${invite.id}`, { method: "DELETE" });
+      this.result.replaceChildren(h("p", null, `Revoked the invitation of ${what}.`));
+      this.dispatchEvent(new CustomEvent("pc-team-changed", { bubbles: true }));
+    } catch (error) {
+      this.result.replaceChildren(h("p", { class: "form-error", role: "alert" }, error.message));
+    }
+    await this.refresh();
   }
 
   get teamId() { return this.getAttribute("team-id"); }
@@ -47,6 +82,7 @@ class PcTeamInvite extends HTMLElement {
         json: { email: byEmail ? address : null, role: this.roleSelect.value } });
       if (byEmail) this.sent(answer.invite);
       else this.linkMade(answer.invite);
+      this.refresh();
       this.dispatchEvent(new CustomEvent("pc-team-changed", { bubbles: true }));
     } catch (error) {
       if (byEmail && error.details && error.details.field === "email") {

@@ -289,6 +289,11 @@ def _my_invite(w, role):
     return {"invite_id": make_addressed_invite(w, role)}, {}
 
 
+def _team_invite(w, role):
+    answer = w.as_("owner").post(f"/teams/{w.ids['team']}/invites", json={"role": "viewer"})
+    return {"team_id": w.ids["team"], "invite_id": answer.json()["invite"]["id"]}, {}
+
+
 def _offer(w, role):
     return {"team_id": w.ids["team"], "library_id": make_offer(w)}, {}
 
@@ -347,6 +352,8 @@ TABLE: dict[tuple[str, str], tuple[dict[str, Any], Prepare]] = {
         team_id="team", _options={"json": {"role": "viewer"}})),
     ("POST", "/invites/accept"): (SIGNED_IN, _accept),
     ("GET", "/invites"): (SIGNED_IN, fixed()),
+    ("GET", "/teams/{team_id}/invites"): (TEAM_OWN, fixed(team_id="team")),
+    ("DELETE", "/teams/{team_id}/invites/{invite_id}"): (TEAM_OWN, _team_invite),
     ("POST", "/invites/{invite_id}/accept"): ({**SIGNED_IN, "owner": 404}, _my_invite),
     ("POST", "/invites/{invite_id}/decline"): ({**SIGNED_IN, "owner": 404}, _my_invite),
     ("GET", "/teams/{team_id}/shares"): (TEAM_READ, fixed(team_id="team")),
