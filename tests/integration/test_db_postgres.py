@@ -87,7 +87,8 @@ def test_downgrade_and_upgrade_again(migrated: sa.Engine, schema_url: str) -> No
     assert set(sa.inspect(migrated).get_table_names()) == TABLES | {"alembic_version"}
 
 
-def test_revision_0004_backfills_collage_teams_and_keeps_old_shares(database_url: str) -> None:
+def test_the_consent_revision_backfills_collage_teams_and_keeps_old_shares(
+        database_url: str) -> None:
     from tests.unit.backend.db.test_migrations import check_consent_backfill
 
     with throwaway_schema(database_url) as url:

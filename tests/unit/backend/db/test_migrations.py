@@ -58,10 +58,18 @@ def test_migrated_sqlite_keeps_foreign_keys_on_and_uses_wal(engine: sa.Engine) -
         assert connection.exec_driver_sql("PRAGMA journal_mode").scalar_one() == "wal"
 
 
+def _revision_before(module_name: str) -> str:
+    """The revision a migration (found by its file name, whatever its number) revises."""
+    scripts = ScriptDirectory.from_config(alembic_config())
+    found = next(r for r in scripts.walk_revisions() if module_name in r.path)
+    return found.down_revision
+
+
 def check_consent_backfill(url: str) -> None:
-    """Revision 0004 on data made at 0003: old shares stay accepted; each collage gets the
-    team its creator used the library through (own team, else a shared one, else none)."""
-    upgrade(url, "0003")
+    """The consent revision on data made before it: old shares stay accepted; each collage
+    gets the team its creator used the library through (own team, else a shared one, else
+    none)."""
+    upgrade(url, _revision_before("consented_shares_and_invites"))
     engine = create_engine_for(url)
     now = "2026-12-01 10:00:00"
     rows = {
@@ -102,5 +110,5 @@ def check_consent_backfill(url: str) -> None:
     assert accepted is not None
 
 
-def test_revision_0004_backfills_collage_teams_and_keeps_old_shares(sqlite_url: str) -> None:
+def test_the_consent_revision_backfills_collage_teams_and_keeps_old_shares(sqlite_url: str) -> None:
     check_consent_backfill(sqlite_url)
