@@ -23,7 +23,7 @@ from backend.services.access import Action, Principal
 from backend.services.errors import Conflict, InvalidInput, NotFound
 from backend.services.job_lease import mark_finished, now
 from backend.settings import Settings
-from worker.engine.params import PRESETS, json_schema, make_params
+from worker.engine.params import PRESETS, Params, json_schema, library_size_problem, make_params
 
 MIN_PHOTOS = 2
 _PARAMETER = re.compile(r"parameter '(\w+)'")
@@ -77,6 +77,10 @@ def create_collage(session: Session, principal: Principal, settings: Settings,
         msg = (f"library {library.name!r} has {indexed} indexed photo(s); a collage needs at "
                f"least {MIN_PHOTOS}: upload more photos first")
         raise Conflict(msg, code="library_too_small", details={"field": "library_id"})
+    problem = library_size_problem(Params(**params), (target.height, target.width),
+                                   indexed + pending)
+    if problem is not None:
+        raise Conflict(problem, code="library_too_small", details={"field": "max_uses"})
     if request.seed is not None and not 0 <= request.seed < 2**63:
         raise InvalidInput("seed must be in [0, 2**63)", code="invalid_parameter",
                            details={"parameter": "seed"})
@@ -85,6 +89,7 @@ def create_collage(session: Session, principal: Principal, settings: Settings,
     job = Collage(library_id=library.id, params=params, preset=request.preset, seed=seed,
                   target_key=target.key, target_id=target.id, parent_id=parent_id,
                   created_by=principal.user_id, enqueued_at=now(),
+                  team_id=access.collage_team(session, principal, library),
                   levels=int(params["levels"]))
     session.add(job)
     session.flush()

@@ -78,6 +78,14 @@ def test_collage_errors(client: TestClient, library_id: str, photos_uploaded: st
     empty = client.post("/libraries", json={"name": "Empty"}).json()["id"]
     too_small = post_collage(client, empty)
     assert too_small.status_code == 409 and error_of(too_small)["code"] == "library_too_small"
+    # 4 photos cannot fill the tiles once each: refused before the job exists, in words
+    # that say what to do
+    before = client.get("/collages").json()["total"]
+    once = post_collage(client, photos_uploaded, params={"size": 256, "max_uses": 1})
+    assert once.status_code == 409 and error_of(once)["details"]["field"] == "max_uses"
+    assert "this library has 4" in error_of(once)["message"]
+    assert "allow each photo" in error_of(once)["message"]
+    assert client.get("/collages").json()["total"] == before
     not_image = client.post("/collages", data={"library_id": photos_uploaded},
                             files={"target": ("t.jpg", b"GIF89a-broken", "image/jpeg")})
     assert not_image.status_code == 422 and error_of(not_image)["details"]["field"] == "target"
