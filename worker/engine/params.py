@@ -150,7 +150,7 @@ class Params:
 PRESETS: dict[str, dict[str, Any]] = {
     # few, large tiles; most of each photo kept; gentle correction
     "discernible": {"initial_tiles": 7.0, "s_roi": 1.3, "levels": 2, "refine_fraction": 0.2,
-                    "post_strength": 0.8, "detail_amount": 0.3},
+                    "post_strength": 0.8, "detail_amount": 0.3, "w_content": 5.0},
     "balanced": {},
     # more tiles, more positions to choose from, more refinement
     "accurate": {"initial_tiles": 14.0, "s_roi": 2.0, "levels": 3, "refine_fraction": 0.35,
