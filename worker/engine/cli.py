@@ -198,6 +198,9 @@ def _report(summary: IndexSummary, store: Path) -> None:
         f"{summary.removed} removed, {len(summary.rejected)} rejected "
         f"in {summary.elapsed:.1f} s; {summary.photos} photos in {store}"
     )
+    if summary.upgraded:
+        print(f"upgraded the store: computed the SIFT features of {summary.upgraded} photo(s) "
+              "indexed by an older version")
 
 
 def _run_index(sources: Mapping[str, Path], store: Path, args: argparse.Namespace) -> int:
@@ -338,6 +341,9 @@ def _make_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     parser.add_argument("--workers", type=_positive_int, default=min(2, os.cpu_count() or 1),
                         metavar="N", help="matching processes (default %(default)s)")
+    parser.add_argument("--no-discernibility", dest="discernibility", action="store_false",
+                        help="skip the discernibility measure (a few seconds after the "
+                        "collage is written)")
 
 
 def _open_library(path: Path, args: argparse.Namespace):
@@ -384,13 +390,12 @@ def _collage_events(args, target, library, params, runner):
             bar.close()
 
 
-def _write_outputs(out: Path, events, args, params) -> dict:
-    """OUT.png plus, in the folder beside it, every pass, the label map and collage.json."""
-    import json
-
+def _write_outputs(out: Path, events, args, params):
+    """OUT.png plus, in the folder beside it, every pass, the label map and collage.json;
+    returns the plan and the pipeline's ``Finished`` event."""
     import numpy as np
 
-    from worker.engine.io import atomic_open, atomic_write_bytes, write_png
+    from worker.engine.io import atomic_open, write_png
     from worker.engine.visualise import error_heatmap
 
     folder = out.with_suffix("")
@@ -426,11 +431,39 @@ def _write_outputs(out: Path, events, args, params) -> dict:
                           "correction": "correction.npy", "strength": "strength.npy",
                           "uncorrected": "uncorrected.png"},
             })
-            atomic_write_bytes(folder / "collage.json",
-                               json.dumps(plan, indent=1, default=float).encode())
-            return plan
+            _write_plan(folder, plan)
+            return plan, event
     msg = "the pipeline ended without a result"
     raise RuntimeError(msg)
+
+
+def _write_plan(folder: Path, plan: dict) -> None:
+    import json
+
+    from worker.engine.io import atomic_write_bytes
+
+    atomic_write_bytes(folder / "collage.json", json.dumps(plan, indent=1, default=float).encode())
+
+
+def _measure(plan: dict, finished, library, folder: Path) -> None:
+    """Add the discernibility measure to the plan and rewrite collage.json (the collage
+    itself is written before: the measure takes a few seconds)."""
+    from worker.engine.discernibility import measure_collage, tile_verdicts
+    from worker.engine.recognition import MissingFeaturesError
+
+    print("measuring discernibility", file=sys.stderr)
+    try:
+        measured = measure_collage(plan, finished.labels, finished.correction,
+                                   finished.strength, library)
+    except MissingFeaturesError as exc:
+        print(f"photocollage make: discernibility not measured: {exc}", file=sys.stderr)
+        plan["metrics"]["discernibility"] = None
+    else:
+        plan["metrics"]["discernibility"] = measured.metrics
+        plan["timings"]["discernibility"] = measured.seconds["total"]
+        for tile, verdict in zip(plan["tiles"], tile_verdicts(measured), strict=True):
+            tile["discernible"] = verdict
+    _write_plan(folder, plan)
 
 
 @subcommand("make", help="make a collage of TARGET from a photo library",
@@ -459,20 +492,31 @@ def _make(args: argparse.Namespace) -> int:
     try:
         runner = executor_runner(pool, str(library.root)) if pool else None
         events = _collage_events(args, target, library, params, runner)
-        plan = _write_outputs(args.output, events, args, params)
+        plan, finished = _write_outputs(args.output, events, args, params)
     except ValueError as exc:
         print(f"photocollage make: {exc}", file=sys.stderr)
         return EXIT_FAILED
     finally:
         if pool is not None:
             pool.shutdown(cancel_futures=True)
+    if args.discernibility:
+        _measure(plan, finished, library, args.output.with_suffix(""))
     m = plan["metrics"]
     print(f"{args.output} ({plan['size'][1]}x{plan['size'][0]}, {len(plan['tiles'])} tiles, "
           f"{m['tiles']['distinct_photos']} distinct photos): PSNR-Y at 2% "
           f"{m['accuracy']['psnr_y']['0.02']:.1f} dB (uncorrected "
-          f"{m['uncorrected']['psnr_y']['0.02']:.1f} dB); passes and plan in "
-          f"{args.output.with_suffix('')}/")
+          f"{m['uncorrected']['psnr_y']['0.02']:.1f} dB){_discernible_text(m)}; passes and "
+          f"plan in {args.output.with_suffix('')}/")
     return EXIT_OK
+
+
+def _discernible_text(metrics: dict) -> str:
+    """``, 84% of the area recognisable (uncorrected 88%)`` or nothing if not measured."""
+    measured = metrics.get("discernibility")
+    if not measured:
+        return ""
+    return (f", {measured['corrected']['area_share']:.0%} of the area in tiles whose photo "
+            f"can be recognised (uncorrected {measured['uncorrected']['area_share']:.0%})")
 
 
 # --------------------------------------------------------------------------- render
@@ -494,8 +538,8 @@ def _render(args: argparse.Namespace) -> int:
     import numpy as np
     from PIL import Image
 
-    from worker.engine.io import ImageDecodeError, read_image, write_png
-    from worker.engine.render import render
+    from worker.engine.io import write_png
+    from worker.engine.render import library_loader, render
     from worker.engine.store import Library
 
     try:
@@ -510,18 +554,7 @@ def _render(args: argparse.Namespace) -> int:
         print(f"photocollage render: cannot read the plan {args.plan}: {exc}", file=sys.stderr)
         return EXIT_FAILED
     fallbacks: list[str] = []
-
-    def load_photo(tile, shape):
-        index = library.index_of(tile["photo"]["sha256"])
-        source = library.source_path(index)
-        if source is not None:
-            try:
-                return read_image(source, min_long_side=max(shape))
-            except ImageDecodeError:
-                pass
-        fallbacks.append(tile["photo"]["name"])
-        return library.preview(index)
-
+    load_photo = library_loader(library, fallbacks)
     image = render(plan, labels, correction, strength, load_photo, size=args.size)
     write_png(args.output, image)
     if fallbacks:

@@ -6,6 +6,12 @@ set of files: only new content is decoded, described once
 committed in batches. It reports what it does as :data:`IndexEvent` values; it
 never prints. :func:`index_folder` does the same for every image under a folder
 (:func:`find_images`).
+
+Besides the descriptors, every photo gets its per-photo maps
+(:data:`MAPS`: the SIFT features of :mod:`worker.engine.recognition`, from its
+preview). A store indexed before a map existed (or with another version of
+it) is upgraded by the next update: only the missing maps are computed, from
+the stored previews (or, where a preview is unreadable, from the original).
 """
 
 from __future__ import annotations
@@ -28,7 +34,11 @@ from worker.engine.io import (
     is_image_name,
 )
 from worker.engine.parallel import process_pool
+from worker.engine.recognition import MAP_NAME, SIFT_VERSION, encode_features, features_of_jpeg
 from worker.engine.store import PhotoRecord, StoreWriter, photo_file
+
+#: The per-photo maps the index computes: name -> descriptor version.
+MAPS = {MAP_NAME: SIFT_VERSION}
 
 __all__ = [
     "FileDuplicate",
@@ -38,6 +48,7 @@ __all__ = [
     "IndexProgress",
     "IndexStarted",
     "IndexSummary",
+    "MapsUpgraded",
     "find_images",
     "index_folder",
     "update_index",
@@ -57,7 +68,8 @@ class IndexSummary:
     content; ``duplicates``: same content as another indexed name, stored
     once; ``removed``: names no longer among the sources; ``rejected``:
     ``(name, reason)`` of unusable files; ``photos``: distinct photos in the
-    store afterwards.
+    store afterwards; ``upgraded``: photos of an older store whose missing
+    maps were computed.
     """
 
     added: int
@@ -68,6 +80,7 @@ class IndexSummary:
     rejected: tuple[tuple[str, str], ...]
     photos: int
     elapsed: float
+    upgraded: int = 0
 
 
 @dataclass(frozen=True, slots=True)
@@ -115,7 +128,20 @@ class IndexFinished:
     type: Literal["index.finished"] = field(default="index.finished", init=False)
 
 
-IndexEvent = IndexStarted | IndexProgress | FileRejected | FileDuplicate | IndexFinished
+@dataclass(frozen=True, slots=True)
+class MapsUpgraded:
+    """The store lacked map ``map`` for ``photos`` photos (indexed by an older version):
+    ``computed`` of them got it from their stored previews or originals; the others are
+    reported as :class:`FileRejected` and dropped."""
+
+    map: str
+    photos: int
+    computed: int
+    type: Literal["index.upgraded"] = field(default="index.upgraded", init=False)
+
+
+IndexEvent = (IndexStarted | IndexProgress | FileRejected | FileDuplicate | MapsUpgraded
+              | IndexFinished)
 
 
 # --------------------------------------------------------------------------- worker side
@@ -158,15 +184,55 @@ def _describe_task(path: str, sha256: str, store: str, max_pixels: int) -> _Desc
     except MemoryError:
         return _Described(sha256, None, "out of memory while decoding")
     root = Path(store)
-    for kind, payload in (("thumb", descriptor.thumbnail), ("preview", descriptor.preview)):
+    _write_photo_files(root, sha256, {"thumb": descriptor.thumbnail,
+                                      "preview": descriptor.preview})
+    maps = _write_maps(root, sha256, descriptor.preview)
+    record = PhotoRecord(sha256, descriptor.pyramid, descriptor.hist,
+                         descriptor.height, descriptor.width, maps)
+    return _Described(sha256, record, None)
+
+
+def _write_photo_files(root: Path, sha256: str, payloads: Mapping[str, bytes]) -> None:
+    """Write a photo's files into the store (``kind -> bytes``, see ``photo_file``)."""
+    for kind, payload in payloads.items():
         target = photo_file(root, sha256, kind)
         if not target.parent.is_dir():  # a stat is much cheaper than mkdir(exist_ok=True)
             target.parent.mkdir(parents=True, exist_ok=True)
         # The data is fsync'ed here; the directory entry is committed with the manifest.
         atomic_write_bytes(target, payload, sync_dir=False)
-    record = PhotoRecord(sha256, descriptor.pyramid, descriptor.hist,
-                         descriptor.height, descriptor.width)
-    return _Described(sha256, record, None)
+
+
+def _write_maps(root: Path, sha256: str, preview: bytes) -> dict[str, int]:
+    """Compute and write the photo's maps (:data:`MAPS`) from its preview JPEG."""
+    features = features_of_jpeg(preview)
+    _write_photo_files(root, sha256, {MAP_NAME: encode_features(features)})
+    return {MAP_NAME: len(features)}
+
+
+def _map_task(sha256: str, store: str, sources: Sequence[str],
+              max_pixels: int) -> tuple[str, dict[str, int] | None, str | None]:
+    """The missing maps of a stored photo: from its preview, else from its original
+    (whose preview and thumbnail are then written again). ``(sha, maps, reason)``."""
+    root = Path(store)
+    try:
+        preview = photo_file(root, sha256, "preview").read_bytes()
+        return sha256, _write_maps(root, sha256, preview), None
+    except (OSError, ValueError) as exc:
+        problem = f"its stored preview is unreadable ({exc})"
+    for source in sources:
+        try:
+            data = Path(source).read_bytes()
+            if hashlib.sha256(data).hexdigest() != sha256:
+                continue
+            descriptor = describe_file(data, max_pixels=max_pixels)
+        except (OSError, ImageDecodeError, MemoryError):
+            continue
+        _write_photo_files(root, sha256, {"thumb": descriptor.thumbnail,
+                                          "preview": descriptor.preview})
+        return sha256, _write_maps(root, sha256, descriptor.preview), None
+    reason = (f"cannot upgrade the store: {problem} and the original file cannot be read "
+              "with the same content; add the photo again")
+    return sha256, None, reason
 
 
 def _make_pool(workers: int) -> ProcessPoolExecutor:
@@ -271,9 +337,10 @@ def _update(
 ) -> Iterator[IndexEvent]:
     started = time.perf_counter()
     rejected: list[tuple[str, str]] = []
-    counts = {"added": 0, "described": 0, "unchanged": 0, "duplicates": 0, "removed": 0}
+    counts = {"added": 0, "described": 0, "unchanged": 0, "duplicates": 0, "removed": 0,
+              "upgraded": 0}
     with StoreWriter.open(store, pyramid_sides=PYRAMID_SIDES, hist_windows=HIST_WINDOWS,
-                          compact_below=max(1, batch_size // 4)) as writer:
+                          maps=MAPS, compact_below=max(1, batch_size // 4)) as writer:
         candidates: list[_Candidate] = []
         cached_rejections: list[FileRejected] = []
         for name in sorted(sources):
@@ -310,10 +377,13 @@ def _update(
         yield IndexStarted(total=len(sources), to_process=len(candidates))
         yield from cached_rejections
 
-        executor = _make_pool(workers) if workers > 1 and candidates else None
+        busy = candidates or writer.missing_map(MAP_NAME)
+        executor = _make_pool(workers) if workers > 1 and busy else None
         try:
             yield from _process(candidates, writer, executor, rejected, counts,
                                 max_pixels=max_pixels, workers=workers, batch_size=batch_size)
+            yield from _upgrade(writer, executor, rejected, counts, max_pixels=max_pixels,
+                                window=4 * workers)
         except BaseException:
             if executor is not None:
                 executor.shutdown(wait=False, cancel_futures=True)
@@ -325,7 +395,7 @@ def _update(
             added=counts["added"], described=counts["described"],
             unchanged=counts["unchanged"], duplicates=counts["duplicates"],
             removed=counts["removed"], rejected=tuple(rejected), photos=len(writer),
-            elapsed=time.perf_counter() - started,
+            elapsed=time.perf_counter() - started, upgraded=counts["upgraded"],
         )
     yield IndexFinished(summary)
 
@@ -414,6 +484,42 @@ def _process(
             _commit(writer, staged)
             staged = []
     _commit(writer, staged)
+
+
+def _upgrade(
+    writer: StoreWriter,
+    executor: Executor | None,
+    rejected: list[tuple[str, str]],
+    counts: dict[str, int],
+    *,
+    max_pixels: int,
+    window: int,
+) -> Iterator[IndexEvent]:
+    """Compute the maps the stored photos lack (a store of an older version)."""
+    missing = writer.missing_map(MAP_NAME)
+    if not missing:
+        return
+    jobs = []
+    for sha in missing:
+        names = writer.photo_names(sha) or []
+        jobs.append((sha, str(writer.root), [writer.files[n]["source"] for n in names],
+                     max_pixels))
+    written: dict[str, int] = {}
+    for sha, maps, reason in _ordered_map(executor, _map_task, jobs, window=window):
+        if maps is not None:
+            written[sha] = maps[MAP_NAME]
+            continue
+        assert reason is not None
+        for name in writer.photo_names(sha) or []:
+            known = writer.files[name]
+            rejected.append((name, reason))
+            writer.set_rejected(name, size=known["size"], mtime_ns=known["mtime_ns"],
+                                max_pixels=max_pixels, reason=reason)
+            yield FileRejected(name, reason)
+    writer.set_maps(MAP_NAME, written)
+    writer.commit()
+    counts["upgraded"] += len(written)
+    yield MapsUpgraded(MAP_NAME, len(missing), len(written))
 
 
 def _commit(writer: StoreWriter, staged: list[tuple[PhotoRecord, list[_Candidate]]]) -> None:

@@ -34,6 +34,7 @@ __all__ = [
     "accuracy_at_distance",
     "collage_metrics",
     "detail_correlation",
+    "discernibility_shares",
     "tile_statistics",
     "viewing_blur",
 ]
@@ -604,3 +605,59 @@ def collage_metrics(
             "p10": float(np.percentile(correlation, 10)),
         }
     return metrics
+
+
+def discernibility_shares(
+    recognised: np.ndarray,
+    labels: np.ndarray,
+    levels: np.ndarray,
+) -> dict[str, Any]:
+    """Shares of a collage in tiles whose source photo can be recognised.
+
+    Parameters
+    ----------
+    recognised : (K,) bool ndarray
+        Per tile, whether its photo was found again from what it shows
+        (:func:`worker.engine.recognition.recognise_tiles`).
+    labels : (H, W) int ndarray
+        Tile index of every pixel, in ``[0, K)``: a tile's area is its pixel count.
+    levels : (K,) int ndarray
+        The refinement level that made each tile (0 = the first tiling).
+
+    Returns
+    -------
+    dict
+        ``area_share`` (share of the collage's pixels in recognised tiles),
+        ``tile_share``, ``tiles``, ``recognised_tiles`` and ``levels``: per level
+        (``"0"``, ``"1"``...) the same ``area_share`` (of that level's own area),
+        ``tile_share``, ``tiles``, ``recognised_tiles``, and ``collage_share`` (the
+        share of the collage's area in that level's tiles), so that the sum over the
+        levels of ``area_share * collage_share`` is the collage's ``area_share``.
+    """
+    _check_labels(labels)
+    recognised = np.asarray(recognised, dtype=bool)
+    levels = np.asarray(levels)
+    count = recognised.size
+    if levels.shape != (count,) or count == 0 or labels.max() >= count:
+        msg = (f"recognised and levels must be (K,) arrays over the labels' tiles, got "
+               f"{recognised.shape} and {levels.shape} for labels up to {labels.max()}")
+        raise ValueError(msg)
+    areas = np.bincount(labels.ravel(), minlength=count).astype(np.float64)
+    total = float(areas.sum())
+
+    def shares(selected: np.ndarray) -> dict[str, Any]:
+        area = float(areas[selected].sum())
+        return {
+            "area_share": float(areas[selected & recognised].sum() / area) if area else 0.0,
+            "tile_share": float(np.mean(recognised[selected])) if selected.any() else 0.0,
+            "tiles": int(np.count_nonzero(selected)),
+            "recognised_tiles": int(np.count_nonzero(selected & recognised)),
+        }
+
+    every = np.ones(count, dtype=bool)
+    by_level = {}
+    for level in np.unique(levels):
+        selected = levels == level
+        by_level[str(int(level))] = {**shares(selected),
+                                     "collage_share": float(areas[selected].sum() / total)}
+    return {**shares(every), "levels": by_level}

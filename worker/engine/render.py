@@ -22,9 +22,30 @@ import numpy as np
 
 from .compositing import feather_weights
 
-__all__ = ["render_strips", "render"]
+__all__ = ["library_loader", "render_strips", "render", "upsample"]
 
 PhotoLoader = Callable[[Mapping[str, Any], tuple[int, int]], np.ndarray]
+
+
+def library_loader(library, fallbacks: list[str] | None = None) -> PhotoLoader:
+    """A :data:`PhotoLoader` of a ``store.Library``: each tile's original photo, decoded
+    just large enough, or its preview when the original is gone or unreadable (its name
+    is then appended to ``fallbacks``)."""
+    from .io import ImageDecodeError, read_image
+
+    def load_photo(tile: Mapping[str, Any], shape: tuple[int, int]) -> np.ndarray:
+        index = library.index_of(tile["photo"]["sha256"])
+        source = library.source_path(index)
+        if source is not None:
+            try:
+                return read_image(source, min_long_side=max(shape))
+            except (ImageDecodeError, OSError):
+                pass
+        if fallbacks is not None:
+            fallbacks.append(tile["photo"]["name"])
+        return library.preview(index)
+
+    return load_photo
 
 
 def _remap(image: np.ndarray, rows: np.ndarray, cols: np.ndarray, factor: float,
@@ -36,6 +57,16 @@ def _remap(image: np.ndarray, rows: np.ndarray, cols: np.ndarray, factor: float,
     grid_x, grid_y = np.meshgrid(map_x, map_y)
     return cv2.remap(np.ascontiguousarray(image, dtype=np.float32), grid_x, grid_y,
                      interpolation=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+
+
+def upsample(layer: np.ndarray, size: int) -> np.ndarray:
+    """A working-resolution ``(H, W[, C])`` float layer resampled bilinearly to the print
+    of long side ``size``, exactly as :func:`render_strips` resamples the correction."""
+    height, width = layer.shape[:2]
+    factor = size / max(height, width)
+    rows = np.arange(round(height * factor))
+    cols = np.arange(round(width * factor))
+    return _remap(layer, rows, cols, factor, (0, 0))
 
 
 def render_strips(

@@ -6,6 +6,7 @@ Layout (ALGORITHM.md section 2: everything matching needs, computed once)::
     STORE/segments/seg-<id>.bin       packed uint8 (h, w, 4) pyramids of a batch of photos
     STORE/segments/seg-<id>.hist.npy  (n, W, 4, 8) float32 local-mean histograms of that batch
     STORE/photos/<sha[:2]>/<sha>.thumb.jpg, <sha>.preview.jpg
+    STORE/photos/<sha[:2]>/<sha>.<map>.npz  per-photo maps (``sift``: recognition.py)
     STORE/.lock                       fcntl.flock: one writer at a time
     STORE/.writing                    present while a writer runs (a crash leaves it behind)
 
@@ -14,7 +15,11 @@ manifest.json holds ``format``, the descriptor parameters (``pyramid_sides``,
 ``photos`` (sha256 -> segment, row, offset, shapes, width, height, names),
 ``files`` (relative name -> size, mtime_ns, sha256, source) and
 ``rejected`` (name -> size, mtime_ns, max_pixels, reason: bad files are not
-decoded again while unchanged).
+decoded again while unchanged) and ``maps`` (map name -> descriptor version of
+the per-photo map files; a photo's entry lists, under ``maps``, the maps it
+has). Format 1 had no maps: a writer opening it upgrades it in place (its
+photos then lack every map until the indexer computes them,
+:meth:`StoreWriter.missing_map`), and a reader reads it as such.
 
 A photo is identified by the SHA-256 of its file's bytes. Its pyramid levels
 lie back to back at ``offset`` in its segment, level ``k`` of shape
@@ -35,7 +40,7 @@ import json
 import os
 import secrets
 from collections.abc import Iterable, Iterator, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Self
 
@@ -60,7 +65,9 @@ __all__ = [
     "quantise",
 ]
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+#: Formats this version reads (format 1: no per-photo maps, upgraded by the next writer).
+READABLE_FORMATS = (1, 2)
 MANIFEST = "manifest.json"
 SEGMENTS = "segments"
 PHOTOS = "photos"
@@ -125,12 +132,17 @@ def dequantise(quantised: np.ndarray) -> np.ndarray:
     return quantised.astype(np.float32) * _INV_SCALE - _OFFSET
 
 
+#: The files kept per photo beside the segments, by kind: file name suffix.
+PHOTO_FILES = {"thumb": "thumb.jpg", "preview": "preview.jpg", "sift": "sift.npz"}
+
+
 def photo_file(store: Path, sha256: str, kind: str) -> Path:
-    """Path of a photo's ``"thumb"`` or ``"preview"`` JPEG inside the store."""
-    if kind not in ("thumb", "preview"):
-        msg = f"kind must be 'thumb' or 'preview', got {kind!r}"
+    """Path of a photo's ``"thumb"`` or ``"preview"`` JPEG, or of one of its maps
+    (``"sift"``), inside the store."""
+    if kind not in PHOTO_FILES:
+        msg = f"kind must be one of {', '.join(map(repr, PHOTO_FILES))}, got {kind!r}"
         raise ValueError(msg)
-    return Path(store) / PHOTOS / sha256[:2] / f"{sha256}.{kind}.jpg"
+    return Path(store) / PHOTOS / sha256[:2] / f"{sha256}.{PHOTO_FILES[kind]}"
 
 
 def _segment_paths(store: Path, segment: str) -> tuple[Path, Path]:
@@ -156,14 +168,32 @@ def _read_manifest(store: Path) -> dict[str, Any]:
     except (OSError, ValueError) as exc:
         msg = f"unreadable photo store manifest {path}: {exc}"
         raise StoreError(msg) from exc
-    if not isinstance(manifest, dict) or manifest.get("format") != FORMAT_VERSION:
+    if not isinstance(manifest, dict) or manifest.get("format") not in READABLE_FORMATS:
         found = manifest.get("format") if isinstance(manifest, dict) else None
-        msg = f"photo store {store} has format {found!r}, this version reads {FORMAT_VERSION}"
+        msg = (f"photo store {store} has format {found!r}, this version reads "
+               f"{' and '.join(map(str, READABLE_FORMATS))}")
         raise StoreError(msg)
+    manifest.setdefault("maps", {})
     return manifest
 
 
 # --------------------------------------------------------------------------- write side
+
+
+def _upgrade_maps(manifest: dict[str, Any], maps: Mapping[str, int]) -> bool:
+    """Bring a manifest to this format: record the maps' versions, drop stale maps from
+    the photos. Returns whether anything changed."""
+    changed = manifest.get("format") != FORMAT_VERSION
+    manifest["format"] = FORMAT_VERSION
+    recorded = manifest.setdefault("maps", {})
+    for name, version in maps.items():
+        if recorded.get(name) == version:
+            continue
+        recorded[name] = int(version)
+        for entry in manifest["photos"].values():
+            entry.get("maps", {}).pop(name, None)
+        changed = True
+    return changed
 
 
 @dataclass(frozen=True, slots=True)
@@ -172,7 +202,8 @@ class PhotoRecord:
 
     ``pyramid`` holds the quantised ``(h, w, 4)`` uint8 levels, largest first;
     ``hist`` the ``(W, 4, 8)`` float32 histograms; ``height``/``width`` the
-    original's upright size.
+    original's upright size; ``maps`` the per-photo map files already written
+    (name -> a small int, e.g. the keypoint count).
     """
 
     sha256: str
@@ -180,6 +211,7 @@ class PhotoRecord:
     hist: np.ndarray
     height: int
     width: int
+    maps: Mapping[str, int] = field(default_factory=dict)
 
 
 class StoreWriter:
@@ -216,14 +248,18 @@ class StoreWriter:
         *,
         pyramid_sides: Sequence[int],
         hist_windows: Sequence[float],
+        maps: Mapping[str, int] | None = None,
         compact_below: int = 64,
     ) -> Iterator[Self]:
         """Lock the store at ``root`` (created if missing) and load its manifest.
 
         A store written with other descriptor parameters (pyramid sides,
         histogram windows, tau gain) is started afresh: its photos will be
-        described again and its old segments swept. ``compact_below``: at
-        :meth:`finish`, segments with fewer live photos than this are merged.
+        described again and its old segments swept. ``maps``: the per-photo
+        maps the caller computes, name -> descriptor version; a map recorded
+        with another version is dropped from every photo (see
+        :meth:`missing_map`). ``compact_below``: at :meth:`finish`, segments
+        with fewer live photos than this are merged.
         """
         root = Path(root)
         (root / SEGMENTS).mkdir(parents=True, exist_ok=True)
@@ -244,6 +280,7 @@ class StoreWriter:
                 "photos": {},
                 "files": {},
                 "rejected": {},
+                "maps": {},
             }
             try:
                 manifest = _read_manifest(root)
@@ -253,13 +290,14 @@ class StoreWriter:
                                                                "tau_gain")):
                 manifest = fresh
             manifest.setdefault("rejected", {})
+            upgraded = _upgrade_maps(manifest, dict(maps or {}))
             # After a crash or a reset, photo files may be left that no manifest refers to.
             sweep_photos = (root / WRITING).exists() or (
                 manifest is fresh and (root / MANIFEST).exists()
             )
             (root / WRITING).touch()
             writer = cls(root, manifest, lock_fd, compact_below=compact_below)
-            writer._dirty = manifest is fresh  # a new store gets a manifest even if left empty
+            writer._dirty = manifest is fresh or upgraded  # a new store gets a manifest
             writer._sweep(photos=sweep_photos)
             yield writer
             (root / WRITING).unlink(missing_ok=True)
@@ -310,7 +348,22 @@ class StoreWriter:
     def __len__(self) -> int:
         return sum(1 for entry in self._manifest["photos"].values() if entry["names"])
 
+    def missing_map(self, name: str) -> list[str]:
+        """The photos indexed under some name that lack the map ``name`` (sorted sha256)."""
+        return sorted(sha for sha, entry in self._manifest["photos"].items()
+                      if entry["names"] and name not in entry.get("maps", {}))
+
     # -- changing it
+
+    def set_maps(self, name: str, written: Mapping[str, int]) -> None:
+        """Record that the map ``name`` of each photo of ``written`` (sha256 -> info) is in
+        its file (already fsync'ed; its folder is synced here)."""
+        photos = self._manifest["photos"]
+        for folder in sorted({photo_file(self.root, sha, name).parent for sha in written}):
+            fsync_directory(folder)
+        for sha, info in written.items():
+            photos[sha].setdefault("maps", {})[name] = int(info)
+        self._dirty = bool(written) or self._dirty
 
     def set_file(self, name: str, *, size: int, mtime_ns: int, sha256: str, source: str) -> None:
         """Index file ``name`` as the stored photo ``sha256`` (which must exist)."""
@@ -372,6 +425,7 @@ class StoreWriter:
                 "width": int(record.width),
                 "height": int(record.height),
                 "names": [],
+                "maps": {name: int(info) for name, info in record.maps.items()},
             }
         self._dirty = True
 
@@ -437,7 +491,7 @@ class StoreWriter:
             for path in _segment_paths(self.root, seg):
                 path.unlink(missing_ok=True)
         for sha in dropped:
-            for kind in ("thumb", "preview"):
+            for kind in PHOTO_FILES:
                 photo_file(self.root, sha, kind).unlink(missing_ok=True)
         return dropped
 
@@ -499,6 +553,8 @@ class Library:
         self.hist: np.ndarray = hist
         self.hist_windows: tuple[float, ...] = tuple(manifest["hist_windows"])
         self.pyramid_sides: tuple[int, ...] = tuple(manifest["pyramid_sides"])
+        #: descriptor version of each per-photo map the store records (name -> version)
+        self.map_versions: dict[str, int] = dict(manifest.get("maps", {}))
         self.sizes: np.ndarray = np.array(
             [(photos[sha]["height"], photos[sha]["width"]) for sha in shas], dtype=np.int64
         ).reshape(len(shas), 2)
@@ -602,6 +658,14 @@ class Library:
     def preview(self, i: int) -> np.ndarray:
         """The preview decoded to ``(M, N, 3)`` float32 RGB in [0, 1]."""
         return read_image(self.preview_path(i))
+
+    def missing_map(self, name: str) -> list[int]:
+        """Indices of the photos without the per-photo map ``name`` (see :class:`StoreWriter`)."""
+        return [i for i, entry in enumerate(self._entries) if name not in entry.get("maps", {})]
+
+    def map_path(self, i: int, name: str) -> Path:
+        """The file of photo ``i``'s map ``name`` (e.g. ``"sift"``)."""
+        return photo_file(self.root, self.sha256[self._check(i)], name)
 
     def all_names(self, i: int) -> list[str]:
         """Every file name indexed with this photo's content (sorted)."""
