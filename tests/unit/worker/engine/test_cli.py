@@ -143,12 +143,17 @@ def test_make_writes_the_collage_its_passes_and_plan(
             assert (folder / name).is_file()
     labels = np.asarray(Image.open(folder / "labels.png"))
     assert labels.shape == (200, 200) and labels.max() == len(plan["tiles"]) - 1
-    assert set(plan["timings"]) >= {"features", "tiling", "matching", "compositing"}
+    assert set(plan["timings"]) >= {"features", "tiling", "matching", "compositing",
+                                     "discernibility"}
+    measured = plan["metrics"]["discernibility"]
+    assert measured["corrected"]["tiles"] == measured["uncorrected"]["tiles"] == len(plan["tiles"])
+    assert all(set(t["discernible"]) >= {"recognised", "recognised_uncorrected"}
+               for t in plan["tiles"])
     # two matching processes give the same collage, bit for bit
     out2 = tmp_path / "two" / "out.png"
     assert cli.main([*args[:5], str(out2), *args[6:], "--workers", "2"]) == 0
     np.testing.assert_array_equal(np.asarray(Image.open(out)), np.asarray(Image.open(out2)))
-    assert "PSNR-Y at 2%" in capsys.readouterr().out
+    assert "of the area in tiles whose photo can be recognised" in capsys.readouterr().out
 
 
 def test_make_refuses_bad_parameters_before_work(
@@ -183,3 +188,24 @@ def test_render_makes_a_print_from_the_originals(
     def sharpness(image):
         return float(np.abs(cv2.Laplacian(image.mean(axis=2), cv2.CV_32F)).mean())
     assert sharpness(print_image) > 1.3 * sharpness(enlarged)
+
+
+def test_make_on_a_store_without_sift_features_says_how_to_add_them(
+    tmp_path: Path, sample_store: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import shutil
+
+    store = tmp_path / "old-store"
+    shutil.copytree(sample_store, store)
+    manifest = json.loads((store / "manifest.json").read_text())
+    manifest["maps"] = {}
+    for entry in manifest["photos"].values():
+        entry["maps"] = {}
+    (store / "manifest.json").write_text(json.dumps(manifest))
+    out = tmp_path / "out.png"
+    assert cli.main(["make", str(_target(tmp_path)), "--library", str(store), "-o", str(out),
+                     "--size", "128", "--levels", "1", "--workers", "1"]) == 0
+    assert "discernibility not measured" in capsys.readouterr().err
+    plan = json.loads((out.with_suffix("") / "collage.json").read_text())
+    assert plan["metrics"]["discernibility"] is None
+    assert out.is_file()

@@ -320,3 +320,93 @@ def test_update_index_validates_its_arguments(tmp_path: Path) -> None:
         update_index({}, tmp_path, batch_size=0)
     summary, _ = _index({}, tmp_path / "store")
     assert summary.photos == 0
+
+
+# --------------------------------------------------------------------------- per-photo maps
+
+
+def _as_format_1(store: Path) -> None:
+    """Turn a store into what the version before per-photo maps wrote."""
+    manifest = json.loads((store / "manifest.json").read_text())
+    manifest["format"] = 1
+    del manifest["maps"]
+    for sha, entry in manifest["photos"].items():
+        del entry["maps"]
+        photo_file(store, sha, "sift").unlink()
+    (store / "manifest.json").write_text(json.dumps(manifest))
+
+
+def test_index_writes_each_photos_sift_features_from_its_preview(
+    tmp_path: Path, write_photos: WritePhotos
+) -> None:
+    from worker.engine.recognition import MAX_KEYPOINTS, decode_features, features_of_jpeg
+
+    store = tmp_path / "store"
+    _index(write_photos(2, size=(240, 320)), store)
+    library = Library.open(store)
+    assert library.missing_map("sift") == [] and library.map_versions == index.MAPS
+    for i, sha in enumerate(library.sha256):
+        stored = decode_features(library.map_path(i, "sift"))
+        expected = features_of_jpeg(photo_file(store, sha, "preview").read_bytes())
+        assert 0 < len(stored) <= MAX_KEYPOINTS
+        np.testing.assert_array_equal(stored.descriptors, expected.descriptors)
+
+
+def test_a_store_without_sift_features_is_upgraded_from_its_previews(
+    tmp_path: Path, write_photos: WritePhotos
+) -> None:
+    from worker.engine.recognition import FeatureIndex, MissingFeaturesError, decode_features
+
+    sources = write_photos(3, size=(240, 320))
+    store = tmp_path / "store"
+    _index(sources, store)
+    fresh = {sha: decode_features(photo_file(store, sha, "sift")).descriptors
+             for sha in Library.open(store).sha256}
+    _as_format_1(store)
+    old = Library.open(store)  # an old store still opens for matching...
+    assert old.missing_map("sift") == [0, 1, 2]
+    with pytest.raises(MissingFeaturesError, match="run `photocollage index` on it again"):
+        FeatureIndex.for_library(old)  # ...but cannot be measured
+    photo_file(store, old.sha256[0], "preview").unlink()  # this one comes from its original
+
+    summary, events = _index(sources, store)
+    assert [e for e in events if isinstance(e, index.MapsUpgraded)] == [
+        index.MapsUpgraded("sift", 3, 3)]
+    assert (summary.upgraded, summary.described, summary.unchanged) == (3, 0, 3)
+    assert json.loads((store / "manifest.json").read_text())["format"] == 2
+    library = Library.open(store)
+    assert library.missing_map("sift") == []
+    assert photo_file(store, old.sha256[0], "preview").is_file()
+    for i, sha in enumerate(library.sha256):  # the same features as a fresh index
+        np.testing.assert_array_equal(decode_features(library.map_path(i, "sift")).descriptors,
+                                      fresh[sha])
+    assert len(FeatureIndex.for_library(library)) == 3
+    summary, events = _index(sources, store)  # nothing left to upgrade
+    assert summary.upgraded == 0 and not any(isinstance(e, index.MapsUpgraded) for e in events)
+
+
+def test_an_upgrade_that_finds_neither_preview_nor_original_says_so(
+    tmp_path: Path, write_photos: WritePhotos
+) -> None:
+    sources = write_photos(3, size=(240, 320))
+    store = tmp_path / "store"
+    _index(sources, store)
+    _as_format_1(store)
+    library = Library.open(store)
+    lost = library.names[1]
+    photo_file(store, library.sha256[1], "preview").unlink()
+    # its original now holds other bytes, with the size and mtime the store knows
+    path = sources[lost]
+    stat = path.stat()
+    data = bytearray(path.read_bytes())
+    data[len(data) // 2] ^= 0xFF
+    path.write_bytes(bytes(data))
+    os.utime(path, ns=(stat.st_atime_ns, stat.st_mtime_ns))
+
+    summary, events = _index(sources, store)
+    rejected = [e for e in events if isinstance(e, FileRejected)]
+    assert [e.name for e in rejected] == [lost]
+    assert "cannot upgrade the store: its stored preview is unreadable" in rejected[0].reason
+    assert "add the photo again" in rejected[0].reason
+    assert summary.upgraded == 2 and summary.photos == 2
+    assert lost not in Library.open(store).names

@@ -326,3 +326,29 @@ def test_collage_metrics_bundle_is_strict_json(photo) -> None:
     assert full["accuracy_uncorrected"] == accuracy_at_distance(photo, target)
     text = strict_json(full)
     assert json.loads(text) == full
+
+
+# --- discernibility shares ------------------------------------------------------------
+
+
+def test_discernibility_shares_are_of_area_and_add_up_over_levels() -> None:
+    from worker.engine.metrics import discernibility_shares
+
+    labels = np.zeros((10, 10), np.int64)
+    labels[:, 5:] = 1          # tile 1: 50 px
+    labels[:2, :2] = 2         # tile 2: 4 px (cut out of tile 0: 46 px)
+    labels[8:, 8:] = 3         # tile 3: 4 px (cut out of tile 1: 46 px)
+    recognised = np.array([True, False, True, False])
+    levels = np.array([0, 0, 1, 1])
+    shares = discernibility_shares(recognised, labels, levels)
+    assert shares["area_share"] == pytest.approx(50 / 100)
+    assert shares["tile_share"] == 0.5
+    assert (shares["tiles"], shares["recognised_tiles"]) == (4, 2)
+    level0, level1 = shares["levels"]["0"], shares["levels"]["1"]
+    assert level0["area_share"] == pytest.approx(46 / 92)
+    assert level1["area_share"] == pytest.approx(4 / 8)
+    assert level0["collage_share"] + level1["collage_share"] == pytest.approx(1.0)
+    total = sum(v["area_share"] * v["collage_share"] for v in shares["levels"].values())
+    assert total == pytest.approx(shares["area_share"])
+    with pytest.raises(ValueError, match="recognised and levels"):
+        discernibility_shares(recognised[:3], labels, levels[:3])

@@ -265,3 +265,28 @@ def test_store_with_other_descriptor_parameters_starts_afresh(tmp_path: Path) ->
         writer.finish()
     assert not list((tmp_path / "segments").iterdir())
     assert not list((tmp_path / "photos").rglob("*.jpg"))
+
+
+def test_maps_of_another_version_are_dropped_and_files_go_with_their_photo(
+    tmp_path: Path,
+) -> None:
+    records = [_record(0), _record(1)]
+    with _open_writer(tmp_path, maps={"sift": 1}) as writer:
+        _add(writer, records, tmp_path)
+        assert writer.missing_map("sift") == sorted(r.sha256 for r in records)
+        for record in records:
+            photo_file(tmp_path, record.sha256, "sift").write_bytes(b"x")
+        writer.set_maps("sift", {r.sha256: 5 for r in records})
+        assert writer.missing_map("sift") == []
+        writer.finish()
+    library = Library.open(tmp_path)
+    assert library.missing_map("sift") == [] and library.map_versions == {"sift": 1}
+    with _open_writer(tmp_path, maps={"sift": 2}) as writer:  # a new version of the map
+        assert writer.missing_map("sift") == sorted(r.sha256 for r in records)
+        writer.forget_file(f"{records[0].sha256[:6]}.jpg")
+        writer.finish()
+    assert not photo_file(tmp_path, records[0].sha256, "sift").exists()
+    library = Library.open(tmp_path)
+    assert library.missing_map("sift") == [0] and library.map_versions == {"sift": 2}
+    with pytest.raises(ValueError, match="kind must be one of"):
+        photo_file(tmp_path, records[0].sha256, "nope")
