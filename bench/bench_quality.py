@@ -17,6 +17,9 @@ accurate), seed 0, the whole dev library (``bench/.cache/store-dev/``):
 Every system is scored with ``worker.engine.metrics``: PSNR-Y at 1/2/4% of the diagonal,
 CIEDE2000 at 2%, tile statistics, and the per-tile correlation of the output's detail with
 the photos' own (for a grid: labels = the cell map, the photos' own = the plain mosaic).
+Ours also by the discernibility measure (``worker.engine.discernibility``: the share of
+the area in tiles whose photo SIFT finds again in the print at 3x, level 0 apart), of the
+corrected and of the uncorrected collage.
 Writes ``quality.json``, ``quality.md``, ``quality_scatter.png`` and ``quality_sheet.png``
 to ``--out`` (default ``bench/report``). ``--quick``: 1 target, balanced only, 512 px, no
 warm-up (the aims are set at 1024 px: a quick run checks the script, not the aims).
@@ -72,6 +75,7 @@ from common import (
 )
 
 from worker.engine import pipeline
+from worker.engine.discernibility import measure_collage
 from worker.engine.index import find_images
 from worker.engine.io import read_image, write_png
 from worker.engine.metrics import accuracy_at_distance, detail_correlation, tile_statistics
@@ -152,6 +156,17 @@ def ours(target, library, preset, runner, size: int = SIZE) -> tuple[pipeline.Fi
     return done, time.perf_counter() - start
 
 
+def discernibility(done: pipeline.Finished, library: Library,
+                   rows: Mapping[str, dict[str, Any]]) -> None:
+    """Add the discernibility measure to our rows (``corrected``, ``uncorrected``)."""
+    measured = measure_collage(done.plan, done.labels, done.correction, done.strength, library)
+    for name, row in rows.items():
+        shares = measured.metrics[name]
+        row.update(discernible_area=shares["area_share"], discernible_tiles=shares["tile_share"],
+                   discernible_area_level0=shares["levels"]["0"]["area_share"],
+                   measure_s=measured.seconds["total"])
+
+
 def grid_rows(target, squares, side: int, label: str) -> tuple[dict[str, Any], Any, Any]:
     """The plain grid and the overlaid grid at ``side`` px cells: their rows and images."""
     start = time.perf_counter()
@@ -218,6 +233,7 @@ def bench(photos: Path, targets: Mapping[str, Path], presets, names, *, size: in
                 row = score(done.result, target, done.labels, ids, done.uncorrected)
                 raw = score(done.uncorrected, target, done.labels, ids, done.uncorrected)
                 row["wall_s"] = raw["wall_s"] = wall
+                discernibility(done, library, {"corrected": row, "uncorrected": raw})
                 out["rows"][f"{key}/{OURS}"] = row
                 out["rows"][f"{key}/{OURS_RAW}"] = raw
                 log(
@@ -439,9 +455,14 @@ def _f(value: float | None, spec: str = ".1f") -> str:
 _HEAD = (
     "| preset | system | PSNR-Y 1% | PSNR-Y 2% | PSNR-Y 4% | CIEDE2000 2% | tiles | "
     "median tile (32 px cells): by count / area-weighted | distinct photos | repeats | "
-    "nearest repeat: px (tiles) | detail corr. (median) |",
-    "|---|---|---|---|---|---|---|---|---|---|---|---|",
+    "nearest repeat: px (tiles) | detail corr. (median) | discernible: area / level-0 area "
+    "/ tiles |",
+    "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
 )
+
+
+def _pct(value: float | None) -> str:
+    return "-" if value is None else f"{value:.0%}"
 
 
 def _table(means_: Mapping[str, Mapping[str, Any]]) -> list[str]:
@@ -456,7 +477,9 @@ def _table(means_: Mapping[str, Mapping[str, Any]]) -> list[str]:
                 f"{_f(m['distinct_photos'], '.0f')} | {_f(m['repeats'], '.0f')} | "
                 f"{_f(m['nearest_repeat_px'], '.0f')} ({_f(m['nearest_repeat_tiles'], '.2f')})"
                 f"{_of(m['targets_with_repeats'], m['targets'])} | "
-                f"{_f(m['detail_correlation_median'], '.3f')} |"
+                f"{_f(m['detail_correlation_median'], '.3f')} | "
+                f"{_pct(m.get('discernible_area'))} / {_pct(m.get('discernible_area_level0'))}"
+                f" / {_pct(m.get('discernible_tiles'))} |"
             )
     return lines
 

@@ -98,6 +98,15 @@ def _cached_features(context: WorkerContext, target_key: str, target, params):
     return features
 
 
+def _measure(reporter: Reporter, library: Library, job_id: str) -> None:
+    """The discernibility measure, after the collage is published: a failure of it
+    leaves the succeeded job as it is (without the measure) and is logged."""
+    try:
+        reporter.measure(library)
+    except Exception:
+        log.exception("collage %s: the discernibility measure failed", job_id)
+
+
 def run(context: WorkerContext, delivered_id: str) -> str:
     """Run the job this delivery claims (the fairest waiting one, see
     :func:`jobs.claim`); return what happened. Raises :class:`jobs.Busy` when a
@@ -135,6 +144,7 @@ def run(context: WorkerContext, delivered_id: str) -> str:
         except PassAbandoned:
             reporter.check()
             raise
+        _measure(reporter, library, job_id)
         return "succeeded"
     except (JobCancelled, PassAbandoned):
         _cancelled(context, job_id, attempt)

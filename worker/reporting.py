@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import io
 import json
+import logging
 import threading
 import time
 from typing import Any
@@ -26,6 +27,8 @@ from worker.context import WorkerContext
 from worker.engine.io import encode_png
 from worker.engine.pipeline import Event, Finished, PassDone, Progress, StageStarted
 from worker.engine.visualise import error_heatmap, passes_animation
+
+log = logging.getLogger(__name__)
 
 #: At most one progress write per this many seconds (the last one always).
 PROGRESS_SECONDS = 0.3
@@ -127,6 +130,7 @@ class Reporter:
         self.library_id = job.library_id
         self.stage, self.level = "starting", None
         self.passes: list[dict[str, Any]] = []
+        self.finished: tuple[Finished, dict[str, Any]] | None = None  # the event, its plan
         self.frames: list[np.ndarray] = []  # small copies of the pass collages
         self._last_progress = 0.0
         self.runner = runner
@@ -282,6 +286,37 @@ class Reporter:
                 events.DoneEvent(urls=events.collage_urls(self.job_id), metrics=plan["metrics"]),
             )
             session.commit()
+        self.finished = (event, plan)
+
+    def measure(self, library: Any) -> dict[str, Any] | None:
+        """Take the discernibility measure of the published collage (seconds of work, so
+        after it is shown) and add it to the job's metrics and plan; returns it (None when
+        the store has no SIFT features: the reason is logged)."""
+        from worker.engine.discernibility import measure_collage, tile_verdicts
+        from worker.engine.recognition import MissingFeaturesError
+
+        if self.finished is None:
+            return None
+        event, plan = self.finished
+        try:
+            measured = measure_collage(event.plan, event.labels, event.correction,
+                                       event.strength, library)
+        except MissingFeaturesError as exc:
+            log.warning("collage %s: discernibility not measured: %s", self.job_id, exc)
+            value, tiles, seconds = None, plan["tiles"], None
+        else:
+            value, seconds = measured.metrics, measured.seconds["total"]
+            tiles = [{**tile, "discernible": verdict}
+                     for tile, verdict in zip(plan["tiles"], tile_verdicts(measured), strict=True)]
+        plan = {**plan, "tiles": tiles, "metrics": {**plan["metrics"], "discernibility": value},
+                "timings": {**plan["timings"], "discernibility": seconds}}
+        key = self.context.storage.put_bytes(json.dumps(plan, default=float).encode(),
+                                             suffix=".json")
+        with self.context.sessions() as session:
+            if jobs.add_metrics(session, self.job_id, self.attempt, {"discernibility": value},
+                                key):
+                session.commit()
+        return value
 
     def _plan(self, session, plan: dict[str, Any]) -> dict[str, Any]:
         """The engine's plan with each tile's photo id, name and thumbnail URL."""

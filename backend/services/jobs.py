@@ -423,3 +423,16 @@ def finish(session: Session, job_id: str, attempt: int, state: CollageState,
         sa.update(Collage).where(*_owned(job_id, attempt))
         .values(state=state, finished_at=now(), heartbeat_at=None, **values))
     return result.rowcount == 1
+
+
+def add_metrics(session: Session, job_id: str, attempt: int, extra: dict[str, Any],
+                plan_key: str) -> bool:
+    """Merge ``extra`` into a succeeded job's metrics and point it at the plan that holds
+    them (a measure taken after the collage was published; the caller commits). False if
+    the job is gone, not succeeded, or was since run by another attempt."""
+    job = session.get(Collage, job_id)
+    if job is None or job.state != CollageState.SUCCEEDED or job.attempts != attempt:
+        return False
+    job.metrics = {**(job.metrics or {}), **extra}
+    job.plan_key = plan_key
+    return True

@@ -99,6 +99,12 @@ def test_make_a_collage_and_watch_its_passes(page, screenshot, tmp_path, state) 
     first.get_by_text("Error map").click()
     assert first.locator("img").get_attribute("src").endswith("/error.png")
     assert page.locator(".metric", has_text="Photos used").is_visible()
+    # the discernibility measure arrives after the collage, in plain words
+    page.wait_for_function(
+        "/\\d+%/.test(document.querySelector('[data-metric=\"discernibility\"]')"
+        "?.textContent || '')", timeout=TIMEOUT)
+    recognisable = page.locator('[data-metric="discernibility"]').inner_text()
+    assert "of the picture is in tiles whose photo can be recognised" in recognisable
     screenshot("collage")
     assert page.console_errors == []
 

@@ -151,6 +151,24 @@ def test_a_job_runs_to_the_end_publishing_every_pass(stack, finished_job):
     assert job["metrics"]["accuracy"]["psnr_y"]["0.02"] > 15
 
 
+def test_the_discernibility_measure_arrives_after_the_collage(stack, finished_job):
+    api = stack["api"]
+
+    def measured():
+        job = api.get(f"/collages/{finished_job['id']}").json()
+        return job if "discernibility" in job["metrics"] else None
+
+    job = wait_for(measured, timeout=120, interval=0.5, what="the discernibility measure")
+    value = job["metrics"]["discernibility"]
+    assert value is not None, "the worker's store has SIFT features: it was measured"
+    plan = api.get(job["urls"]["plan"]).json()
+    assert plan["metrics"]["discernibility"] == value  # one shape: the job's and the plan's
+    for name in ("corrected", "uncorrected"):
+        assert value[name]["tiles"] == len(plan["tiles"])
+        assert 0.0 <= value[name]["area_share"] <= 1.0
+    assert all("recognised" in tile["discernible"] for tile in plan["tiles"])
+
+
 def test_matching_is_shared_by_both_worker_processes(stack, finished_job):
     plan = stack["api"].get(finished_job["urls"]["plan"]).json()
     by_worker = plan["matching"]["chunks_by_worker"]

@@ -102,6 +102,7 @@ export async function render(view, [collageId]) {
     resultSection.hidden = false;
     resultSection.replaceChildren(...resultParts(job, plan));
     setupTiles(resultSection, job, plan);
+    if (measuring(job, plan.metrics)) waitForMeasure(collageId, resultSection);
   }
 
   const header = h("div", { class: "title-row" },
@@ -122,6 +123,43 @@ export async function render(view, [collageId]) {
 
 function metric(label, value, hint) {
   return h("div", { class: "metric" }, h("dt", null, label), h("dd", null, value), hint ? h("dd", { class: "muted small" }, hint) : "");
+}
+
+// The discernibility measure arrives a few seconds after the collage (the worker takes it
+// after publishing): "measuring…" until then, for a collage that has just finished.
+const MEASURE_WAIT_MS = 5 * 60 * 1000;
+
+function measuring(job, m) {
+  return !("discernibility" in m) && job.finished_at && Date.now() - new Date(job.finished_at) < MEASURE_WAIT_MS;
+}
+
+function recognisable(job, m) {
+  const d = m.discernibility;
+  const label = "Recognisable photos";
+  let item = "";
+  if (d) {
+    const pct = (x) => `${Math.round(x * 100)}%`;
+    const large = d.corrected.levels["0"];
+    item = metric(label, pct(d.corrected.area_share), `${pct(d.corrected.area_share)} of the picture is in tiles whose photo can be recognised up close (${pct(d.uncorrected.area_share)} before colour correction${large ? `; the largest tiles ${pct(large.area_share)}` : ""})`);
+  } else if (d === null) {
+    item = metric(label, "not measured", "the library was indexed by an older version; adding a photo re-indexes it");
+  } else if (measuring(job, m)) {
+    item = metric(label, "measuring…", "whether each tile's photo can be found again from what the print shows");
+  }
+  if (item) item.dataset.metric = "discernibility";
+  return item;
+}
+
+async function waitForMeasure(collageId, section) {
+  for (let i = 0; i < 60; i++) {
+    await new Promise((r) => setTimeout(r, 2000));
+    const fresh = await api(`/collages/${collageId}`).catch(() => null);
+    if (fresh && fresh.metrics && "discernibility" in fresh.metrics) {
+      const old = section.querySelector('[data-metric="discernibility"]');
+      if (old) old.replaceWith(recognisable(fresh, fresh.metrics));
+      return;
+    }
+  }
 }
 
 function resultParts(job, plan) {
@@ -162,6 +200,7 @@ function resultParts(job, plan) {
       metric("Colour difference", m.accuracy.ciede2000_2pct.toFixed(1), "CIEDE2000 at a distance; below 5 is hard to tell apart"),
       metric("Tiles", String(tiles.tile_count), `median tile ${tiles.median_area_cells.toFixed(1)}× a 32 px cell`),
       metric("Photos used", String(tiles.distinct_photos), tiles.repeats ? `${tiles.repeats} tiles repeat a photo` : "no photo repeats"),
+      recognisable(job, "discernibility" in plan.metrics ? plan.metrics : (job.metrics || plan.metrics)),
       m.detail_correlation ? metric("Photo detail kept", `${Math.round(m.detail_correlation.median * 100)}%`, "how much of each photo's own detail survives the colour correction") : "",
       job.started_at && job.finished_at ? metric("Time", formatSeconds((new Date(job.finished_at) - new Date(job.started_at)) / 1000)) : ""),
     h("div", { class: "downloads" },
