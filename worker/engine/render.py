@@ -25,7 +25,8 @@ import numpy as np
 from .compositing import feather_weights
 from .io import ImageDecodeError, read_image, write_png_strips
 
-__all__ = ["original_photos", "print_shape", "render_png", "render_strips"]
+__all__ = ["original_photos", "print_shape", "render", "render_png", "render_strips",
+           "upsample"]
 
 PhotoLoader = Callable[[Mapping[str, Any], tuple[int, int]], np.ndarray]
 #: ``on_rows(done, total)`` after each strip; raising stops the render.
@@ -130,6 +131,16 @@ def _accumulate(sums: tuple[np.ndarray, np.ndarray, int], photo: np.ndarray,
     total[y0 - top:y1 - top, x0:x1] += w_k
 
 
+def upsample(layer: np.ndarray, size: int) -> np.ndarray:
+    """A working-resolution ``(H, W[, C])`` float layer resampled bilinearly to the print
+    of long side ``size``, exactly as :func:`render_strips` resamples the correction."""
+    height, width = layer.shape[:2]
+    factor = size / max(height, width)
+    rows = np.arange(round(height * factor))
+    cols = np.arange(round(width * factor))
+    return _remap(layer, rows, cols, factor, (0, 0))
+
+
 def render_strips(
     plan: Mapping[str, Any],
     labels: np.ndarray,
@@ -209,6 +220,19 @@ def render_strips(
         strip = accum / np.maximum(total, 1e-6)[..., None]
         strip += _remap(correction, rows, cols, factor, (0, 0))
         yield top, np.clip(strip * 255.0 + 0.5, 0, 255).astype(np.uint8)
+
+
+def render(plan: Mapping[str, Any], labels: np.ndarray, correction: np.ndarray,
+           strength: np.ndarray, load_photo: PhotoLoader, *, size: int,
+           strip_rows: int = 256) -> np.ndarray:
+    """The whole print as one uint8 (H', W', 3) array, assembled from
+    :func:`render_strips` (for sizes that fit in memory, e.g. the 3x rendering the
+    discernibility measure reads; prints go to :func:`render_png`)."""
+    out = np.zeros((*print_shape(plan, size), 3), np.uint8)
+    for top, strip in render_strips(plan, labels, correction, strength, load_photo, size=size,
+                                    strip_rows=strip_rows):
+        out[top:top + strip.shape[0]] = strip
+    return out
 
 
 def render_png(out: BinaryIO, plan: Mapping[str, Any], labels: np.ndarray,
