@@ -21,7 +21,8 @@ from starlette.datastructures import Headers
 from starlette.types import ASGIApp, Receive, Scope, Send
 
 from backend.api import errors
-from backend.api.routers import accounts, collages, events, health, libraries, teams
+from backend.api.headers import SecurityHeaders
+from backend.api.routers import accounts, collages, docs, events, health, libraries, teams
 from backend.db.session import create_engine_for, session_factory
 from backend.event_hub import EventHub
 from backend.queue import TaskQueue
@@ -78,6 +79,15 @@ class BodyLimit:
         await self.app(scope, receive, send)
 
 
+class _App(FastAPI):
+    """FastAPI whose every answer carries the security headers: :class:`SecurityHeaders`
+    wraps the whole stack, so even the plain 500 of Starlette's outermost
+    ``ServerErrorMiddleware`` gets them (``add_middleware`` would sit inside it)."""
+
+    def build_middleware_stack(self) -> ASGIApp:
+        return SecurityHeaders(super().build_middleware_stack())
+
+
 def create_app(settings: Settings | None = None) -> FastAPI:
     """The API for ``settings`` (default: from the environment)."""
 
@@ -110,13 +120,15 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             app.state.queue.close()
             engine.dispose()
 
-    app = FastAPI(title="Photocollage", version="0.1.0", lifespan=lifespan,
-                  description="Photocollages from a target image and a library of photos.")
+    # /docs and /redoc are ours (backend.api.routers.docs): offline, no inline script
+    app = _App(title="Photocollage", version="0.1.0", lifespan=lifespan,
+               docs_url=None, redoc_url=None,
+               description="Photocollages from a target image and a library of photos.")
     errors.install(app)
 
     app.add_middleware(BodyLimit)
 
-    for module in (health, accounts, teams, libraries, collages, events):
+    for module in (health, accounts, teams, libraries, collages, events, docs):
         app.include_router(module.router)
     if FRONTEND.is_dir():
         app.mount("/", StaticFiles(directory=FRONTEND, html=True), name="frontend")

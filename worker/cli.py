@@ -205,7 +205,7 @@ def _serve(args: argparse.Namespace) -> int:
                              settings)
     supervisor.start()
     config = uvicorn.Config(create_app(settings), host=settings.host, port=settings.port,
-                            log_level="info", lifespan="on",
+                            log_level="info", lifespan="on", server_header=False,
                             timeout_graceful_shutdown=settings.shutdown_grace_seconds)
     server = uvicorn.Server(config)
     print(f"Photocollage is running at http://{settings.host}:{settings.port}/ "
@@ -231,6 +231,7 @@ def _api(args: argparse.Namespace) -> int:
     # the grace, its client resumes from Last-Event-ID on another (or the next) API
     uvicorn.run("backend.main:create_app", factory=True, host=settings.host,
                 port=settings.port, proxy_headers=True, workers=settings.api_workers,
+                server_header=False,  # no "server: uvicorn" banner
                 timeout_graceful_shutdown=settings.shutdown_grace_seconds)
     return EXIT_OK
 

@@ -20,6 +20,15 @@ from backend.services.errors import InvalidInput
 #: Formats the indexer decodes (Pillow names; HEIF via pillow-heif).
 FORMATS = frozenset({"JPEG", "MPO", "PNG", "WEBP", "TIFF", "BMP", "GIF", "HEIF", "AVIF"})
 
+#: The media type and file extension a stored file of each accepted format is served with.
+MEDIA_TYPES: dict[str, tuple[str, str]] = {
+    "JPEG": ("image/jpeg", ".jpg"), "MPO": ("image/jpeg", ".jpg"),
+    "PNG": ("image/png", ".png"), "WEBP": ("image/webp", ".webp"),
+    "TIFF": ("image/tiff", ".tif"), "BMP": ("image/bmp", ".bmp"),
+    "GIF": ("image/gif", ".gif"), "HEIF": ("image/heif", ".heic"),
+    "AVIF": ("image/avif", ".avif"),
+}
+
 
 @dataclass(frozen=True, slots=True)
 class ImageInfo:
@@ -49,6 +58,24 @@ def _signature(path: str | Path) -> str | None:
         except (struct.error, IndexError, ValueError):  # too short for this format's test
             continue
     return None
+
+
+def sniff_format(path: str | Path) -> str | None:
+    """The accepted format (a key of :data:`MEDIA_TYPES`) that the file's header parses
+    as, or ``None`` for anything else: what a stored file *is*, whatever its name or the
+    uploader's content type said. Only the header is read (about 0.1 ms)."""
+    _register_heif()
+    openers = sorted(FORMATS & Image.OPEN.keys())  # MPO comes from the JPEG opener
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", Image.DecompressionBombWarning)
+            with Image.open(path, formats=openers) as image:
+                kind = image.format
+    except Image.DecompressionBombError:  # a big print render: its header parsed fine
+        kind = _signature(path)
+    except (OSError, SyntaxError, ValueError):  # UnidentifiedImageError is an OSError
+        return None
+    return kind if kind in MEDIA_TYPES else None
 
 
 def inspect_image(path: str | Path, *, max_pixels: int) -> ImageInfo:

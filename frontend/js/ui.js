@@ -2,6 +2,8 @@
 
 /**
  * Build an element: h("a", {href: "#/", class: "x", onclick: fn}, "text", child).
+ * `style` is set through the CSSOM (el.style.cssText), never as a style="" attribute,
+ * which the page's Content-Security-Policy (style-src 'self') would refuse.
  * @param {string} tag
  * @param {Record<string, any>|null} [attrs]
  * @param {...any} children
@@ -15,6 +17,8 @@ export function h(tag, attrs = null, ...children) {
       el.addEventListener(key.slice(2), value);
     } else if (key === "class") {
       el.className = value;
+    } else if (key === "style") {
+      el.style.cssText = value;
     } else if (key === "dataset") {
       Object.assign(el.dataset, value);
     } else if (key === "value" || key === "checked" || key === "disabled" && typeof value === "boolean") {

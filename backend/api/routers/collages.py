@@ -1,7 +1,6 @@
 from __future__ import annotations
 
 import json
-import mimetypes
 from typing import Annotated, Any
 
 from fastapi import APIRouter, File, Query, Request, Response, UploadFile, status
@@ -17,7 +16,7 @@ from backend.api.deps import (
     SettingsDep,
     StorageDep,
 )
-from backend.api.routers.files import IMMUTABLE, stored_file
+from backend.api.routers.files import png_bytes, stored_image, stored_json
 from backend.api.schemas.collages import (
     CollageCreate,
     CollageOut,
@@ -168,7 +167,7 @@ def pass_image(collage_id: str, level: int, kind: str, session: SessionDep,
     key = getattr(row, _PASS_FILES[kind]) if isinstance(row, CollagePass) else None
     if key is None:
         raise NotFound(f"pass {level} has no {kind} image (yet)", code="pass_not_found")
-    return stored_file(storage, key, "image/png")
+    return stored_image(storage, key, f"collage-{job.id}-pass-{level}-{kind}")
 
 
 def _finished(job) -> None:
@@ -182,7 +181,7 @@ def _finished(job) -> None:
 def result_image(collage_id: str, session: SessionDep, storage: StorageDep, me: CurrentUser):
     job = access.collage(session, me, collage_id, Action.READ)
     _finished(job)
-    return stored_file(storage, job.result_key, "image/png", filename=f"collage-{job.id}.png")
+    return stored_image(storage, job.result_key, f"collage-{job.id}", download=True)
 
 
 @router.get("/collages/{collage_id}/animation.gif", response_class=Response,
@@ -193,8 +192,7 @@ def passes_animation(collage_id: str, session: SessionDep, storage: StorageDep,
     _finished(job)
     if job.animation_key is None:
         raise NotFound("this collage has no animation", code="not_found")
-    return stored_file(storage, job.animation_key, "image/gif",
-                       filename=f"collage-{job.id}-passes.gif")
+    return stored_image(storage, job.animation_key, f"collage-{job.id}-passes", download=True)
 
 
 @router.get("/collages/{collage_id}/labels.png", response_class=Response,
@@ -204,14 +202,14 @@ def label_map(collage_id: str, session: SessionDep, storage: StorageDep, me: Cur
     job = access.collage(session, me, collage_id, Action.READ)
     _finished(job)
     data = jobs.label_png(storage, job)
-    return Response(data, media_type="image/png", headers={"Cache-Control": IMMUTABLE})
+    return png_bytes(data, f"collage-{job.id}-labels")
 
 
 @router.get("/collages/{collage_id}/plan")
 def collage_plan(collage_id: str, session: SessionDep, storage: StorageDep, me: CurrentUser):
     job = access.collage(session, me, collage_id, Action.READ)
     _finished(job)
-    return stored_file(storage, job.plan_key, "application/json")
+    return stored_json(storage, job.plan_key, f"collage-{job.id}-plan")
 
 
 @router.get("/collages/{collage_id}/print", response_model=PrintOut,
@@ -225,8 +223,8 @@ def print_render(collage_id: str, session: SessionDep, storage: StorageDep,
     if queued:
         jobs.enqueue_print(queue, render)
     if render.state == CollageState.SUCCEEDED and render.result_key:
-        return stored_file(storage, render.result_key, "image/png",
-                           filename=f"collage-{collage_id}-{size}.png")
+        return stored_image(storage, render.result_key, f"collage-{collage_id}-{size}",
+                            download=True)
     # a failed render is queued again by request_print, so this is "in progress"
     return JSONResponse(PrintOut.of(render).model_dump(mode="json"), status_code=202)
 
@@ -261,8 +259,7 @@ def get_target(target_id: str, session: SessionDep, me: CurrentUser) -> TargetOu
             responses={200: {"content": {"image/*": {}}}})
 def target_image(target_id: str, session: SessionDep, storage: StorageDep, me: CurrentUser):
     target = access.target(session, me, target_id, Action.READ)
-    media = mimetypes.guess_type(target.name)[0] or "application/octet-stream"
-    return stored_file(storage, target.key, media)
+    return stored_image(storage, target.key, target.name)
 
 
 @router.get("/params/schema", tags=["params"])

@@ -1,6 +1,5 @@
 from __future__ import annotations
 
-import mimetypes
 from typing import Annotated
 
 from fastapi import APIRouter, File, Query, Response, UploadFile, status
@@ -14,7 +13,7 @@ from backend.api.deps import (
     SettingsDep,
     StorageDep,
 )
-from backend.api.routers.files import stored_file
+from backend.api.routers.files import stored_image
 from backend.api.schemas.errors import ERROR_RESPONSES
 from backend.api.schemas.libraries import (
     FileResultOut,
@@ -135,7 +134,7 @@ def image_thumbnail(library_id: str, image_id: str, session: SessionDep, storage
     if photo.thumbnail_key is None:
         raise NotFound("the thumbnail is made when the photo is indexed",
                        code="thumbnail_not_ready")
-    return stored_file(storage, photo.thumbnail_key, "image/jpeg")
+    return stored_image(storage, photo.thumbnail_key, f"thumbnail-{photo.id}")
 
 
 @router.get("/{library_id}/images/{image_id}/original", response_class=Response,
@@ -143,8 +142,7 @@ def image_thumbnail(library_id: str, image_id: str, session: SessionDep, storage
 def image_original(library_id: str, image_id: str, session: SessionDep, storage: StorageDep,
                    me: CurrentUser):
     photo = access.photo(session, me, library_id, image_id, Action.READ)
-    media = mimetypes.guess_type(photo.original_name)[0] or "application/octet-stream"
-    return stored_file(storage, photo.original_key, media, filename=photo.original_name)
+    return stored_image(storage, photo.original_key, photo.original_name)
 
 
 @router.post("/{library_id}/shares", status_code=status.HTTP_201_CREATED,

@@ -7,19 +7,7 @@ class PcCompare extends HTMLElement {
     if (this.shadowRoot) return;
     const root = this.attachShadow({ mode: "open" });
     root.innerHTML = `
-      <style>
-        :host { display: block; position: relative; user-select: none; --split: 50%; }
-        .frame { position: relative; line-height: 0; }
-        img { width: 100%; height: auto; display: block; }
-        .after { position: absolute; inset: 0; clip-path: inset(0 0 0 var(--split)); }
-        .line { position: absolute; top: 0; bottom: 0; left: var(--split); width: 2px;
-                background: var(--accent, #e8a33d); box-shadow: 0 0 6px #0008; pointer-events: none; }
-        input { position: absolute; inset: 0; width: 100%; height: 100%; margin: 0; opacity: 0; cursor: ew-resize; }
-        input:focus-visible + .line { outline: 3px solid var(--focus, #7cc4ff); }
-        .tag { position: absolute; top: 8px; padding: 2px 8px; border-radius: 4px; font: 12px/1.6 system-ui, sans-serif;
-               background: #000a; color: #fff; pointer-events: none; }
-        .tag.l { left: 8px; } .tag.r { right: 8px; }
-      </style>
+      <link rel="stylesheet" href="/css/pc-compare.css">
       <div class="frame">
         <img class="before" alt="">
         <img class="after" alt="">
