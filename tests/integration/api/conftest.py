@@ -18,9 +18,13 @@ from fastapi.testclient import TestClient
 from PIL import Image
 
 from backend.db.migrate import upgrade
+from backend.db.session import create_engine_for, session_factory
 from backend.main import create_app
+from backend.queue import TaskQueue
 from backend.settings import Settings
+from backend.storage import LocalStorage
 from tests.conftest import synthetic_photo
+from worker.context import WorkerContext
 
 
 @pytest.fixture(params=["sqlite", pytest.param("postgres", marks=pytest.mark.postgres)])
@@ -59,6 +63,15 @@ def as_token(client: TestClient, token: str) -> TestClient:
     client.cookies.clear()
     client.headers["Authorization"] = f"Bearer {token}"
     return client
+
+
+@pytest.fixture
+def indexer(settings: Settings) -> Iterator[WorkerContext]:
+    """What a worker process has, in-process: index_library(indexer, library_id)."""
+    engine = create_engine_for(settings.resolved_database_url)
+    yield WorkerContext(settings, session_factory(engine), LocalStorage(settings.storage_dir),
+                        TaskQueue(settings))
+    engine.dispose()
 
 
 @pytest.fixture

@@ -14,17 +14,11 @@ from __future__ import annotations
 
 import io
 import zipfile
-from collections.abc import Iterator
 
 import numpy as np
-import pytest
 from fastapi.testclient import TestClient
 from PIL import Image
 
-from backend.db.session import create_engine_for, session_factory
-from backend.queue import TaskQueue
-from backend.settings import Settings
-from backend.storage import LocalStorage
 from tests.conftest import synthetic_photo
 from tests.integration.api.conftest import jpeg_bytes
 from tests.unit.worker.engine.test_io import _png_header_only
@@ -98,15 +92,6 @@ MEMBERS = [
     ("trip/bomb.png", _png_header_only(30000, 30000), "rejected", "decompression bomb"),
     ("trip/last.png", _encoded(_photo(45), "PNG"), "accepted", None),
 ]
-
-
-@pytest.fixture
-def indexer(settings: Settings) -> Iterator[WorkerContext]:
-    """What a worker process has, in-process: index_library(indexer, library_id)."""
-    engine = create_engine_for(settings.resolved_database_url)
-    yield WorkerContext(settings, session_factory(engine), LocalStorage(settings.storage_dir),
-                        TaskQueue(settings))
-    engine.dispose()
 
 
 def test_one_hostile_batch_names_every_bad_file_and_keeps_the_good_ones(
