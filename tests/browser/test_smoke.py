@@ -6,8 +6,8 @@ import json
 
 
 def test_the_api_docs_page_opens(page, screenshot) -> None:
-    # Swagger UI's script and CSS come from a CDN, which may not answer here: the title
-    # is in the HTML the service sends, so it does not depend on them.
+    # the title is in the HTML the service sends; that Swagger UI renders (offline, under
+    # the policy) is test_security.py::test_the_api_docs_render_offline_under_the_policy
     response = page.goto("/docs", wait_until="domcontentloaded")
     assert response is not None and response.status == 200
     assert "Photocollage" in page.title()

@@ -25,8 +25,10 @@ IMMUTABLE = "private, max-age=31536000, immutable"
 
 #: The policy of a stored file opened by itself (it replaces the app's, see
 #: ``backend.api.headers``): nothing loads but the image, scripts never run (``sandbox``
-#: without ``allow-scripts``, which also gives the document an opaque origin).
-FILE_CSP = "default-src 'none'; img-src 'self'; frame-ancestors 'none'; sandbox"
+#: without ``allow-scripts``, which also gives the document an opaque origin). Inline
+#: styles are the browser's own image viewer's (it centres and scales the image).
+FILE_CSP = ("default-src 'none'; img-src 'self'; style-src 'unsafe-inline'; "
+            "frame-ancestors 'none'; sandbox")
 
 _UNSAFE = re.compile(r"[^\w.-]+")
 _MAX_STEM = 100
