@@ -16,6 +16,10 @@ administrator, with ``base_url`` set and the console errors collected in
 ``.console_errors``; ``new_page(storage_state=None, phone=False)`` opens more pages in
 contexts of their own (signed out unless given a storage state); a failing test leaves
 ``artifacts/<test>-failure.png``; ``screenshot(name)`` saves ``artifacts/<name>.png``.
+
+The pages run under the app's Content-Security-Policy (no ``'unsafe-eval'``): give
+``wait_for_function`` a function (``"() => ..."``), never an expression string, which
+Playwright polls with ``eval`` and the policy refuses (``evaluate`` takes either).
 """
 
 from __future__ import annotations

@@ -106,7 +106,8 @@ def test_create_a_team_with_a_library_and_an_invite_link(page, screenshot, tmp_p
     state["library_url"] = page.url
     expect(page.locator(".owner-box")).to_contain_text("Owner: team Darkroom")
     page.locator("#photo-input").set_input_files(photos(tmp_path, 3))
-    page.wait_for_function("document.querySelectorAll('.thumb.state-indexed img').length === 3",
+    page.wait_for_function("() => document.querySelectorAll('.thumb.state-indexed img')"
+                           ".length === 3",
                            timeout=TIMEOUT)
     # an invite link, with its full URL and a copy button
     page.goto(state["team_url"])

@@ -58,7 +58,9 @@ def test_create_a_library_and_upload_photos(admin, page, screenshot, tmp_path, s
     files = photo_files(tmp_path / "photos", 12)
     page.locator("#photo-input").set_input_files([str(f) for f in files])
     uploads = page.locator(".upload")
-    page.wait_for_function("document.querySelectorAll('.upload .upload-status').length === 14 && "
+    # predicates are functions: an expression string is eval'd, which the page's CSP refuses
+    page.wait_for_function("() => document.querySelectorAll('.upload .upload-status').length "
+                           "=== 14 && "
                            "[...document.querySelectorAll('.upload-status')].every("
                            "s => !['waiting', 'uploading'].includes(s.textContent))",
                            timeout=TIMEOUT)
@@ -67,7 +69,8 @@ def test_create_a_library_and_upload_photos(admin, page, screenshot, tmp_path, s
     assert "broken.jpg" in rejections.inner_text()
     assert "unsafe path" in rejections.inner_text()
     # the grid fills in as indexing runs: 15 photos, all indexed, with thumbnails
-    page.wait_for_function("document.querySelectorAll('.thumb.state-indexed img').length === 15",
+    page.wait_for_function("() => document.querySelectorAll('.thumb.state-indexed img')"
+                           ".length === 15",
                            timeout=TIMEOUT)
     assert "15 indexed" in page.locator("#library-summary").inner_text()
     screenshot("library")
@@ -90,7 +93,8 @@ def test_make_a_collage_and_watch_its_passes(page, screenshot, tmp_path, state) 
     state["collage_url"] = page.url
     progress = page.get_by_role("progressbar", name="Collage progress")
     progress.wait_for(timeout=10_000)
-    page.wait_for_function("document.querySelectorAll('.pass').length >= 2", timeout=TIMEOUT)
+    page.wait_for_function("() => document.querySelectorAll('.pass').length >= 2",
+                           timeout=TIMEOUT)
     page.locator(".result").wait_for(state="visible", timeout=TIMEOUT)
     assert progress.get_attribute("aria-valuenow") == "100"
     assert page.locator(".pass").count() >= 2
