@@ -206,6 +206,7 @@ def _serve(args: argparse.Namespace) -> int:
     supervisor.start()
     config = uvicorn.Config(create_app(settings), host=settings.host, port=settings.port,
                             log_level="info", lifespan="on", proxy_headers=False,
+                            server_header=False,
                             timeout_graceful_shutdown=settings.shutdown_grace_seconds)
     server = uvicorn.Server(config)
     print(f"Photocollage is running at http://{settings.host}:{settings.port}/ "
@@ -233,6 +234,7 @@ def _api(args: argparse.Namespace) -> int:
     # believes it only from PHOTOCOLLAGE_TRUSTED_PROXIES (backend/api/client_address.py)
     uvicorn.run("backend.main:create_app", factory=True, host=settings.host,
                 port=settings.port, proxy_headers=False, workers=settings.api_workers,
+                server_header=False,  # no "server: uvicorn" banner
                 timeout_graceful_shutdown=settings.shutdown_grace_seconds)
     return EXIT_OK
 
