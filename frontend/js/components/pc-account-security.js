@@ -3,7 +3,7 @@
 //   <pc-sign-out-everywhere> ends every session (this one too) and, if ticked, revokes
 //                            every API token; then the page is signed out.
 import { api } from "../api.js";
-import { loadSession } from "../session.js";
+import { loadSession, session } from "../session.js";
 import { errorText, formField, h, toast } from "../ui.js";
 
 class PcPasswordChange extends HTMLElement {
@@ -17,6 +17,9 @@ class PcPasswordChange extends HTMLElement {
     const fields = { current_password: current, new_password: next };
     const form = h("form", { class: "panel token-form", "aria-labelledby": "password-heading", novalidate: true },
       h("h2", { id: "password-heading" }, "Change your password"),
+      // the account's name for password managers (and Chromium's accessibility check)
+      h("input", { type: "text", name: "username", autocomplete: "username", hidden: true,
+        readonly: true, value: session.user?.email || "" }),
       current.el, next.el,
       h("button", { type: "submit", class: "primary" }, "Change password"));
     form.addEventListener("submit", async (event) => {
