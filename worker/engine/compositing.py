@@ -37,6 +37,11 @@ __all__ = [
     "feather_weights",
 ]
 
+#: Strength a disagreement raises the seam to at most: a feather of about 2 px at the
+#: default radii, so the crisp seam still smooths the path-cost labels' steps (they are
+#: found at reduced resolution) instead of showing them as jagged pixel stairs.
+CRISP_MAX = 0.6
+
 # Default feather radii (pixels), smallest used on strong edges, largest in smooth areas.
 DEFAULT_RADII: tuple[float, ...] = (1.0, 4.0, 12.0)
 
@@ -253,7 +258,7 @@ def composite(
         Feather only where neighbours agree (issue 14: a wide blend of mismatched
         photos is a double exposure): where the photos blended at a pixel differ
         by a standard deviation ``sd`` of grey, the edge strength is raised to
-        ``clip(sd / disagreement - 0.5, 0, 1)`` and the blend recomputed, so the
+        ``CRISP_MAX * clip(sd / disagreement - 0.5, 0, 1)`` and the blend recomputed, so the
         seam is crisp there (photos closer than half of it keep the soft blend).
         None or 0: the thesis's feathering only.
 
@@ -310,7 +315,7 @@ def composite(
         mean = accum / np.maximum(wsum, 1e-6)[..., None]
         spread_y = np.sqrt(np.maximum(square / np.maximum(wsum, 1e-6) - mean.mean(axis=2) ** 2,
                                       0.0))
-        crisp = np.clip(spread_y / np.float32(disagreement) - 0.5, 0.0, 1.0)
+        crisp = np.clip(spread_y / np.float32(disagreement) - 0.5, 0.0, 1.0) * CRISP_MAX
         weights = feather_weights(tiles, np.maximum(np.clip(strength, 0.0, 1.0), crisp),
                                   radii=radii, spread=spread, n_labels=n_labels)
         accum, wsum, _, touched = _accumulate(out, photos, offsets, weights, uses_canvas)

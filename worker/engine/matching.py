@@ -35,6 +35,7 @@ import cv2
 import numpy as np
 from scipy import fft
 
+from .content import structure_map
 from .descriptors import HIST_BINS, HIST_RANGES
 from .params import Params
 from .store import QUANT_OFFSET, QUANT_STEP
@@ -405,10 +406,11 @@ def match_tile(
                     max(1, math.ceil(params.reduction_fine * n)))
     photos = library_reduction(library, tile_mean, params, keep=keep_coarse,
                                exclude=job.exclude)
-    gain = content_gain(params) if cache.with_content else 0.0
-
     fine_box = _pass_window(job.bbox, FINE_FACTOR, target.fine.shape[:2])
     fine_window = (fine_box[2] - fine_box[0], fine_box[3] - fine_box[1])
+    t_fine, w_fine, m_fine = _window(target.fine, target.edge_fine[job.level], job.mask,
+                                     fine_box)
+    gain = content_gain(params, t_fine[..., 0], m_fine) if cache.with_content else 0.0
     coarse_window = t_coarse.shape[:2]
     shapes = library.pyramid_shapes[photos, 0]
     fine_sizes = [_fine_size((int(h), int(w)), bbox_shape, params.s_roi, fine_window)
@@ -442,8 +444,6 @@ def match_tile(
     else:
         coarse_offsets = None
 
-    t_fine, w_fine, m_fine = _window(target.fine, target.edge_fine[job.level], job.mask,
-                                     fine_box)
     regions = None
     if coarse_offsets is not None and params.fine_radius > 0:
         regions = _fine_regions(coarse_offsets, coarse_box, fine_box, fine_sizes, fine_window,
@@ -470,12 +470,28 @@ def match_tile(
 CONTENT_SCALE = 0.01
 
 
-def content_gain(params: Params) -> float:
+#: Share of the content term kept over a flat part of the target (a clear sky): there a
+#: flat crop is what accuracy asks for, and the colour correction cannot add structure.
+CONTENT_FLOOR = 0.35
+
+
+def content_gain(params: Params, target_y: np.ndarray | None = None,
+                 mask: np.ndarray | None = None) -> float:
     """Weight of the content term in the match energy (issue 14, not in the thesis):
-    ``E' = E - content_gain * mean_M(K)``, ``K`` the photo's content map over the
-    tile's mask ``M``: among crops that match about as well, the one that keeps the
-    photo's subject wins, and a flat corner loses."""
-    return float(params.w_content) * CONTENT_SCALE
+    ``E' = E + gain (1 - mean_M(K))``, ``K`` the photo's content map over the tile's
+    mask ``M``: among crops that match about as well, the one that keeps the photo's
+    subject wins, and a flat corner loses.
+
+    ``gain = w_content * CONTENT_SCALE * (f + (1 - f) s)`` with ``s`` the target's own
+    structure under the mask (:func:`worker.engine.content.structure_map` of its
+    luminance ``target_y``; 1 when not given) and ``f`` = :data:`CONTENT_FLOOR`: flat
+    crops are penalised most where the target is not flat."""
+    gain = float(params.w_content) * CONTENT_SCALE
+    if target_y is None or mask is None or gain == 0 or not target_y.size:
+        return gain
+    weight = float(mask.sum())
+    structure = float((structure_map(target_y) * mask).sum()) / weight if weight > 0 else 1.0
+    return gain * (CONTENT_FLOOR + (1.0 - CONTENT_FLOOR) * structure)
 
 
 def _content(mask: np.ndarray, gain: float) -> tuple[np.ndarray, float] | None:

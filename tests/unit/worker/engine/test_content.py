@@ -96,7 +96,9 @@ def subject_store(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def test_the_content_term_moves_a_tile_from_a_flat_corner_to_the_subject(subject_store) -> None:
     library = Library.open(subject_store)
     k = library.names.index("wall-and-subject.png")
-    target = np.full((256, 256, 3), 0.5, np.float32)  # a flat grey target
+    # a textured target (gravel) of the wall's mean: the flat wall matches it better
+    # than an unrelated texture does, so only the content term moves the crop
+    target = np.repeat(_texture((256, 256), seed=11)[..., None], 3, axis=2)
     bbox = (64, 64, 192, 192)
     job = TileJob(0, 0, bbox, np.ones((128, 128), np.float32))
 
@@ -112,8 +114,8 @@ def test_the_content_term_moves_a_tile_from_a_flat_corner_to_the_subject(subject
         # the column of the photo (as a fraction) at the tile's centre
         return (128 - best.offset[1]) / best.size[1]
 
-    assert crop_centre(0.0) < 0.6  # without the term the flat wall matches a flat target best
-    assert crop_centre(6.0) > 0.6  # with it the crop moves onto the subject
+    assert crop_centre(0.0) < 0.6  # without the term the flat wall matches best
+    assert crop_centre(8.0) > 0.6  # with it the crop moves onto the subject
 
 
 def test_a_store_without_content_maps_is_upgraded_on_the_next_update(tmp_path) -> None:
@@ -175,3 +177,17 @@ def test_face_fractions_measure_the_share_of_a_face_inside_the_tile() -> None:
     half = Candidate(0, (200, 200), (-50, 0), 0.0)  # face box shifted half out
     assert face_fractions(whole, (0, 0, 100, 100), mask, faces)[0] == pytest.approx(1.0)
     assert face_fractions(half, (0, 0, 100, 100), mask, faces)[0] == pytest.approx(0.5)
+
+
+def test_the_content_term_weighs_most_where_the_target_is_not_flat() -> None:
+    from worker.engine.matching import CONTENT_FLOOR, CONTENT_SCALE, content_gain
+
+    params = make_params({"w_content": 2.0})
+    mask = np.ones((64, 64), np.float32)
+    full = 2.0 * CONTENT_SCALE
+    assert content_gain(params) == pytest.approx(full)
+    flat = content_gain(params, np.full((64, 64), 0.3, np.float32), mask)
+    assert flat == pytest.approx(CONTENT_FLOOR * full)
+    textured = content_gain(params, _texture((64, 64)), mask)
+    assert flat < textured <= full
+    assert content_gain(make_params({"w_content": 0.0}), _texture((64, 64)), mask) == 0.0
