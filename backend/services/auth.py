@@ -85,6 +85,14 @@ def _valid_invite(session: Session, token: str | None) -> Invite | None:
     return invite
 
 
+def _invited_address(session: Session, email: str) -> bool:
+    """Whether an open invite is addressed to ``email`` (its holder may sign up on an
+    invitation-only install, then accepts or declines it when signed in)."""
+    return session.scalar(sa.select(Invite.id).where(
+        Invite.email == email.lower(), Invite.accepted_at.is_(None),
+        Invite.expires_at >= now()).limit(1)) is not None
+
+
 def signup(session: Session, settings: Settings, *, email: str, password: str, name: str,
            invite: str | None = None) -> User:
     """A new account. The first one is the administrator and adopts what exists.
@@ -111,7 +119,8 @@ def _new_user(session: Session, settings: Settings, *, email: str, name: str,
     """Insert the account (the first one marked and made administrator); None if
     ``first`` and another account took the mark first (the transaction rolled back)."""
     pending = _valid_invite(session, invite)
-    if not first and settings.signup != "open" and pending is None:
+    if (not first and settings.signup != "open" and pending is None
+            and not _invited_address(session, email)):
         raise Forbidden("sign-up is by invitation only: ask a team owner for a link",
                         code="signup_closed")
     if session.scalar(sa.select(User.id).where(User.email == email)):

@@ -70,6 +70,16 @@ def test_invite_only_sign_up(settings: Settings, app) -> None:
                                                        "password": PASSWORD,
                                                        "invite": link["token"]})
     assert again.status_code == 403
+    # an invite addressed to an e-mail address lets its holder sign up, then answer it
+    owner.post(f"/teams/{team['id']}/invites", json={"email": "Mail@Example.com",
+                                                     "role": "viewer"}, headers=csrf(owner))
+    addressee = new_client(app)
+    sign_up(addressee, "mail@example.com")
+    (waiting,) = addressee.get("/invites").json()["items"]
+    assert waiting["team"]["id"] == team["id"]
+    other = new_client(app).post("/auth/signup", json={"email": "other@example.com",
+                                                       "password": PASSWORD})
+    assert other.status_code == 403  # still closed to addresses nobody invited
 
 
 def test_login_logout_and_rate_limits(settings: Settings, app) -> None:
