@@ -323,9 +323,14 @@ class Reporter:
         key = self.context.storage.put_bytes(json.dumps(plan, default=float).encode(),
                                              suffix=".json")
         with self.context.sessions() as session:
-            if job_lease.add_metrics(session, self.job_id, self.attempt, {"discernibility": value},
-                                key):
+            done, replaced = job_lease.add_metrics(session, self.job_id, self.attempt,
+                                                   {"discernibility": value}, key)
+            if done:
                 session.commit()
+        # nothing unreferenced is left behind (`photocollage check` reports orphans)
+        stale = replaced if done else key
+        if stale is not None:
+            self.context.storage.delete(stale)
         return value
 
     def _plan(self, session, plan: dict[str, Any]) -> dict[str, Any]:

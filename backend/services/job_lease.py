@@ -231,13 +231,18 @@ def finish(session: Session, job_id: str, attempt: int, state: CollageState, *,
 
 
 def add_metrics(session: Session, job_id: str, attempt: int, extra: dict[str, Any],
-                plan_key: str) -> bool:
+                plan_key: str) -> tuple[bool, str | None]:
     """Merge ``extra`` into a succeeded job's metrics and point it at the plan that holds
-    them (a measure taken after the collage was published; the caller commits). False if
-    the job is gone, not succeeded, or was since run by another attempt."""
+    them (a measure taken after the collage was published; the caller commits, then
+    deletes the plan it replaced). ``(done, replaced plan key)``; not done if the job is
+    gone, not succeeded, or was since run by another attempt."""
     job = session.get(Collage, job_id)
     if job is None or job.state != CollageState.SUCCEEDED or job.attempts != attempt:
-        return False
+        return False, None
+    replaced = job.plan_key if job.plan_key != plan_key else None
     job.metrics = {**(job.metrics or {}), **extra}
     job.plan_key = plan_key
-    return True
+    if replaced is not None and session.scalar(sa.select(Collage.id).where(
+            Collage.plan_key == replaced, Collage.id != job_id).limit(1)):
+        replaced = None  # content-addressed: another job (a rerun) still shows that plan
+    return True, replaced
