@@ -25,7 +25,7 @@ import httpx
 import pytest
 
 from tests.integration.api.conftest import PASSWORD, jpeg_bytes
-from tests.integration.workers import free_port, start_serve, wait_for
+from tests.integration.workers import free_port, start_serve, wait_serve_up
 
 _unique = itertools.count(1)
 
@@ -97,16 +97,8 @@ def served(request: pytest.FixtureRequest, tmp_path_factory) -> Iterator[Served]
         process = start_serve(tmp / "data", port, log, sample_library="false", **env)
         base = f"http://127.0.0.1:{port}"
 
-        def up() -> bool:
-            if process.poll() is not None:
-                raise RuntimeError(f"serve exited: {log.read_text()[-3000:]}")
-            try:
-                return httpx.get(f"{base}/health", timeout=5).status_code == 200
-            except httpx.TransportError:
-                return False
-
         try:
-            wait_for(up, timeout=90, what="photocollage serve")
+            wait_serve_up(process, base, log, timeout=90)
             Person(base, "admin@x.org")  # the first account is the administrator
             yield Served(base)
         finally:

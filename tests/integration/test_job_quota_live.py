@@ -22,7 +22,7 @@ import httpx
 import pytest
 
 from tests.integration.api.conftest import PASSWORD, jpeg_bytes
-from tests.integration.workers import free_port, start_serve, wait_for
+from tests.integration.workers import free_port, start_serve, wait_for, wait_serve_up
 
 QUOTA = 4
 PARALLEL = 10
@@ -97,16 +97,8 @@ def serving(data: Path, db: str, **env: str) -> Iterator[Live]:
                           **env)
     base = f"http://127.0.0.1:{port}"
 
-    def up() -> bool:
-        if process.poll() is not None:
-            raise RuntimeError(f"serve exited: {log.read_text()[-3000:]}")
-        try:
-            return httpx.get(f"{base}/health").status_code == 200
-        except httpx.TransportError:
-            return False
-
     try:
-        wait_for(up, timeout=120, what="photocollage serve")
+        wait_serve_up(process, base, log)
         live = Live(base, "", db)
         live = Live(base, live.account("admin@example.com"), db)  # the first: administrator
         yield live

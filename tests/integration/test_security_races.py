@@ -28,7 +28,7 @@ import httpx
 import pytest
 
 from tests.integration.api.conftest import PASSWORD, jpeg_bytes
-from tests.integration.workers import free_port, start_serve, wait_for
+from tests.integration.workers import free_port, start_serve, wait_serve_up
 
 ACCOUNT_LIMIT = 5
 ADDRESS_LIMIT = 8
@@ -93,15 +93,7 @@ def served(request: pytest.FixtureRequest, tmp_path_factory) -> Iterator[Served]
 
 
 def _wait_up(process, base: str, log: Path) -> None:
-    def up() -> bool:
-        if process.poll() is not None:
-            raise RuntimeError(f"serve exited: {log.read_text()[-3000:]}")
-        try:
-            return httpx.get(f"{base}/health", timeout=5).status_code == 200
-        except httpx.TransportError:
-            return False
-
-    wait_for(up, timeout=120, what="photocollage serve")
+    wait_serve_up(process, base, log)
 
 
 def _with_admin(base: str, signups: list[httpx.Response]) -> Served:

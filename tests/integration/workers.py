@@ -132,3 +132,20 @@ def wait_for(predicate, *, timeout: float, interval: float = 0.2, what: str = "c
             return value
         time.sleep(interval)
     raise TimeoutError(f"timed out after {timeout:.0f} s waiting for {what}")
+
+
+def wait_serve_up(process: subprocess.Popen, base: str, log: Path, *,
+                  timeout: float = 120) -> None:
+    """Wait until ``photocollage serve`` answers ``/health`` at ``base``; fail with the end
+    of its ``log`` if it exits first."""
+    import httpx
+
+    def up() -> bool:
+        if process.poll() is not None:
+            raise RuntimeError(f"serve exited: {log.read_text()[-3000:]}")
+        try:
+            return httpx.get(f"{base}/health", timeout=5).status_code == 200
+        except httpx.TransportError:
+            return False
+
+    wait_for(up, timeout=timeout, what="photocollage serve")
