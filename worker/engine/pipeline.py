@@ -23,6 +23,7 @@ import numpy as np
 
 from . import compositing, metrics, postprocess, refine, seams, tiling
 from .color import rgb_to_yiq
+from .faces import keep_faces_whole
 from .features import edge_maps, salience_map, texture_contrast
 from .matching import (
     COARSE_FACTOR,
@@ -589,8 +590,8 @@ def _composite(state: _State, tiles: tiling.Tiling, active: np.ndarray,
     labels = seams.path_cost_labels(sites, cost, allowed=allowed, fallback_labels=fallback,
                                     downsample=SEAM_DOWNSAMPLE,
                                     mask=region if level > 0 else None)
-    _keep_faces_whole(labels, chosen, photos.library, state.protected,
-                      region if level > 0 else None)
+    keep_faces_whole(labels, chosen, photos.library, state.protected,
+                     region if level > 0 else None)
     strength = np.clip(cost / max(float(cost.max()), 1e-6), 0.0, 1.0)
     state.canvas = compositing.composite(state.canvas, images, offsets, labels, strength,
                                          radii=radii, mask=region if level > 0 else None,
@@ -601,62 +602,6 @@ def _composite(state: _State, tiles: tiling.Tiling, active: np.ndarray,
     inside = labels >= 0
     state.owner[inside] = labels[inside] + base
     state.strength[inside] = strength[inside]
-
-
-def face_boxes(candidate: Candidate, faces: np.ndarray,
-               shape: tuple[int, int]) -> list[tuple[int, int, int, int]]:
-    """The photo's face boxes (fractions, :meth:`Library.faces`) placed as
-    ``candidate`` places it: ``(r0, c0, r1, c1)`` working pixels, clipped to the
-    canvas (boxes left empty by the clipping are dropped)."""
-    h, w = candidate.size
-    r, c = candidate.offset
-    boxes = []
-    for f0, g0, f1, g1 in np.asarray(faces, float).reshape(-1, 4):
-        box = (max(0, math.floor(r + f0 * h)), max(0, math.floor(c + g0 * w)),
-               min(shape[0], math.ceil(r + f1 * h)), min(shape[1], math.ceil(c + g1 * w)))
-        if box[2] > box[0] and box[3] > box[1]:
-            boxes.append(box)
-    return boxes
-
-
-def _keep_faces_whole(labels: np.ndarray, chosen: Sequence[Candidate], library,
-                      protected: np.ndarray, region: np.ndarray | None) -> None:
-    """No seam through a face (issue 14; thesis figure 7.3 names the weakness).
-
-    A face of a chosen photo whose tile holds at least half of it after the
-    path-cost seams is given wholly to that tile (when this pass may draw all of it
-    and no earlier face is kept there) and marked ``protected``, so refinement
-    levels do not cut it either. Any other face is taken from its tile:
-    in a refinement pass the previous collage shows there, in the first pass the
-    neighbour holding most of the face's box (whose photo covers it).
-    ``labels`` and ``protected`` are updated in place.
-    """
-    faces_of = getattr(library, "faces", None)
-    if not callable(faces_of):
-        return
-    covers = [(c.offset[0], c.offset[1], c.offset[0] + c.size[0], c.offset[1] + c.size[1])
-              for c in chosen]
-    for i, candidate in enumerate(chosen):
-        for r0, c0, r1, c1 in face_boxes(candidate, faces_of(candidate.photo), labels.shape):
-            window = labels[r0:r1, c0:c1]
-            mine = window == i
-            if not mine.any():
-                continue
-            free = ~protected[r0:r1, c0:c1]
-            if region is not None:
-                free &= region[r0:r1, c0:c1]
-            if mine.mean() >= 0.5 and free.all():
-                window[:] = i
-                protected[r0:r1, c0:c1] = True
-            elif region is not None:
-                window[mine] = -1
-            else:
-                others = window[~mine & (window >= 0)]
-                if others.size:
-                    j = int(np.bincount(others).argmax())
-                    a0, b0, a1, b1 = covers[j]
-                    if a0 <= r0 and b0 <= c0 and a1 >= r1 and b1 >= c1:
-                        window[mine] = j
 
 
 def _visible_labels(owner: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -12,10 +12,11 @@ import skimage.data
 
 from tests.conftest import save_image
 from worker.engine.content import content_map, detect_faces, saliency_map, structure_map
+from worker.engine.faces import face_boxes
 from worker.engine.index import update_index
 from worker.engine.matching import TileJob, face_fractions, match_tile
 from worker.engine.params import make_params
-from worker.engine.pipeline import face_boxes, run, target_features
+from worker.engine.pipeline import run, target_features
 from worker.engine.store import MANIFEST, Library, photo_file
 
 #: Where the astronaut's face is in skimage.data.astronaut() (fractions: r0, c0, r1, c1).
