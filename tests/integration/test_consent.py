@@ -17,7 +17,6 @@ import itertools
 import json
 import os
 import signal
-import statistics
 import time
 from collections.abc import Iterator
 
@@ -277,25 +276,20 @@ def _shape(body: dict, email: str) -> str:
 
 
 def test_the_invite_answer_tells_nothing_about_the_address(served) -> None:
+    """Same status and body shape for addresses with and without an account (that the
+    same statements run, so timing tells nothing either, is
+    tests/unit/backend/services/test_invites.py; timings belong in benchmarks)."""
     owner = served.person("owner")
     team = owner.team("A")
-    known = [served.person("known").email for _ in range(24)]
-    unknown = [f"unknown{next(_unique)}@x.org" for _ in range(24)]
-    _invite_answer(owner, team, f"warm{next(_unique)}@x.org")
-    times: dict[str, list[float]] = {"known": [], "unknown": []}
+    known = [served.person("known").email for _ in range(4)]
+    unknown = [f"unknown{next(_unique)}@x.org" for _ in range(4)]
     shapes = set()
-    for mine, theirs in zip(known, unknown, strict=True):  # interleaved: same load on both
-        for kind, email in (("known", mine), ("unknown", theirs)):
-            status, body, seconds = _invite_answer(owner, team, email)
+    for mine, theirs in zip(known, unknown, strict=True):
+        for email in (mine, theirs):
+            status, body, _seconds = _invite_answer(owner, team, email)
             assert status == 201, body
             shapes.add(_shape(body, email))
-            times[kind].append(seconds)
     assert len(shapes) == 1, shapes
-    known_ms, unknown_ms = (1000 * statistics.median(times[k]) for k in ("known", "unknown"))
-    spread = 1000 * statistics.pstdev(times["known"] + times["unknown"])
-    # the same statements run for both (no account is looked up): medians within noise
-    assert abs(known_ms - unknown_ms) <= max(3.0, 0.5 * spread, 0.2 * unknown_ms), (
-        known_ms, unknown_ms, spread)
 
 
 def test_an_owner_revokes_an_open_invite(served) -> None:

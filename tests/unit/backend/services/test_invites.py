@@ -65,3 +65,30 @@ def test_only_owners_invite(session) -> None:
     editor = person(session, "e", a=Role.EDITOR)
     with pytest.raises(Forbidden):
         invites.invite_email(session, editor, "a", "i@x.org", Role.VIEWER)
+
+
+def test_an_invite_runs_the_same_statements_for_known_and_unknown_addresses(session) -> None:
+    """Nothing about the address is looked up: the SQL an invite runs (its statements,
+    parameters aside) is the same whether or not an account holds the address, so
+    neither the answer nor its timing can tell them apart."""
+    owner = person(session, "o", a=Role.OWNER)
+    person(session, "known")
+    engine = session.get_bind()
+
+    def statements(email: str) -> list[str]:
+        seen: list[str] = []
+
+        def record(conn, cursor, statement, parameters, context, executemany) -> None:
+            seen.append(statement)
+
+        sa.event.listen(engine, "before_cursor_execute", record)
+        try:
+            invites.invite_email(session, owner, "a", email, Role.VIEWER)
+            session.flush()
+        finally:
+            sa.event.remove(engine, "before_cursor_execute", record)
+        return seen
+
+    statements("warm-up@x.org")
+    known, unknown = statements("known@x.org"), statements("nobody@x.org")
+    assert known == unknown and known
