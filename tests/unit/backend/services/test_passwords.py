@@ -65,9 +65,19 @@ def test_ordinary_passphrases_pass(password: str) -> None:
     assert reason_of(password) is None
 
 
-def test_a_very_long_password_is_scored_quickly() -> None:
-    import time
+def test_a_very_long_password_is_scored_on_its_first_72_characters(monkeypatch) -> None:
+    """zxcvbn's work grows with the length (and it refuses more than 72 characters), so
+    only the start is scored: a 1,008-character password is accepted, not a 500 or a
+    slow request."""
+    from backend.services import passwords
 
-    start = time.perf_counter()
+    seen: list[str] = []
+    real = passwords.zxcvbn
+
+    def spy(password: str, user_inputs=None):
+        seen.append(password)
+        return real(password, user_inputs=user_inputs)
+
+    monkeypatch.setattr(passwords, "zxcvbn", spy)
     assert reason_of("a fine passphrase " * 56) is None  # 1008 characters
-    assert time.perf_counter() - start < 2.0
+    assert [len(p) for p in seen] == [72]
