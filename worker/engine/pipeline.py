@@ -134,10 +134,9 @@ class _State:
     canvas: np.ndarray
     owner: np.ndarray  # (H, W) int32 index into placed, -1 = not yet covered
     strength: np.ndarray  # (H, W) edge strength that steered the feathering
+    protected: np.ndarray  # (H, W) bool: faces kept whole by a tile; later levels keep off
     placed: list[_Placed] = field(default_factory=list)
     use_counts: dict[int, int] = field(default_factory=dict)
-    #: (H, W) bool: pixels of faces kept whole by a tile; later levels leave them alone
-    protected: np.ndarray | None = None
 
 
 def resize_target(target: np.ndarray, size: int) -> np.ndarray:
@@ -414,7 +413,8 @@ def iter_events(
     photos = _Photos(library)
     state = _State(canvas=np.zeros((*shape, 3), np.float32),
                    owner=np.full(shape, -1, dtype=np.int32),
-                   strength=np.zeros(shape, np.float32))
+                   strength=np.zeros(shape, np.float32),
+                   protected=np.zeros(shape, dtype=bool))
 
     yield StageStarted("tiling", 0)
     tiles = _tiling(edge_full[0], counts[0], params, level_rngs[0])
@@ -568,8 +568,6 @@ def _composite(state: _State, tiles: tiling.Tiling, active: np.ndarray,
     offsets = [c.offset for c in chosen]
     sites = tiles.sites[active]
     region = np.isin(tiles.labels, active)
-    if state.protected is None:
-        state.protected = np.zeros(shape, dtype=bool)
     if level > 0:
         region &= ~state.protected
     lookup = np.full(tiles.n_tiles, -1, dtype=np.int32)
