@@ -6,10 +6,13 @@ cut from "purely textured, uninteresting regions" and faces cut by tile
 boundaries. This module describes each photo once, at index time, so that
 matching can prefer crops that show the photo's subject:
 
-- :func:`structure_map`: how much recognisable structure each region has,
-  the local density of multi-scale gradient energy (a flat sky, haze or an
-  out-of-focus corner is near 0; leaves, faces, buildings near 1). The scale
-  is absolute, so a photo that is flat everywhere is low everywhere;
+- :func:`keypoint_density`: how distinctive each region is, the local density
+  of the photo's SIFT keypoints (the ones recognition matches, computed once at
+  index time): a flat sky, haze, an out-of-focus corner or a repetitive texture
+  has few, a face, a building or an animal many. The scale is absolute, so a
+  photo with few distinctive points is low everywhere;
+- :func:`structure_map`: the local density of multi-scale gradient energy, used
+  for the TARGET's structure under a tile (:func:`worker.engine.matching.content_gain`);
 - :func:`saliency_map`: where the subject is, OpenCV's spectral-residual
   static saliency (opencv-contrib ``cv2.saliency``), relative to the photo;
 - :func:`detect_faces`: human (frontal, profile) and cat faces with the Haar
@@ -28,11 +31,14 @@ import os
 import cv2
 import numpy as np
 
+from .recognition import photo_features
+
 __all__ = [
     "CONTENT_SIDE",
     "CONTENT_VERSION",
     "content_map",
     "detect_faces",
+    "keypoint_density",
     "saliency_map",
     "structure_map",
 ]
@@ -40,7 +46,14 @@ __all__ = [
 #: Long side of the stored content map (the pyramid's middle level).
 CONTENT_SIDE = 128
 #: Bumped whenever the map's definition changes (stores are upgraded).
-CONTENT_VERSION = 1
+#: 1: gradient structure x saliency; 2: keypoint density x saliency.
+CONTENT_VERSION = 2
+#: Keypoints per photo area (the density, were it uniform over the photo) at which a
+#: region is ~63% distinctive: a tile showing a quarter of such a region holds about
+#: 40 of the photo's keypoints, several times what recognition needs to verify it.
+KEYPOINT_DENSITY = 150.0
+#: Spread of each keypoint over the map, in shares of its long side.
+KEYPOINT_SPREAD = 1.0 / 16.0
 #: Gradient energy (Y units per pixel at CONTENT_SIDE) where structure is ~63% of full.
 STRUCTURE_SCALE = 0.06
 #: Faces smaller than this share of the photo's short side are ignored.
@@ -74,6 +87,35 @@ def structure_map(y: np.ndarray) -> np.ndarray:
     window = max(1.0, max(y.shape) / 32.0)
     local = cv2.GaussianBlur(energy, (0, 0), window)
     return (1.0 - np.exp(-local / STRUCTURE_SCALE)).astype(np.float32)
+
+
+def keypoint_density(points: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+    """``(h, w)`` float32 in [0, 1): how distinctive each region of a photo is.
+
+    ``points`` are the photo's SIFT keypoints (``PhotoFeatures.points``: rows and
+    columns in units of its long side). Their count per cell of a ``shape`` grid,
+    spread by a Gaussian of :data:`KEYPOINT_SPREAD` of the long side and scaled to
+    keypoints per photo area ``d``, gives ``1 - exp(-d / KEYPOINT_DENSITY)``.
+    SIFT points are where a photo can be told from every other (blobs and corners
+    at every scale, not flat areas or a texture repeating itself), so the map says
+    where a tile cut from the photo can be recognised (issue 14's measure counts
+    a tile as recognised when such points are found again).
+    """
+    h, w = shape
+    if h < 1 or w < 1:
+        msg = f"shape must be positive, got {shape}"
+        raise ValueError(msg)
+    side = max(h, w)
+    points = np.asarray(points, np.float32)
+    if points.ndim != 2 or points.shape[1] < 2:
+        msg = f"points must be an (n, >= 2) array of rows and columns, got {points.shape}"
+        raise ValueError(msg)
+    rows = np.clip((points[:, 0] * side).astype(np.int64), 0, h - 1)
+    cols = np.clip((points[:, 1] * side).astype(np.int64), 0, w - 1)
+    count = np.bincount(rows * w + cols, minlength=h * w).astype(np.float32).reshape(h, w)
+    # reflected borders: a keypoint near the edge counts wholly, as inside
+    density = cv2.GaussianBlur(count, (0, 0), side * KEYPOINT_SPREAD) * np.float32(h * w)
+    return (1.0 - np.exp(-density / KEYPOINT_DENSITY)).astype(np.float32)
 
 
 def saliency_map(y: np.ndarray) -> np.ndarray:
@@ -143,19 +185,23 @@ def _merge_boxes(boxes: np.ndarray) -> np.ndarray:
 
 
 def content_map(rgb8: np.ndarray, faces: np.ndarray | None = None,
-                *, side: int = CONTENT_SIDE) -> np.ndarray:
+                *, keypoints: np.ndarray | None = None, side: int = CONTENT_SIDE) -> np.ndarray:
     """``(h, w)`` uint8 content of a photo at long side ``side``: what a tile keeps of it.
 
-    ``structure * (0.4 + 0.6 * saliency)``: structure says a region can be
-    recognised at all, saliency which of the structured regions is the subject;
-    face boxes (fractions, :func:`detect_faces`) are set to the maximum.
+    ``distinctiveness * (0.6 + 0.4 * saliency)``: the keypoint density
+    (:func:`keypoint_density` of ``keypoints``, the photo's SIFT points; detected
+    on ``rgb8`` when not given) says a region can be recognised at all, saliency
+    which of the distinctive regions is the subject; face boxes (fractions,
+    :func:`detect_faces`) are set to the maximum.
     """
     grey = _grey(rgb8)
     h, w = grey.shape
     scale = side / max(h, w)
     shape = (max(1, round(w * scale)), max(1, round(h * scale)))
     y = cv2.resize(grey, shape, interpolation=cv2.INTER_AREA).astype(np.float32) / 255.0
-    content = structure_map(y) * (0.4 + 0.6 * saliency_map(y))
+    if keypoints is None:
+        keypoints = photo_features(rgb8).points
+    content = keypoint_density(keypoints, y.shape) * (0.6 + 0.4 * saliency_map(y))
     if faces is not None and len(faces):
         rows, cols = y.shape
         for r0, c0, r1, c1 in np.asarray(faces, float):

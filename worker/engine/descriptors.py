@@ -31,6 +31,7 @@ from worker.engine.color import IQ_BOUND, rgb_to_yiq
 from worker.engine.content import content_map, detect_faces
 from worker.engine.features import texture_contrast
 from worker.engine.io import DEFAULT_MAX_PIXELS, decode_image, encode_jpeg, to_uint8
+from worker.engine.recognition import PhotoFeatures, features_of_jpeg
 from worker.engine.store import TAU_GAIN, quantise
 
 __all__ = [
@@ -92,6 +93,9 @@ class PhotoDescriptor:
         The content map (:func:`worker.engine.content.content_map`).
     faces : (K, 4) float32 ndarray
         Face boxes (r0, c0, r1, c1) in fractions of the photo's height and width.
+    sift : PhotoFeatures
+        SIFT features of the preview JPEG (:func:`worker.engine.recognition.features_of_jpeg`:
+        what a store upgrade computes from the stored preview too).
     """
 
     pyramid: tuple[np.ndarray, ...]
@@ -102,6 +106,7 @@ class PhotoDescriptor:
     width: int
     content: np.ndarray
     faces: np.ndarray
+    sift: PhotoFeatures
 
 
 def scaled_shape(height: int, width: int, long_side: int) -> tuple[int, int]:
@@ -244,15 +249,18 @@ def describe_image(rgb: np.ndarray, *, height: int | None = None,
     levels = pyramid(top)
     thumb = top if PYRAMID_SIDES[0] == THUMB_SIDE else resize_long_side(preview, THUMB_SIDE)
     faces = detect_faces(preview)
+    preview_jpeg = encode_jpeg(preview, PREVIEW_QUALITY)
+    sift = features_of_jpeg(preview_jpeg)
     return PhotoDescriptor(
         pyramid=tuple(quantise(level) for level in levels),
         hist=local_mean_histograms(levels[-1]),
         thumbnail=encode_jpeg(thumb, THUMB_QUALITY),
-        preview=encode_jpeg(preview, PREVIEW_QUALITY),
+        preview=preview_jpeg,
         height=int(rgb.shape[0] if height is None else height),
         width=int(rgb.shape[1] if width is None else width),
-        content=content_map(preview, faces),
+        content=content_map(preview, faces, keypoints=sift.points),
         faces=faces,
+        sift=sift,
     )
 
 

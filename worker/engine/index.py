@@ -38,7 +38,14 @@ from worker.engine.io import (
     to_uint8,
 )
 from worker.engine.parallel import process_pool
-from worker.engine.recognition import MAP_NAME, SIFT_VERSION, encode_features, features_of_jpeg
+from worker.engine.recognition import (
+    MAP_NAME,
+    SIFT_VERSION,
+    PhotoFeatures,
+    decode_features,
+    encode_features,
+    features_of_jpeg,
+)
 from worker.engine.store import PhotoRecord, StoreWriter, photo_file
 
 #: The per-photo maps the index computes: name -> descriptor version.
@@ -191,7 +198,7 @@ def _describe_task(path: str, sha256: str, store: str, max_pixels: int) -> _Desc
     _write_photo_files(root, sha256, {"thumb": descriptor.thumbnail,
                                       "preview": descriptor.preview,
                                       "content": encode_png(descriptor.content)})
-    maps = _write_maps(root, sha256, descriptor.preview)
+    maps = _write_maps(root, sha256, descriptor.preview, descriptor.sift)
     record = PhotoRecord(sha256, descriptor.pyramid, descriptor.hist,
                          descriptor.height, descriptor.width, content=CONTENT_VERSION,
                          faces=tuple(tuple(map(float, box)) for box in descriptor.faces),
@@ -209,9 +216,11 @@ def _write_photo_files(root: Path, sha256: str, payloads: Mapping[str, bytes]) -
         atomic_write_bytes(target, payload, sync_dir=False)
 
 
-def _write_maps(root: Path, sha256: str, preview: bytes) -> dict[str, int]:
-    """Compute and write the photo's maps (:data:`MAPS`) from its preview JPEG."""
-    features = features_of_jpeg(preview)
+def _write_maps(root: Path, sha256: str, preview: bytes,
+                features: PhotoFeatures | None = None) -> dict[str, int]:
+    """Write the photo's maps (:data:`MAPS`), computed from its preview JPEG unless
+    ``features`` (the same, computed before) are given."""
+    features = features if features is not None else features_of_jpeg(preview)
     _write_photo_files(root, sha256, {MAP_NAME: encode_features(features)})
     return {MAP_NAME: len(features)}
 
@@ -236,23 +245,29 @@ def _map_task(sha256: str, store: str, sources: Sequence[str],
             continue
         _write_photo_files(root, sha256, {"thumb": descriptor.thumbnail,
                                           "preview": descriptor.preview})
-        return sha256, _write_maps(root, sha256, descriptor.preview), None
+        return sha256, _write_maps(root, sha256, descriptor.preview, descriptor.sift), None
     reason = (f"cannot upgrade the store: {problem} and the original file cannot be read "
               "with the same content; add the photo again")
     return sha256, None, reason
 
 
 def _content_task(sha256: str, store: str) -> tuple[str, list[list[float]] | None]:
-    """Content map and faces of a stored photo from its preview (store upgrade);
-    ``None`` faces when the preview cannot be read."""
+    """Content map and faces of a stored photo from its preview and SIFT features
+    (store upgrade, after the maps'); ``None`` faces when the preview cannot be read."""
     root = Path(store)
     try:
-        preview = to_uint8(read_image(photo_file(root, sha256, "preview")))
+        preview_path = photo_file(root, sha256, "preview")
+        preview = to_uint8(read_image(preview_path))
+        try:
+            features = decode_features(photo_file(root, sha256, MAP_NAME))
+        except (OSError, ValueError):
+            features = features_of_jpeg(preview_path.read_bytes())
     except (OSError, ImageDecodeError, ValueError):
         return sha256, None
     faces = detect_faces(preview)
-    atomic_write_bytes(photo_file(root, sha256, "content"),
-                       encode_png(content_map(preview, faces)), sync_dir=False)
+    content = content_map(preview, faces, keypoints=features.points)
+    atomic_write_bytes(photo_file(root, sha256, "content"), encode_png(content),
+                       sync_dir=False)
     return sha256, faces.tolist()
 
 

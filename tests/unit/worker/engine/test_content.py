@@ -11,7 +11,13 @@ import pytest
 import skimage.data
 
 from tests.conftest import save_image
-from worker.engine.content import content_map, detect_faces, saliency_map, structure_map
+from worker.engine.content import (
+    content_map,
+    detect_faces,
+    keypoint_density,
+    saliency_map,
+    structure_map,
+)
 from worker.engine.faces import face_boxes
 from worker.engine.index import update_index
 from worker.engine.matching import TileJob, face_fractions, match_tile
@@ -69,6 +75,35 @@ def test_content_map_is_uint8_at_the_stored_size_and_full_on_faces() -> None:
     assert (content[r0 + 1:r1 - 1, c0 + 1:c1 - 1] == 255).all()
     flat = content_map(np.full((200, 300, 3), 120, np.uint8))
     assert flat.max() < 5
+
+
+def test_keypoint_density_is_where_the_keypoints_are_and_absolute() -> None:
+    rng = np.random.default_rng(4)
+    shape = (96, 128)
+    assert keypoint_density(np.zeros((0, 4), np.float32), shape).max() == 0.0
+    # 400 keypoints on the right half of a 4:3 photo (coordinates in units of its long side)
+    right = np.column_stack([rng.uniform(0, 0.75, 400), rng.uniform(0.55, 1.0, 400)])
+    density = keypoint_density(right, shape)
+    assert density.dtype == np.float32 and density.shape == shape
+    assert density[:, 80:].mean() > 0.8 and density[:, :40].max() < 0.05
+    # the scale is absolute: a photo with few distinctive points is low everywhere
+    few = np.column_stack([rng.uniform(0, 0.75, 30), rng.uniform(0, 1.0, 30)])
+    many = np.column_stack([rng.uniform(0, 0.75, 600), rng.uniform(0, 1.0, 600)])
+    assert keypoint_density(few, shape).mean() < 0.3 < 0.9 < keypoint_density(many, shape).mean()
+    with pytest.raises(ValueError, match="rows and columns"):
+        keypoint_density(np.zeros(5), shape)
+
+
+def test_the_content_map_is_high_on_the_subject_and_low_on_the_flat_wall() -> None:
+    content = content_map(_flat_and_subject_photo()).astype(float)
+    h, w = content.shape
+    assert content[:, int(0.7 * w):].mean() > 4 * content[:, :int(0.4 * w)].mean()
+    # the same photo's map from the SIFT points given (what the index does)
+    from worker.engine.recognition import photo_features
+
+    given = content_map(_flat_and_subject_photo(),
+                        keypoints=photo_features(_flat_and_subject_photo()).points)
+    assert np.array_equal(given, content.astype(np.uint8))
 
 
 def _flat_and_subject_photo() -> np.ndarray:
