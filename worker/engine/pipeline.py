@@ -454,15 +454,19 @@ def iter_events(
             next_tiles = (pending.result() if pending is not None else
                           _tiling(edge_full[next_level], counts[next_level], params,
                                   level_rngs[next_level]))
+            sigma = refine.structure_sigma(yiq.shape[:2], next_tiles.n_tiles)
             errors = refine.error_map(collage_yiq, yiq, salience, edge_full[next_level],
-                                      w_luminance=params.w_luminance, w_chroma=params.w_chroma)
+                                      w_luminance=params.w_luminance, w_chroma=params.w_chroma,
+                                      structure_sigma=sigma)
             density = refine.error_density(errors, next_tiles.labels, next_tiles.n_tiles)
             next_active = refine.select_active(density, params.refine_fraction)
             overlay = _overlay(state.canvas, next_tiles.labels, next_active)
             lap("tiling")
         else:
             errors = refine.error_map(collage_yiq, yiq, salience, edge_full[level],
-                                      w_luminance=params.w_luminance, w_chroma=params.w_chroma)
+                                      w_luminance=params.w_luminance, w_chroma=params.w_chroma,
+                                      structure_sigma=refine.structure_sigma(
+                                          yiq.shape[:2], tiles.n_tiles))
             next_tiles, next_active, overlay = None, np.zeros(0, int), None
         pass_metrics = metrics.accuracy_at_distance(state.canvas, image)
         yield PassDone(level, state.canvas.copy(), errors, overlay, tiles.n_tiles, len(active),

@@ -2,9 +2,24 @@
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 
-__all__ = ["error_density", "error_map", "select_active"]
+__all__ = ["STRUCTURE_SHARE", "error_density", "error_map", "select_active", "structure_sigma"]
+
+#: Blur of the structure error (:func:`error_map`) in shares of the next level's mean
+#: tile radius: shapes about a tile wide stay, texture within a tile cancels.
+STRUCTURE_SHARE = 0.25
+
+
+def structure_sigma(shape: tuple[int, int], n_tiles: int) -> float:
+    """Sigma in pixels of the structure error for a level of ``n_tiles`` tiles over an
+    image of ``shape``: :data:`STRUCTURE_SHARE` of the radius ``sqrt(area / pi)`` of
+    its mean tile."""
+    if n_tiles < 1:
+        msg = f"n_tiles must be >= 1, got {n_tiles}"
+        raise ValueError(msg)
+    return STRUCTURE_SHARE * float(np.sqrt(shape[0] * shape[1] / (np.pi * n_tiles)))
 
 
 def error_map(
@@ -15,13 +30,23 @@ def error_map(
     *,
     w_luminance: float = 1.0,
     w_chroma: float = 0.5,
+    structure_sigma: float = 0.0,
 ) -> np.ndarray:
-    """``E_final = |C - T| * S * F`` (eq 4.8), per pixel, shape (M, N).
+    """``E_final = |C - T| * S * F + |G_sigma * (C - T)|`` per pixel, shape (M, N).
 
-    ``|C - T|`` is the weighted absolute YIQ difference
-    ``w_l |dY| + w_c (|dI| + |dQ|)``; ``S`` is the salience map and ``F`` the edge
-    map of the next level, so errors on salient detail count and errors on strong
-    step edges (hard to match, easy to over-refine) count less.
+    The first term is the thesis's (eq 4.8): ``|C - T|`` is the weighted absolute
+    YIQ difference ``w_l |dY| + w_c (|dI| + |dQ|)``; ``S`` is the salience map and
+    ``F`` the edge map of the next level, so errors on salient detail count and
+    errors on strong step edges (hard to match, easy to over-refine) count less.
+
+    The second (issue 14, not in the thesis; off when ``structure_sigma`` is 0) is
+    the same weighted difference of the two images seen at the next level's tile
+    scale (Gaussian, ``sigma`` in pixels), undiscounted: a penguin's black flipper
+    or a dark branch across a green ground that the collage lost. Pixel errors of
+    fine texture (a meadow's speckles against another meadow) cancel under the
+    blur and no longer draw every refinement tile, while a shape of the target
+    that no tile draws, discounted twice by ``F`` in the thesis's term (its
+    outline is a strong edge), now draws them.
     """
     if collage_yiq.shape != target_yiq.shape or collage_yiq.ndim != 3:
         msg = f"collage {collage_yiq.shape} and target {target_yiq.shape} must be equal (M, N, 3)"
@@ -29,9 +54,20 @@ def error_map(
     if salience.shape != collage_yiq.shape[:2] or edge.shape != collage_yiq.shape[:2]:
         msg = "salience and edge maps must have the collage's (M, N) shape"
         raise ValueError(msg)
-    diff = np.abs(collage_yiq - target_yiq)
-    weighted = w_luminance * diff[..., 0] + w_chroma * (diff[..., 1] + diff[..., 2])
-    return (weighted * salience * edge).astype(np.float32)
+    if not (np.isfinite(structure_sigma) and structure_sigma >= 0):
+        msg = f"structure_sigma must be a finite number >= 0, got {structure_sigma}"
+        raise ValueError(msg)
+    signed = (collage_yiq - target_yiq).astype(np.float32)
+    error = _weighted(np.abs(signed), w_luminance, w_chroma) * salience * edge
+    if structure_sigma > 0:
+        seen = cv2.GaussianBlur(signed, (0, 0), structure_sigma)
+        error = error + _weighted(np.abs(seen), w_luminance, w_chroma)
+    return error.astype(np.float32)
+
+
+def _weighted(diff: np.ndarray, w_luminance: float, w_chroma: float) -> np.ndarray:
+    """``w_l |dY| + w_c (|dI| + |dQ|)`` of an (M, N, 3) absolute difference."""
+    return w_luminance * diff[..., 0] + w_chroma * (diff[..., 1] + diff[..., 2])
 
 
 def error_density(error: np.ndarray, labels: np.ndarray, n_tiles: int) -> np.ndarray:

@@ -62,3 +62,41 @@ def test_refinement_targets_the_badly_matched_tiles() -> None:
     np.testing.assert_array_equal(active, [2, 6])
     with pytest.raises(ValueError, match="fraction"):
         select_active(np.zeros(3), 1.5)
+
+
+def test_the_structure_error_finds_a_lost_shape_not_a_different_texture() -> None:
+    """A dark shape about a tile wide that the collage lost (a flipper, a branch)
+    outweighs a meadow of other speckles of the same mean: with the structure term the
+    lost shape's tiles are the ones refined; the thesis's term alone prefers the
+    speckles (the shape is less salient than speckles and its outline is an edge)."""
+    rng = np.random.default_rng(5)
+    labels = _labels()
+    target = np.full((16, 64, 3), 0.5, np.float32)
+    collage = target.copy()
+    # tiles 0-3: the target's speckles, the collage's other speckles (same mean)
+    target[:, :32, 0] += rng.choice([-0.1, 0.1], (16, 32))
+    collage[:, :32, 0] += rng.choice([-0.1, 0.1], (16, 32))
+    # tiles 5 and 6: a dark shape of the target over most of both, missing from the collage
+    target[2:14, 41:55, 0] = 0.2
+    salience = np.ones((16, 64), np.float32)
+    salience[:, 32:] = 0.4  # a flat shape is less salient than speckles (corner map)
+    edge = np.ones((16, 64), np.float32)
+    edge[1:15, 40:56] = 0.3  # and its outline is a strong step edge: F is low
+    plain = error_density(error_map(collage, target, salience, edge), labels, 8)
+    assert set(select_active(plain, 0.25)) <= {0, 1, 2, 3}
+    sigma = 2.0
+    seen = error_density(error_map(collage, target, salience, edge, structure_sigma=sigma),
+                         labels, 8)
+    np.testing.assert_array_equal(select_active(seen, 0.25), [5, 6])
+    with pytest.raises(ValueError, match="structure_sigma"):
+        error_map(collage, target, salience, edge, structure_sigma=-1.0)
+
+
+def test_structure_sigma_is_a_share_of_the_mean_tile_radius() -> None:
+    from worker.engine.refine import STRUCTURE_SHARE, structure_sigma
+
+    radius = np.sqrt(1024 * 768 / (np.pi * 100))
+    assert structure_sigma((768, 1024), 100) == pytest.approx(STRUCTURE_SHARE * radius)
+    assert structure_sigma((768, 1024), 400) == pytest.approx(structure_sigma((768, 1024), 100) / 2)
+    with pytest.raises(ValueError, match="n_tiles"):
+        structure_sigma((10, 10), 0)
