@@ -34,6 +34,7 @@ __all__ = [
     "accuracy_at_distance",
     "collage_metrics",
     "detail_correlation",
+    "detail_retention",
     "discernibility_shares",
     "tile_statistics",
     "viewing_blur",
@@ -525,31 +526,78 @@ def detail_correlation(
         Correlation in [-1, 1]. A tile whose detail is flat in both images
         scores 1.0, flat in only one 0.0; a label with no pixel is NaN.
     """
-    _check_pair(result, source_rendering, ("result", "source_rendering"))
-    _check_labels(labels, result.shape[:2])
-    if not (np.isfinite(sigma) and sigma > 0):
-        msg = f"sigma must be a finite number > 0, got {sigma}"
-        raise ValueError(msg)
-
-    count = int(labels.max()) + 1
-    flat = labels.ravel()
-    detail_r = _high_pass(luminance(result), sigma).ravel()
-    detail_s = _high_pass(luminance(source_rendering), sigma).ravel()
-
-    n = np.bincount(flat, minlength=count).astype(np.float64)
-    safe_n = np.maximum(n, 1.0)
-    centred_r = detail_r - (np.bincount(flat, weights=detail_r, minlength=count) / safe_n)[flat]
-    centred_s = detail_s - (np.bincount(flat, weights=detail_s, minlength=count) / safe_n)[flat]
-    var_r = np.bincount(flat, weights=centred_r * centred_r, minlength=count) / safe_n
-    var_s = np.bincount(flat, weights=centred_s * centred_s, minlength=count) / safe_n
-    cov = np.bincount(flat, weights=centred_r * centred_s, minlength=count) / safe_n
-
+    n, var_r, var_s, cov = _detail_moments(result, source_rendering, labels, sigma)
     flat_r = var_r <= _FLAT_VARIANCE
     flat_s = var_s <= _FLAT_VARIANCE
     denominator = np.sqrt(np.where(flat_r | flat_s, 1.0, var_r * var_s))
     correlation = np.clip(cov / denominator, -1.0, 1.0)
     correlation = np.where(flat_r | flat_s, np.where(flat_r & flat_s, 1.0, 0.0), correlation)
     return np.where(n > 0, correlation, np.nan)
+
+
+def _detail_moments(result: np.ndarray, source_rendering: np.ndarray, labels: np.ndarray,
+                    sigma: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`_tile_moments` of the two renderings' high-pass luminance (validated)."""
+    _check_pair(result, source_rendering, ("result", "source_rendering"))
+    _check_labels(labels, result.shape[:2])
+    if not (np.isfinite(sigma) and sigma > 0):
+        msg = f"sigma must be a finite number > 0, got {sigma}"
+        raise ValueError(msg)
+    return _tile_moments(_high_pass(luminance(result), sigma),
+                         _high_pass(luminance(source_rendering), sigma), labels)
+
+
+def _tile_moments(first: np.ndarray, second: np.ndarray, labels: np.ndarray
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Per tile: pixel count, variances of two maps and their covariance (``np.bincount``,
+    two passes: means, then centred moments)."""
+    count = int(labels.max()) + 1
+    flat = labels.ravel()
+    a, b = first.ravel(), second.ravel()
+    n = np.bincount(flat, minlength=count).astype(np.float64)
+    safe_n = np.maximum(n, 1.0)
+    centred_a = a - (np.bincount(flat, weights=a, minlength=count) / safe_n)[flat]
+    centred_b = b - (np.bincount(flat, weights=b, minlength=count) / safe_n)[flat]
+    var_a = np.bincount(flat, weights=centred_a * centred_a, minlength=count) / safe_n
+    var_b = np.bincount(flat, weights=centred_b * centred_b, minlength=count) / safe_n
+    cov = np.bincount(flat, weights=centred_a * centred_b, minlength=count) / safe_n
+    return n, var_a, var_b, cov
+
+
+#: Band of the detail a person sees of a photo at screen size: luminance structure up to
+#: this share of the working image's long side (4 px at 1024 px).
+RETENTION_SHARE = 1.0 / 256.0
+
+
+def detail_retention(
+    result: np.ndarray,
+    source_rendering: np.ndarray,
+    labels: np.ndarray,
+    *,
+    sigma: float | None = None,
+) -> np.ndarray:
+    """Per tile, how much of its photo's own detail survives at screen size (issue 14).
+
+    The regression slope of the result's detail on the photo's,
+    ``cov(D_r, D_s) / var(D_s)`` over the tile's pixels, with ``D = Y - G_sigma(Y)``
+    (sigma default :data:`RETENTION_SHARE` of the long side). Unlike
+    :func:`detail_correlation`, which is 1 for a photo whose contrast the
+    correction flattened to a tenth (the same detail, fainter), the slope is the
+    share of the detail's AMPLITUDE kept along the photo's own pattern: 1 kept,
+    0.3 washed out to 30% (a smear), 0 replaced; a correction that adds contrast
+    scores above 1. Clipped at 0 below; a tile whose photo shows no detail scores 1.
+
+    Returns
+    -------
+    (K,) float64 ndarray
+        NaN for a label with no pixel.
+    """
+    if sigma is None:
+        sigma = max(1.0, RETENTION_SHARE * max(result.shape[:2]))
+    n, _, var_s, cov = _detail_moments(result, source_rendering, labels, sigma)
+    flat_s = var_s <= _FLAT_VARIANCE
+    slope = np.where(flat_s, 1.0, np.maximum(cov, 0.0) / np.where(flat_s, 1.0, var_s))
+    return np.where(n > 0, slope, np.nan)
 
 
 def collage_metrics(
@@ -575,15 +623,19 @@ def collage_metrics(
     uncorrected : (M, N, 3) ndarray, optional
         The collage before post-processing. When given, its own accuracy is
         reported (the matching is judged by it, ALGORITHM.md note after
-        section 7) and the per-tile detail correlation of ``result`` with it.
+        section 7) and the per-tile detail correlation and retention of ``result``
+        with it.
 
     Returns
     -------
     dict
         ``accuracy`` (:func:`accuracy_at_distance` of ``result``), ``tiles``
         (:func:`tile_statistics`) and, with ``uncorrected``,
-        ``accuracy_uncorrected`` and ``detail_correlation`` with ``median``,
-        ``mean``, ``min`` and ``p10`` over the non-empty tiles.
+        ``accuracy_uncorrected``, ``detail_correlation`` with ``median``,
+        ``mean``, ``min`` and ``p10`` over the non-empty tiles, and
+        ``detail_retention`` (:func:`detail_retention`) with ``median``, ``p10``,
+        ``area_mean`` (area-weighted, each tile's share capped at 1) and
+        ``area_share_half_kept`` (share of the area in tiles keeping at least half).
     """
     _check_pair(result, target, ("result", "target"))
     _check_labels(labels, result.shape[:2])
@@ -603,6 +655,16 @@ def collage_metrics(
             "mean": float(np.mean(correlation)),
             "min": float(np.min(correlation)),
             "p10": float(np.percentile(correlation, 10)),
+        }
+        retention = detail_retention(result, uncorrected, labels)
+        areas = np.bincount(labels.ravel(), minlength=retention.size).astype(np.float64)
+        kept = np.isfinite(retention)
+        retention, areas = retention[kept], areas[kept]
+        metrics["detail_retention"] = {
+            "median": float(np.median(retention)),
+            "area_mean": float(np.sum(np.minimum(retention, 1.0) * areas) / areas.sum()),
+            "p10": float(np.percentile(retention, 10)),
+            "area_share_half_kept": float(areas[retention >= 0.5].sum() / areas.sum()),
         }
     return metrics
 

@@ -197,7 +197,9 @@ function resultParts(job, plan) {
       metric("Tiles", String(tiles.tile_count), `median tile ${tiles.median_area_cells.toFixed(1)}× a 32 px cell`),
       metric("Photos used", String(tiles.distinct_photos), tiles.repeats ? `${tiles.repeats} tiles repeat a photo` : "no photo repeats"),
       recognisable(job, "discernibility" in plan.metrics ? plan.metrics : (job.metrics || plan.metrics)),
-      m.detail_correlation ? metric("Photo detail kept", `${Math.round(m.detail_correlation.median * 100)}%`, "how much of each photo's own detail survives the colour correction") : "",
+      m.detail_retention
+        ? metric("Photo detail kept", `${Math.round(m.detail_retention.area_mean * 100)}%`, "how much of each photo's own detail (its contrast, not only its pattern) survives the colour correction at screen size")
+        : m.detail_correlation ? metric("Photo detail kept", `${Math.round(m.detail_correlation.median * 100)}%`, "how much of each photo's own detail survives the colour correction") : "",
       job.started_at && job.finished_at ? metric("Time", formatSeconds((new Date(job.finished_at) - new Date(job.started_at)) / 1000)) : ""),
     h("div", { class: "downloads" },
       h("a", { class: "button primary", href: job.urls.result, download: `collage-${job.id}.png` }, "Download PNG"),

@@ -17,6 +17,7 @@ from worker.engine.metrics import (
     accuracy_at_distance,
     collage_metrics,
     detail_correlation,
+    detail_retention,
     tile_statistics,
     viewing_blur,
 )
@@ -307,6 +308,28 @@ def test_detail_correlation_validates(photo) -> None:
         detail_correlation(photo, photo, labels - 1)
 
 
+# --- detail_retention ------------------------------------------------------------------
+
+
+def test_detail_retention_is_the_share_of_the_photos_detail_amplitude_kept(photo) -> None:
+    """A smear keeps the detail's pattern (correlation 1) but not its amplitude: the
+    retention says how much; a shift of colour keeps it all; a replaced tile none."""
+    labels = quadrant_labels(150)[:, :100].repeat(2, axis=1)
+    base = cv2.GaussianBlur(photo, (0, 0), 12.0)
+    smeared = base + 0.3 * (photo - base)  # the tile's detail washed out to 30%
+    assert np.all(detail_correlation(smeared, photo, labels, sigma=3.0) > 0.99)
+    np.testing.assert_allclose(detail_retention(smeared, photo, labels, sigma=3.0), 0.3,
+                               atol=0.02)
+    shifted = photo + np.array([0.1, -0.05, 0.02], np.float32)  # colours bent, detail kept
+    np.testing.assert_allclose(detail_retention(shifted, photo, labels), 1.0, atol=1e-3)
+    replaced = detail_retention(noise(3, photo.shape[:2]), photo, labels)
+    assert np.all(replaced < 0.1)
+    flat = np.full_like(photo, 0.4)
+    assert np.array_equal(detail_retention(photo, flat, labels), np.ones(4))
+    with pytest.raises(ValueError, match="sigma"):
+        detail_retention(photo, photo, labels, sigma=-1.0)
+
+
 # --- collage_metrics -------------------------------------------------------------------
 
 
@@ -321,8 +344,11 @@ def test_collage_metrics_bundle_is_strict_json(photo) -> None:
     assert plain["tiles"]["repeats"] == 2
 
     full = collage_metrics(result, target, labels, photo_ids, uncorrected=photo)
-    assert set(full) == {"accuracy", "tiles", "accuracy_uncorrected", "detail_correlation"}
+    assert set(full) == {"accuracy", "tiles", "accuracy_uncorrected", "detail_correlation",
+                         "detail_retention"}
     assert full["detail_correlation"]["median"] == pytest.approx(1.0, abs=1e-3)
+    assert full["detail_retention"]["area_mean"] == pytest.approx(1.0, abs=1e-3)
+    assert full["detail_retention"]["area_share_half_kept"] == 1.0
     assert full["accuracy_uncorrected"] == accuracy_at_distance(photo, target)
     text = strict_json(full)
     assert json.loads(text) == full
