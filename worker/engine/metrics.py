@@ -565,8 +565,10 @@ def _tile_moments(first: np.ndarray, second: np.ndarray, labels: np.ndarray
 
 
 #: Band of the detail a person sees of a photo at screen size: luminance structure up to
-#: this share of the working image's long side (4 px at 1024 px).
-RETENTION_SHARE = 1.0 / 256.0
+#: this share of the working image's long side (16 px at 1024 px: an eye, a window, a
+#: leaf; the 2 px band of :func:`detail_correlation` is the texture the correction
+#: keeps by construction and scores ~1 everywhere).
+RETENTION_SHARE = 1.0 / 64.0
 
 
 def detail_retention(
