@@ -118,6 +118,10 @@ class Params:
     detail_amount: float = _p(0.5, 0.0, 2.0,
                               "Detail enhancement: target detail bent into the photos' texture.",
                               "postprocess")
+    keep_contrast: float = _p(0.0, 0.0, 1.0,
+                              "Share of each photo's own shapes (their contrast) the colour "
+                              "correction keeps: 0 replaces them with the target's, as the "
+                              "thesis does; 1 only bends the photo's colours.", "postprocess")
 
     def validate(self) -> Params:
         """Raise ``ValueError`` naming the first parameter out of its range."""

@@ -485,7 +485,8 @@ def iter_events(
     scale = params.correction_scale * _prominent_radius(areas)
     result = postprocess.postprocess(uncorrected, image, scale=scale,
                                      strength=params.post_strength, base_blend=params.base_blend,
-                                     detail_amount=params.detail_amount)
+                                     detail_amount=params.detail_amount,
+                                     keep_contrast=params.keep_contrast)
     lap("postprocess")
     yield StageStarted("metrics")
     report = metrics.collage_metrics(result, image, labels, photo_ids, uncorrected=uncorrected)

@@ -358,6 +358,7 @@ def postprocess(
     detail_amount: float = 1.0,
     detail_radius: float | None = None,
     range_sigma: float = _DEFAULT_RANGE_SIGMA,
+    keep_contrast: float = 0.0,
 ) -> np.ndarray:
     """Colour-correct a collage towards its target, ``P_final = P_B' + C_D + P_0`` (eq 6.9).
 
@@ -365,7 +366,12 @@ def postprocess(
     ``P_B = B_cross(T, C_B)`` (eq 6.6) blended with the old base,
     ``P_B' = base_blend P_B + (1 - base_blend) C_B`` (thesis 7.2.14, against
     gradient reversals), and ``P_0 = detail_amount tau(C) [B_cross(T, C) - G_r(T)]``
-    (eq 6.8). The result is ``C + strength (P_final - C)``, clipped to [0, 1].
+    (eq 6.8). With ``keep_contrast = k > 0`` (issue 14, not in the thesis) the new base
+    keeps a share of the photos' own shapes, ``P_B + k (C_B - G(C_B))`` with ``G`` a
+    Gaussian of sigma ``scale / 2``: where the target is flat under a tile, ``P_B`` is
+    flat and the thesis's blend leaves ``1 - base_blend`` (a third) of the photo's object
+    contrast, a smear; ``k = 0.5`` leaves two thirds. The result is
+    ``C + strength (P_final - C)``, clipped to [0, 1].
     Every detail of the result comes from the collage's photos: the target
     enters only smoothed at tile scale across the photos' objects (``P_B``) and
     bent into the photos' own texture (``P_0``), never as an overlay.
@@ -392,6 +398,8 @@ def postprocess(
         ``clip(scale / 16, 2, 4)`` pixels.
     range_sigma : float
         Edge sensitivity of every cross filter in YIQ units, > 0.
+    keep_contrast : float
+        In [0, 1]: share of the photos' object contrast the new base keeps.
 
     Returns
     -------
@@ -408,6 +416,7 @@ def postprocess(
     if detail_radius is not None:
         _check_positive(detail_radius, "detail_radius")
     _check_positive(range_sigma, "range_sigma")
+    _check_unit(keep_contrast, "keep_contrast")
     if strength == 0:
         return collage.copy()
     if detail_radius is None:
@@ -416,6 +425,9 @@ def postprocess(
     collage_base = texture_simplify(collage_rgb, radius=scale, range_sigma=range_sigma)
     base = new_base(target_rgb, collage_base, radius=scale, range_sigma=range_sigma)
     # P_final - C = base_blend (P_B - C_B) + P_0, since C = C_B + C_D.
+    if keep_contrast > 0:
+        shapes = collage_base - cv2.GaussianBlur(collage_base, (0, 0), scale / 2.0)
+        base = base + np.float32(keep_contrast) * shapes
     change = np.float32(base_blend) * (base - collage_base)
     if detail_amount > 0:
         change += detail_enhancement(

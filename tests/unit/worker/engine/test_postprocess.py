@@ -8,7 +8,7 @@ import pytest
 from skimage import data
 
 from worker.engine.color import luminance
-from worker.engine.metrics import accuracy_at_distance, detail_correlation
+from worker.engine.metrics import accuracy_at_distance, detail_correlation, detail_retention
 from worker.engine.postprocess import (
     _bent_detail,
     detail_enhancement,
@@ -133,6 +133,22 @@ def test_postprocess_keeps_each_photos_detail(scene, corrected) -> None:
     # Measured: median 0.96, minimum 0.92.
     assert np.median(per_tile) > 0.9
     assert per_tile.min() > 0.8
+
+
+def test_keep_contrast_keeps_the_photos_shapes_for_a_little_accuracy(scene, corrected) -> None:
+    """The thesis's base replacement washes a photo's shapes out where the target is flat
+    (a smear); keep_contrast keeps a share of them, monotonically, still correcting."""
+    target, collage, labels = scene
+    kept = [float(np.median(detail_retention(image, collage, labels)))
+            for image in (corrected,
+                          postprocess(collage, target, scale=SCALE, keep_contrast=0.5),
+                          postprocess(collage, target, scale=SCALE, keep_contrast=1.0))]
+    assert kept[0] < kept[1] < kept[2]
+    assert kept[2] - kept[0] > 0.1
+    half = postprocess(collage, target, scale=SCALE, keep_contrast=0.5)
+    assert psnr_2pct(half, target) > psnr_2pct(collage, target) + 2.0
+    with pytest.raises(ValueError, match="keep_contrast"):
+        postprocess(collage, target, scale=SCALE, keep_contrast=1.5)
 
 
 def test_target_detail_does_not_show_through(scene, corrected) -> None:
