@@ -77,8 +77,9 @@ class Params:
                                    "Penalty for reusing a photo (more next to its own copy); "
                                    "0 allows free repetition.", "matching")
     w_content: float = _p(3.0, 0.0, 8.0,
-                          "Preference for crops that keep each photo's subject (its structure, "
-                          "salient region and faces) over flat, empty corners.", "matching")
+                          "Preference for crops that keep each photo's subject (its distinctive "
+                          "points, salient region and faces) over flat, empty corners.",
+                          "matching")
     face_penalty: float = _p(4.0, 0.0, 16.0,
                              "Penalty for a tile that cuts a face in its photo (faces are kept "
                              "whole or left out); 0 ignores faces.", "matching")
@@ -153,12 +154,16 @@ class Params:
 
 PRESETS: dict[str, dict[str, Any]] = {
     # few, large tiles; most of each photo kept; gentle correction
-    "discernible": {"initial_tiles": 7.0, "s_roi": 1.3, "levels": 2, "refine_fraction": 0.2,
-                    "post_strength": 0.8, "detail_amount": 0.3, "w_content": 5.0},
-    "balanced": {},
+    "discernible": {"initial_tiles": 7.0, "s_roi": 1.3, "levels": 2, "refine_fraction": 0.12,
+                    "post_strength": 0.8, "detail_amount": 0.3, "w_content": 6.0,
+                    "keep_contrast": 0.75},
+    # the refinement's structure error wins accuracy back: fewer, larger refinement tiles
+    # and the content term spend it on photos people recognise (README, issue 14)
+    "balanced": {"w_content": 6.0, "refine_fraction": 0.15, "keep_contrast": 0.5},
     # more tiles, more positions to choose from, more refinement
-    "accurate": {"initial_tiles": 14.0, "s_roi": 2.0, "levels": 3, "refine_fraction": 0.35,
-                 "tile_growth": 5.0, "detail_amount": 0.7},
+    "accurate": {"initial_tiles": 14.0, "s_roi": 2.0, "levels": 3, "refine_fraction": 0.3,
+                 "tile_growth": 5.0, "detail_amount": 0.7, "w_content": 4.0,
+                 "keep_contrast": 0.25},
 }
 
 

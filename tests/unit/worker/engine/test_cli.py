@@ -171,7 +171,8 @@ def test_make_refuses_a_library_too_small_for_max_uses(
 ) -> None:
     code = cli.main(["make", str(_target(tmp_path)), "--library", str(sample_store),
                      "-o", str(tmp_path / "x.png"), "--size", "256", "--levels", "2",
-                     "--set", "initial_tiles=80", "--set", "max_uses=1", "--workers", "1"])
+                     "--set", "initial_tiles=80", "--set", "max_uses=1",
+                     "--set", "refine_fraction=0.25", "--workers", "1"])
     assert code == 2
     err = capsys.readouterr().err
     assert "max_uses = 1 needs at least 38 photos for 38 tiles; this library has 24." in err

@@ -77,7 +77,7 @@ def test_planned_tiles_use_the_tilings_counts() -> None:
     from worker.engine.params import planned_tiles, working_shape
     from worker.engine.tiling import tile_counts
 
-    params = make_params({"size": 1024})
+    params = make_params({"size": 1024, "refine_fraction": 0.25})
     assert working_shape((480, 640, 3), 1024) == (768, 1024)
     counts = tile_counts((768, 1024), initial_tiles=10.0, growth=5.0, levels=3)
     assert planned_tiles(params, (480, 640)) == counts[0] + counts[1] // 4 + counts[2] // 4
@@ -89,7 +89,7 @@ def test_planned_tiles_use_the_tilings_counts() -> None:
 def test_library_size_problem_names_the_numbers_and_the_ways_out() -> None:
     from worker.engine.params import library_size_problem, planned_tiles
 
-    params = make_params({"size": 1024, "max_uses": 1})
+    params = make_params({"size": 1024, "max_uses": 1, "refine_fraction": 0.25})
     tiles = planned_tiles(params, (480, 640))
     assert tiles == 26 + 32 + 162 == 220
     message = library_size_problem(params, (480, 640), 150)

@@ -203,7 +203,8 @@ def test_spread_photos_uses_more_distinct_photos(sample_store, target, free_use)
     spread = pipeline.run(target, library, make_params(USE_PARAMS | {"spread_photos": 1}), rng=7)
     assert len(_uses(spread)) == len(spread.plan["tiles"]) > len(_uses(free_use))
     # more tiles than photos: some photo must come back, but as few times as possible
-    params = make_params({"size": 256, "levels": 2, "initial_tiles": 60.0})
+    params = make_params({"size": 256, "levels": 2, "initial_tiles": 60.0,
+                          "refine_fraction": 0.25})
     plain = pipeline.run(target, library, params, rng=7)
     spread = pipeline.run(target, library, params.replace(spread_photos=1), rng=7)
     assert len(_uses(spread)) > len(_uses(plain))
