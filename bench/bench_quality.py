@@ -78,7 +78,12 @@ from worker.engine import pipeline
 from worker.engine.discernibility import measure_collage
 from worker.engine.index import find_images
 from worker.engine.io import read_image, write_png
-from worker.engine.metrics import accuracy_at_distance, detail_correlation, tile_statistics
+from worker.engine.metrics import (
+    accuracy_at_distance,
+    detail_correlation,
+    detail_retention,
+    tile_statistics,
+)
 from worker.engine.parallel import process_pool
 from worker.engine.params import make_params
 from worker.engine.store import Library
@@ -130,6 +135,9 @@ def score(
     tiles = tile_statistics(labels, photo_ids)
     correlation = detail_correlation(image, own, labels)
     correlation = correlation[np.isfinite(correlation)]
+    retention = detail_retention(image, own, labels)
+    areas = np.bincount(labels.ravel(), minlength=retention.size).astype(np.float64)
+    kept = np.isfinite(retention)
     weighted = area_weighted_median(labels)
     nearest_px, nearest_tiles = nearest_repeat(tiles, grid)
     return {
@@ -146,6 +154,9 @@ def score(
         "nearest_repeat_tiles": nearest_tiles,
         "detail_correlation_median": float(np.median(correlation)),
         "detail_correlation_p10": float(np.percentile(correlation, 10)),
+        # share of each photo's detail amplitude kept at screen size, area-weighted
+        "detail_retention": float(np.sum(np.minimum(retention[kept], 1.0) * areas[kept])
+                                  / areas[kept].sum()),
     }
 
 
@@ -455,9 +466,9 @@ def _f(value: float | None, spec: str = ".1f") -> str:
 _HEAD = (
     "| preset | system | PSNR-Y 1% | PSNR-Y 2% | PSNR-Y 4% | CIEDE2000 2% | tiles | "
     "median tile (32 px cells): by count / area-weighted | distinct photos | repeats | "
-    "nearest repeat: px (tiles) | detail corr. (median) | discernible: area / level-0 area "
-    "/ tiles |",
-    "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+    "nearest repeat: px (tiles) | detail corr. (median) | detail kept | discernible: area / "
+    "level-0 area / tiles |",
+    "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
 )
 
 
@@ -478,6 +489,7 @@ def _table(means_: Mapping[str, Mapping[str, Any]]) -> list[str]:
                 f"{_f(m['nearest_repeat_px'], '.0f')} ({_f(m['nearest_repeat_tiles'], '.2f')})"
                 f"{_of(m['targets_with_repeats'], m['targets'])} | "
                 f"{_f(m['detail_correlation_median'], '.3f')} | "
+                f"{_pct(m.get('detail_retention'))} | "
                 f"{_pct(m.get('discernible_area'))} / {_pct(m.get('discernible_area_level0'))}"
                 f" / {_pct(m.get('discernible_tiles'))} |"
             )
