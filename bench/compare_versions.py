@@ -6,7 +6,10 @@ this script reads their ``collage.json`` files and writes, for the presets found
 
 - ``versions.md``: per target, accuracy at a distance (PSNR of Y after the 2% blur,
   corrected and uncorrected), the discernible area share (corrected, uncorrected, level 0),
-  the area-weighted median tile and the time, before -> after, with the means;
+  the detail kept by the correction (area-weighted detail retention, computed here from
+  each version's result, ``uncorrected.png`` and ``labels.png``, so that versions made
+  before the measure existed are compared by it too), the area-weighted median tile and
+  the time, before -> after, with the means;
 - ``versions_PRESET.png``: a contact sheet, each target's collage of the first version
   beside the second's at 512 px, to look at unblurred.
 
@@ -40,7 +43,22 @@ def _median_tile(tiles: list[dict[str, Any]]) -> float:
     return float(areas[-1]) if areas else 0.0
 
 
-def _row(plan: dict[str, Any]) -> dict[str, float]:
+def _detail_kept(folder: Path) -> float:
+    """Area-weighted detail retention of the collage in ``folder`` (its result PNG beside)."""
+    from worker.engine.metrics import detail_retention
+
+    def rgb(path: Path) -> np.ndarray:
+        return np.asarray(Image.open(path).convert("RGB"), np.float32) / 255.0
+
+    labels = np.asarray(Image.open(folder / "labels.png")).astype(np.int64)
+    retention = detail_retention(rgb(folder.with_suffix(".png")), rgb(folder / "uncorrected.png"),
+                                 labels)
+    areas = np.bincount(labels.ravel(), minlength=retention.size).astype(np.float64)
+    kept = np.isfinite(retention)
+    return float(np.sum(np.minimum(retention[kept], 1.0) * areas[kept]) / areas[kept].sum())
+
+
+def _row(plan: dict[str, Any], folder: Path) -> dict[str, float]:
     metrics = plan["metrics"]
     found = metrics.get("discernibility") or {}
     corrected, uncorrected = found.get("corrected", {}), found.get("uncorrected", {})
@@ -50,6 +68,7 @@ def _row(plan: dict[str, Any]) -> dict[str, float]:
         "area": corrected.get("area_share", float("nan")),
         "area_unc": uncorrected.get("area_share", float("nan")),
         "level0": corrected.get("levels", {}).get("0", {}).get("area_share", float("nan")),
+        "kept": _detail_kept(folder),
         "median_tile": _median_tile(plan["tiles"]),
         "seconds": sum(v for k, v in plan["timings"].items() if k != "discernibility"),
     }
@@ -60,14 +79,16 @@ def load(root: Path, preset: str) -> dict[str, tuple[dict[str, float], Path]]:
     out = {}
     for plan_path in sorted((root / preset).glob("*/collage.json")):
         name = plan_path.parent.name.split("__")[-1]
-        out[name] = (_row(json.loads(plan_path.read_text())), plan_path.parent.with_suffix(".png"))
+        out[name] = (_row(json.loads(plan_path.read_text()), plan_path.parent),
+                     plan_path.parent.with_suffix(".png"))
     return out
 
 
 def table(before: dict, after: dict) -> list[str]:
     names = [n for n in before if n in after]
     lines = ["| target | PSNR-Y 2% corrected | uncorrected | discernible area | uncorrected "
-             "| level 0 | median tile px | time s |", "|---|---|---|---|---|---|---|---|"]
+             "| level 0 | detail kept | median tile px | time s |",
+             "|---|---|---|---|---|---|---|---|---|"]
     rows = [(n, before[n][0], after[n][0]) for n in names]
     if rows:
         mean = {k: statistics.fmean(r[1][k] for r in rows) for k in rows[0][1]}
@@ -78,6 +99,7 @@ def table(before: dict, after: dict) -> list[str]:
             f"| {name} | {b['psnr']:.2f} -> {a['psnr']:.2f} | {b['psnr_unc']:.2f} -> "
             f"{a['psnr_unc']:.2f} | {b['area']:.0%} -> {a['area']:.0%} | {b['area_unc']:.0%} -> "
             f"{a['area_unc']:.0%} | {b['level0']:.0%} -> {a['level0']:.0%} | "
+            f"{b['kept']:.0%} -> {a['kept']:.0%} | "
             f"{b['median_tile']:.0f} -> {a['median_tile']:.0f} | {b['seconds']:.1f} -> "
             f"{a['seconds']:.1f} |")
     return lines
