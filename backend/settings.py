@@ -35,6 +35,12 @@ class Settings(BaseSettings):
     max_target_pixels: int = Field(100_000_000, ge=1, description="Pixels of a target image.")
     max_concurrent_jobs: int = Field(20, ge=1, description="Queued plus running collage jobs.")
     max_print_size: int = Field(16_000, ge=256, description="Long side of a print render (px).")
+    max_prints_per_collage: int = Field(16, ge=1, description="Print renders (every size, "
+                                        "format and DPI, pyramids included) one collage may "
+                                        "have.")
+    zoom_size: int = Field(8_000, ge=0, description="Long side (px) of the deep-zoom pyramid "
+                           "made automatically when a collage succeeds (0 = none; larger "
+                           "ones on request, up to max_print_size).")
     worker_concurrency: int = Field(2, ge=1, description="Worker processes of `serve`.")
     worker_nice: int = Field(10, ge=0, le=19, description="Niceness of the Celery workers "
                              "`serve` and `worker` start: collage work yields the CPU to the "

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -9,6 +10,12 @@ from typing import Any
 import numpy as np
 import pytest
 from PIL import Image
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    """Services the tests start make no deep-zoom pyramid after each collage (an extra
+    print job per collage) unless a test asks for one with ``zoom_size``."""
+    os.environ.setdefault("PHOTOCOLLAGE_ZOOM_SIZE", "0")
 
 
 def synthetic_photo(height: int = 96, width: int = 128, seed: int = 0) -> np.ndarray:

@@ -17,7 +17,7 @@ import sqlalchemy as sa
 
 from backend import events
 from backend.db.models import Collage, CollageState, Photo, PhotoState
-from backend.services import job_lease
+from backend.services import job_lease, prints
 from backend.storage import CorruptObject, StorageUnavailable
 from backend.storage.base import unwritable
 from worker.context import WorkerContext
@@ -64,7 +64,7 @@ def _wait_for_index(context: WorkerContext, job: Collage, reporter: Reporter) ->
         if not pending:
             return
         if not announced:
-            reporter._write(events.StageEvent(stage="indexing", percent=0.0), stage="indexing")
+            _announce_indexing(context, job.id, reporter)
             announced = True
         if time.monotonic() > deadline:
             msg = (f"the library still has {pending} photo(s) waiting to be indexed after "
@@ -72,6 +72,31 @@ def _wait_for_index(context: WorkerContext, job: Collage, reporter: Reporter) ->
             raise ValueError(msg)
         reporter.check()
         time.sleep(0.5)
+
+
+def _announce_indexing(context: WorkerContext, job_id: str, reporter: Reporter) -> None:
+    """The job's stage is "indexing" (its library's photos are still being indexed)."""
+    with context.sessions() as session:
+        owned = job_lease.update_progress(session, job_id, reporter.attempt, stage="indexing")
+        if owned:
+            events.publish(session, job_id, events.StageEvent(stage="indexing", percent=0.0))
+        session.commit()
+    if not owned:
+        reporter.check()
+        raise JobLost(job_id)
+
+
+def _start_zoom(context: WorkerContext, job_id: str) -> None:
+    """Queue the deep-zoom pyramid of the collage that just succeeded (see
+    :func:`prints.start_zoom`); a failure to queue it leaves the collage as it is."""
+    try:
+        with context.sessions() as session:
+            render = prints.start_zoom(session, context.settings, job_id)
+            session.commit()
+        if render is not None:
+            prints.enqueue(context.queue, render)
+    except Exception:
+        log.exception("collage %s: its deep-zoom pyramid could not be queued", job_id)
 
 
 def _cached_features(context: WorkerContext, target_key: str, target, params):
@@ -144,6 +169,7 @@ def run(context: WorkerContext, delivered_id: str) -> str:
         except PassAbandoned:
             reporter.check()
             raise
+        _start_zoom(context, job_id)
         _measure(reporter, library, job_id)
         return "succeeded"
     except (JobCancelled, PassAbandoned):

@@ -474,11 +474,24 @@ class PrintJob(Base):
         sa.ForeignKey("collages.id", ondelete="CASCADE")
     )
     size: Mapped[int]
+    #: What is made: ``png``, ``jpeg``, ``tiff`` (a file to download) or ``dzi`` (the
+    #: deep-zoom tile pyramid, a zip of the Deep Zoom layout, for the viewer).
+    format: Mapped[str] = mapped_column(sa.String(8), default="png",
+                                        server_default=sa.text("'png'"))
+    #: Pixels per inch written into the file (0: none stated).
+    dpi: Mapped[int] = mapped_column(default=0, server_default=sa.text("0"))
+    #: JPEG quality (1-100; 0 for the other formats).
+    quality: Mapped[int] = mapped_column(default=0, server_default=sa.text("0"))
     state: Mapped[CollageState] = mapped_column(
         _state_type(CollageState, "state"), default=CollageState.QUEUED
     )
+    #: The file (or the pyramid's zip), once rendered.
     result_key: Mapped[str | None] = mapped_column(sa.String(255))
     error: Mapped[str | None] = mapped_column(sa.Text)
+    #: Once rendered: the largest factor a tile's original photo is enlarged by in this
+    #: print, and how many tiles are enlarged more than 2x (they print soft).
+    upscale: Mapped[float | None]
+    upscaled_tiles: Mapped[int | None]
     #: Who asked for it (the last one to queue it).
     created_by: Mapped[str | None] = mapped_column(
         sa.ForeignKey("users.id", ondelete="SET NULL")
@@ -497,7 +510,7 @@ class PrintJob(Base):
     collage: Mapped[Collage] = relationship(back_populates="prints")
 
     __table_args__ = (
-        sa.UniqueConstraint("collage_id", "size"),
+        sa.UniqueConstraint("collage_id", "size", "format", "dpi", "quality"),
         sa.Index("ix_print_jobs_state", "state"),
     )
 

@@ -12,6 +12,10 @@ import time
 from collections.abc import Iterable, Iterator, Mapping
 from pathlib import Path
 
+#: Workers of the tests make no deep-zoom pyramid after a collage unless a test asks
+#: (``zoom_size``): an extra print job would take a job slot and the CPU.
+ZOOM_SIZE_DEFAULT = "0"
+
 
 def service_env(settings, **extra: str) -> dict[str, str]:
     """The environment that configures a worker like ``settings``."""
@@ -23,6 +27,7 @@ def service_env(settings, **extra: str) -> dict[str, str]:
         "PHOTOCOLLAGE_JOB_LEASE_SECONDS": str(settings.job_lease_seconds),
         "PHOTOCOLLAGE_MATCH_CHUNKS": str(settings.match_chunks),
     })
+    env.setdefault("PHOTOCOLLAGE_ZOOM_SIZE", ZOOM_SIZE_DEFAULT)
     env.update(extra)
     return env
 
@@ -81,6 +86,7 @@ def start_serve(data_dir: Path, port: int, log: Path | None, **env_extra: str
     PHOTOCOLLAGE_* from the caller's environment but ``env_extra``)."""
     env = {k: v for k, v in os.environ.items() if not k.startswith("PHOTOCOLLAGE_")}
     env.update({f"PHOTOCOLLAGE_{k.upper()}": v for k, v in env_extra.items()})
+    env.setdefault("PHOTOCOLLAGE_ZOOM_SIZE", ZOOM_SIZE_DEFAULT)
     out = open(log, "wb") if log else subprocess.DEVNULL  # noqa: SIM115 - closed below
     try:
         return subprocess.Popen(

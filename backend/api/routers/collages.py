@@ -17,26 +17,25 @@ from backend.api.deps import (
     StorageDep,
 )
 from backend.api.images import label_png
+from backend.api.routers import prints as print_routes
 from backend.api.routers.files import png_bytes, stored_image, stored_json
 from backend.api.schemas.collages import (
     CollageCreate,
     CollageOut,
     CollagePage,
-    PrintList,
-    PrintOut,
-    PrintRequest,
     RerunRequest,
     TargetOut,
     TargetPage,
 )
 from backend.api.schemas.errors import ERROR_RESPONSES
 from backend.db.models import CollagePass, CollageState
-from backend.services import access, collages, prints, targets, uploads
+from backend.services import access, collages, targets, uploads
 from backend.services.access import Action
 from backend.services.errors import Conflict, InvalidInput, NotFound
 
 router = APIRouter(tags=["collages"], responses=ERROR_RESPONSES,
                    dependencies=[PlainText])
+router.include_router(print_routes.router)  # prints and the deep-zoom pyramid
 
 _CREATE_BODY = {
     "requestBody": {
@@ -213,44 +212,6 @@ def collage_plan(collage_id: str, session: SessionDep, storage: StorageDep, me: 
     job = access.collage(session, me, collage_id, Action.READ)
     _finished(job)
     return stored_json(storage, job.plan_key, f"collage-{job.id}-plan")
-
-
-@router.post("/collages/{collage_id}/prints", response_model=PrintOut,
-             status_code=status.HTTP_202_ACCEPTED,
-             responses={200: {"model": PrintOut, "description": "Already asked for: the same "
-                                                                "render"}})
-def request_print(collage_id: str, body: PrintRequest, session: SessionDep,
-                  storage: StorageDep, settings: SettingsDep, queue: QueueDep,
-                  me: CurrentUser) -> JSONResponse:
-    """Queue a print render of the finished collage (a job in the concurrent-jobs quota);
-    one render per size: asking again answers the existing one (200)."""
-    render, queued = prints.request_print(session, me, settings, storage, collage_id,
-                                          body.size)
-    session.commit()
-    if queued:
-        prints.enqueue(queue, render)
-    out = PrintOut.of(render).model_dump(mode="json")
-    return JSONResponse(out, status_code=202 if queued else 200)
-
-
-@router.get("/collages/{collage_id}/prints", response_model=PrintList)
-def list_prints(collage_id: str, session: SessionDep, storage: StorageDep,
-                settings: SettingsDep, me: CurrentUser) -> PrintList:
-    """The collage's print renders and their states, and the sizes one may ask for."""
-    job, rows = prints.list_prints(session, me, collage_id)
-    sizes = (prints.allowed_sizes(settings, prints.plan_size(storage, job))
-             if job.state == CollageState.SUCCEEDED else [])
-    return PrintList(items=[PrintOut.of(r) for r in rows], sizes=sizes)
-
-
-@router.get("/collages/{collage_id}/prints/{size}.png", response_class=Response,
-            responses={200: {"content": {"image/png": {}}}})
-def print_file(collage_id: str, size: int, session: SessionDep, storage: StorageDep,
-               me: CurrentUser):
-    """The finished print render (never starts one: 409 while it runs, 404 if not asked)."""
-    render = prints.finished_print(session, me, collage_id, size)
-    return stored_image(storage, render.result_key, f"collage-{collage_id}-{size}",
-                        download=True)
 
 
 @router.post("/targets", status_code=status.HTTP_201_CREATED, response_model=TargetOut,

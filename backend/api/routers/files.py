@@ -12,6 +12,8 @@ script, no plugin, a sandbox. Objects are immutable, so they are cached for good
 
 from __future__ import annotations
 
+import hashlib
+import io
 import re
 from pathlib import Path
 from urllib.parse import quote
@@ -53,13 +55,19 @@ def content_disposition(kind: str, filename: str) -> str:
     return f"{kind}; filename*=utf-8''{quoted}"
 
 
-def file_headers(kind: str, filename: str, key: str | None = None) -> dict[str, str]:
-    """Disposition, caching and policy headers of a stored (immutable) object."""
+def file_headers(kind: str, filename: str, key: str | None = None, *,
+                 cache: str | None = None) -> dict[str, str]:
+    """Disposition, caching and policy headers of a stored (immutable) object
+    (``cache``: another ``Cache-Control`` for an answer that may change)."""
     headers = {"Content-Disposition": content_disposition(kind, filename),
-               "Cache-Control": IMMUTABLE, "Content-Security-Policy": FILE_CSP}
+               "Cache-Control": cache or IMMUTABLE, "Content-Security-Policy": FILE_CSP}
     if key is not None:
         headers["ETag"] = f'"{key[3:67]}"'
     return headers
+
+
+def _tag(identity: str) -> dict[str, str]:
+    return {"ETag": f'"{hashlib.sha256(identity.encode()).hexdigest()[:32]}"'}
 
 
 def _existing(storage: Storage, key: str) -> Path:
@@ -96,3 +104,22 @@ def png_bytes(data: bytes, name: str) -> Response:
     """A PNG the service just encoded, inline, named ``name``.png."""
     return Response(data, media_type="image/png",
                     headers=file_headers("inline", safe_filename(name, ".png")))
+
+
+def image_bytes(data: bytes, name: str, *, etag: str, cache: str | None = None) -> Response:
+    """Image bytes read from a stored object (a tile of a stored pyramid), inline as the
+    type their header parses as, like :func:`stored_image` (anything else goes out as
+    ``application/octet-stream``, an attachment); ``etag`` names what they are."""
+    kind = sniff_format(io.BytesIO(data))  # type: ignore[arg-type]  # Pillow reads files too
+    if kind is None:
+        media, extension, disposition = "application/octet-stream", ".bin", "attachment"
+    else:
+        (media, extension), disposition = MEDIA_TYPES[kind], "inline"
+    headers = file_headers(disposition, safe_filename(name, extension), cache=cache)
+    return Response(data, media_type=media, headers={**headers, **_tag(etag)})
+
+
+def xml_bytes(data: bytes, name: str, *, etag: str, cache: str | None = None) -> Response:
+    """An XML document the service wrote (a pyramid's DZI descriptor), inline."""
+    headers = file_headers("inline", safe_filename(name, ".xml"), cache=cache)
+    return Response(data, media_type="application/xml", headers={**headers, **_tag(etag)})

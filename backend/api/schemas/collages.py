@@ -1,7 +1,7 @@
 from __future__ import annotations
 
 from datetime import datetime
-from typing import Any
+from typing import Any, Literal
 
 from pydantic import BaseModel, Field
 
@@ -112,32 +112,58 @@ class CollagePage(BaseModel):
 
 
 class PrintRequest(RequestModel):
-    size: int = Field(description="Long side in px: 4000, 8000, 12000, 16000 (up to the "
-                                  "install's limit) or the plan's own size.")
+    """A print render: a pixel ``size``, or a physical ``length`` in ``unit`` at ``dpi``;
+    a PNG, JPEG (``quality``) or TIFF file with the DPI written, or the deep-zoom pyramid
+    (``dzi``) the result page's viewer reads."""
+
+    size: int | None = Field(None, description="Long side in px: 4000, 8000, 12000, 16000 "
+                             "(up to the install's limit) or the plan's own size.")
+    length: float | None = Field(None, gt=0, description="Or the long side as a physical "
+                                 "length in ``unit`` (printed at ``dpi``).")
+    unit: Literal["cm", "in"] = "cm"
+    dpi: Literal[150, 300] | None = Field(None, description="Pixels per inch written into "
+                                          "the file; needed with ``length``.")
+    format: Literal["png", "jpeg", "tiff", "dzi"] = "png"
+    quality: int | None = Field(None, ge=1, le=100, description="JPEG quality (default 90).")
 
 
 class PrintOut(BaseModel):
     id: str
     collage_id: str
     size: int
+    format: str
+    dpi: int = Field(description="Pixels per inch written into the file (0: none).")
+    quality: int = Field(description="JPEG quality (0 for the other formats).")
     state: CollageState
     percent: float
     error: str | None
     attempts: int
+    upscale: float | None = Field(description="Once rendered: the largest factor a tile's "
+                                  "original photo is enlarged by.")
+    upscaled_tiles: int | None = Field(description="Once rendered: how many tiles' photos "
+                                       "are enlarged more than 2x (they print soft).")
     created_at: datetime
     started_at: datetime | None
     finished_at: datetime | None
-    urls: dict[str, str] = Field(description="``file``: the PNG, once the render succeeded.")
+    urls: dict[str, str] = Field(description="``file``: the file, once the render succeeded "
+                                             "(``zoom``: the pyramid's DZI, for ``dzi``).")
 
     @classmethod
     def of(cls, render: PrintJob) -> PrintOut:
         base = f"/collages/{render.collage_id}/prints"
         urls = {"prints": base}
         if render.state == CollageState.SUCCEEDED:
-            urls["file"] = f"{base}/{render.size}.png"
+            if render.format == "dzi":
+                urls["zoom"] = f"/collages/{render.collage_id}/zoom.dzi?size={render.size}"
+            elif render.format == "png" and not render.dpi:
+                urls["file"] = f"{base}/{render.size}.png"
+            else:
+                urls["file"] = f"{base}/{render.id}/file"
         return cls(id=render.id, collage_id=render.collage_id, size=render.size,
+                   format=render.format, dpi=render.dpi, quality=render.quality,
                    state=render.state, percent=round(100.0 * render.progress, 1),
-                   error=render.error, attempts=render.attempts,
+                   error=render.error, attempts=render.attempts, upscale=render.upscale,
+                   upscaled_tiles=render.upscaled_tiles,
                    created_at=render.created_at, started_at=render.started_at,
                    finished_at=render.finished_at, urls=urls)
 
