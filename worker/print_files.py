@@ -30,7 +30,7 @@ PYRAMID_NAME = "zoom"
 TILE_SIZE = 254
 TILE_OVERLAP = 1
 #: JPEG quality of the pyramid's tiles.
-TILE_QUALITY = 85
+TILE_QUALITY = 90
 #: File suffix of each output format.
 SUFFIXES = {"png": ".png", "jpeg": ".jpg", "tiff": ".tif", "dzi": ".zip"}
 #: ``on_rows(done, total)`` after each strip; raising stops the render.

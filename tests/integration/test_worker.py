@@ -263,6 +263,84 @@ def test_print_render_of_a_finished_collage(stack, finished_job):
     assert api.post(prints, json={"size": 10**6}).status_code == 422
 
 
+def _rendered(api, prints: str, ids: set[str]) -> dict[str, dict] | None:
+    """The renders ``ids`` once all are finished (None while one runs)."""
+    listed = {p["id"]: p for p in api.get(prints).json()["items"] if p["id"] in ids}
+    states = {p["state"] for p in listed.values()}
+    assert "failed" not in states, listed
+    return listed if states == {"succeeded"} else None
+
+
+def test_jpeg_and_tiff_prints_carry_the_dpi_asked_for(stack, finished_job):
+    api = stack["api"]
+    prints = f"/collages/{finished_job['id']}/prints"
+    asked = {  # body -> (long side, dpi, media type)
+        "jpeg": ({"length": 5, "unit": "cm", "dpi": 300, "format": "jpeg", "quality": 80},
+                 round(5 / 2.54 * 300), 300, "image/jpeg"),
+        "tiff": ({"length": 2, "unit": "in", "dpi": 150, "format": "tiff"}, 300, 150,
+                 "image/tiff"),
+    }
+    ids = {}
+    for kind, (body, *_rest) in asked.items():
+        answer = api.post(prints, json=body)
+        assert answer.status_code == 202, answer.text
+        assert answer.json()["format"] == kind and answer.json()["dpi"] == body["dpi"]
+        ids[answer.json()["id"]] = kind
+    done = wait_for(lambda: _rendered(api, prints, set(ids)), timeout=180, interval=0.5,
+                    what="the JPEG and TIFF prints")
+    for print_id, kind in ids.items():
+        _body, side, dpi, media = asked[kind]
+        render = done[print_id]
+        assert render["size"] == side and render["upscale"] > 0, render
+        response = api.get(render["urls"]["file"])
+        assert response.headers["content-type"] == media
+        assert "attachment" in response.headers["content-disposition"]
+        image = Image.open(io.BytesIO(response.content))
+        assert image.format == kind.upper() and max(image.size) == side
+        assert tuple(round(v) for v in image.info["dpi"]) == (dpi, dpi)
+    jpeg = next(done[i] for i, k in ids.items() if k == "jpeg")
+    assert jpeg["quality"] == 80
+    # physical sizes are converted, not restricted to the pixel set, but stay in bounds
+    assert api.post(prints, json={"length": 500, "unit": "cm", "dpi": 300}).status_code == 422
+    assert api.post(prints, json={"size": 4000, "format": "png", "quality": 70}).status_code == 422
+
+
+def test_the_deep_zoom_pyramid_is_the_print_pixel_for_pixel(stack, finished_job):
+    api = stack["api"]
+    collage = finished_job["id"]
+    prints = f"/collages/{collage}/prints"
+    own = max(api.get(finished_job["urls"]["plan"]).json()["size"])
+    assert api.get(f"/collages/{collage}/zoom.dzi").status_code == 404  # none asked for
+    ids = {api.post(prints, json={"size": own, "format": "dzi"}).json()["id"],
+           api.post(prints, json={"size": own}).json()["id"]}
+    done = wait_for(lambda: _rendered(api, prints, ids), timeout=180, interval=0.5,
+                    what="the pyramid and the PNG print")
+    pyramid = next(p for p in done.values() if p["format"] == "dzi")
+    assert "file" not in pyramid["urls"]
+    dzi = api.get(pyramid["urls"]["zoom"])
+    assert dzi.headers["content-type"].startswith("application/xml")
+    assert "immutable" in dzi.headers["cache-control"]
+    assert f'Width="{own}"' in dzi.text or f'Height="{own}"' in dzi.text
+    latest = api.get(f"/collages/{collage}/zoom.dzi")  # the largest: may change, revalidated
+    assert latest.text == dzi.text and "no-cache" in latest.headers["cache-control"]
+    print_png = png(api, f"{prints}/{own}.png").astype(int)
+    deepest = int(np.ceil(np.log2(own)))
+    tile = api.get(f"/collages/{collage}/zoom_files/{deepest}/1_0.jpg", params={"size": own})
+    assert tile.headers["content-type"] == "image/jpeg"
+    assert tile.headers["x-content-type-options"] == "nosniff"
+    pixels = np.asarray(Image.open(io.BytesIO(tile.content)).convert("RGB")).astype(int)
+    # tile (col 1, row 0) starts one overlap pixel before column 254
+    crop = print_png[:pixels.shape[0], 253:253 + pixels.shape[1]]
+    assert pixels.shape == crop.shape
+    error = np.abs(pixels - crop).mean()
+    print(f"deepest tile vs the print: mean abs error {error:.2f}")
+    assert error < 3.5  # JPEG error at quality 90, not another picture
+    shifted = print_png[:pixels.shape[0], 254:253 + pixels.shape[1]]  # one pixel off
+    assert np.abs(pixels[:, :-1] - shifted).mean() > 1.5 * error  # so it is aligned
+    outside = api.get(f"/collages/{collage}/zoom_files/{deepest}/99_0.jpg", params={"size": own})
+    assert outside.status_code == 404
+
+
 def test_rerun_runs_with_the_changed_parameter(stack, finished_job):
     api = stack["api"]
     rerun = api.post(finished_job["urls"]["rerun"], json={"params": {"levels": 2}}).json()

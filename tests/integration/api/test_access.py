@@ -174,10 +174,28 @@ def make_finished_collage(w: World) -> tuple[str, str]:
                                 error_map_key=png, active_key=png, metrics={}))
         session.add(PrintJob(collage_id=collage_id, size=12, state=CollageState.SUCCEEDED,
                              result_key=png))
+        jpeg = PrintJob(collage_id=collage_id, size=12, format="jpeg", dpi=300, quality=90,
+                        state=CollageState.SUCCEEDED, result_key=png)
+        session.add(jpeg)
+        session.add(PrintJob(collage_id=collage_id, size=12, format="dzi",
+                             state=CollageState.SUCCEEDED, result_key=_pyramid(w, storage)))
+        session.flush()
+        w.ids["jpeg_print"] = jpeg.id
         events.publish(session, collage_id, events.DoneEvent(urls={}, metrics={}))
         session.commit()
     engine.dispose()
     return collage_id, target_id
+
+
+def _pyramid(w: World, storage: LocalStorage) -> str:
+    """A real deep-zoom pyramid (zip) of an 8 x 12 image, stored."""
+    from worker.print_files import Output, save, write_raw
+
+    folder = w.settings.data_dir / "pyramid"
+    folder.mkdir(parents=True)
+    write_raw(folder / "r.raw", [(0, np.zeros((8, 12, 3), np.uint8))], 8)
+    return storage.put_file(save(folder / "r.raw", (8, 12), Output("dzi"), folder),
+                            suffix=".zip")
 
 
 def make_team_with_extra(w: World) -> tuple[str, str]:
@@ -419,6 +437,13 @@ TABLE: dict[tuple[str, str], tuple[dict[str, Any], Prepare]] = {
     ("GET", "/collages/{collage_id}/prints"): (TEAM_READ, fixed(collage_id="collage")),
     ("GET", "/collages/{collage_id}/prints/{size}.png"): (TEAM_READ, lambda w, r: (
         {"collage_id": w.ids["collage"], "size": "12"}, {})),
+    ("GET", "/collages/{collage_id}/prints/{print_id}/file"): (TEAM_READ, fixed(
+        collage_id="collage", print_id="jpeg_print")),
+    # the deep-zoom pyramid: exactly like the result image (a stranger gets 404)
+    ("GET", "/collages/{collage_id}/zoom.dzi"): (TEAM_READ, fixed(collage_id="collage")),
+    ("GET", "/collages/{collage_id}/zoom_files/{level}/{col}_{row}.jpg"): (TEAM_READ, lambda w, r: (
+        {"collage_id": w.ids["collage"], "level": "4", "col": "0", "row": "0"},
+        {"params": {"size": 12}})),
     ("GET", "/collages/{collage_id}/events"): (TEAM_READ, fixed(collage_id="collage")),
 }
 
