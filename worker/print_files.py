@@ -18,11 +18,14 @@ own binary (``pyvips-binary``); it is used only here, never by the engine.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+
+from worker.engine.render import PhotoLoader, print_shape, render_strips
 
 #: The pyramid's name inside its zip: ``zoom.dzi`` and ``zoom_files/...``.
 PYRAMID_NAME = "zoom"
@@ -99,3 +102,20 @@ def save(raw: Path, shape: tuple[int, int], output: Output, folder: Path) -> Pat
     else:
         image.pngsave(str(out), compression=6, keep="none")
     return out
+
+
+def render_file(folder: Path, plan: Mapping[str, Any], labels: np.ndarray,
+                correction: np.ndarray, strength: np.ndarray, load_photo: PhotoLoader, *,
+                size: int, output: Output, on_rows: RowsDone | None = None) -> Path:
+    """Render the print of ``plan`` at long side ``size`` (see
+    :func:`worker.engine.render.render_strips`) into ``folder`` (a fresh directory of this
+    render's own) as ``output``: the raw render, strip by strip, then the file or pyramid
+    libvips writes from it (the raw file is removed); the path of what was written."""
+    shape = print_shape(plan, size)
+    raw = folder / "print.raw"
+    strips = render_strips(plan, labels, correction, strength, load_photo, size=size)
+    write_raw(raw, strips, shape[0], on_rows)
+    try:
+        return save(raw, shape, output, folder)
+    finally:
+        raw.unlink(missing_ok=True)

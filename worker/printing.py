@@ -26,7 +26,7 @@ from backend.services import job_lease
 from backend.storage import CorruptObject, StorageUnavailable
 from worker import print_files
 from worker.context import WorkerContext
-from worker.engine.render import original_photos, print_shape, render_png, render_strips
+from worker.engine.render import original_photos, render_png
 from worker.engine.store import Library, StoreError
 from worker.fanout import worker_name
 from worker.reporting import Heartbeat, JobLost
@@ -108,12 +108,9 @@ def render_to_storage(context: WorkerContext, work: PrintWork,
             out.flush()
             return storage.put_file(out.name, suffix=".png"), upscale, upscaled
     with tempfile.TemporaryDirectory(dir=context.settings.work_dir, prefix="print-") as tmp:
-        folder = Path(tmp)
-        shape = print_shape(plan, work.size)
-        strips = render_strips(plan, labels, correction, strength, load_photo, size=work.size)
-        print_files.write_raw(folder / "print.raw", strips, shape[0], on_rows)
-        out = print_files.save(folder / "print.raw", shape, work.output, folder)
-        (folder / "print.raw").unlink()
+        out = print_files.render_file(Path(tmp), plan, labels, correction, strength,
+                                      load_photo, size=work.size, output=work.output,
+                                      on_rows=on_rows)
         key = storage.put_file(out, suffix=print_files.SUFFIXES[work.output.format])
         return key, upscale, upscaled
 
