@@ -18,7 +18,8 @@ import * as tokens from "./views/tokens.js";
 import "./components/pc-account.js";
 import "./components/pc-compare.js";
 import "./components/pc-copy.js";
-import "./components/pc-zoom.js";
+import "./components/pc-deep-zoom.js";
+import "./components/pc-prints.js";
 
 const PUBLIC = true;
 const routes = [

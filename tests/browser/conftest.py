@@ -41,6 +41,9 @@ import pytest
 
 from tests.integration.workers import free_port, start_serve
 
+#: Long side of the deep-zoom pyramid ``serve`` makes after each collage here.
+ZOOM_SIZE = 1536
+
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent.parent
 ARTIFACTS = HERE / "artifacts"
@@ -115,7 +118,9 @@ def served(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Served]:
     tmp = tmp_path_factory.mktemp("browser-serve")
     port = free_port()
     log_path = tmp / "serve.log"
-    process = start_serve(tmp / "data", port, log_path, job_lease_seconds="4")
+    # a collage's deep-zoom pyramid at 4x the tests' 384 px collages (8000 px by default)
+    process = start_serve(tmp / "data", port, log_path, job_lease_seconds="4",
+                          zoom_size=str(ZOOM_SIZE))
     served = Served(f"http://127.0.0.1:{port}", tmp / "data", log_path, process)
     try:
         deadline = time.monotonic() + 90

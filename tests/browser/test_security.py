@@ -147,7 +147,8 @@ def test_the_app_pages_raise_no_policy_violation_and_log_nothing(
         ("/#/libraries", "main h1"),
         (f"/#/libraries/{hostile.library_id}", ".thumb.state-indexed img"),
         ("/#/new", "#target-input"),
-        (f"/#/collages/{hostile.collage_id}", "pc-zoom"),
+        # the deep-zoom viewer (OpenSeadragon) once it shows the pyramid's tiles
+        (f"/#/collages/{hostile.collage_id}", "pc-deep-zoom[data-view=deep]"),
         ("/#/history", "main h1"),
         (f"/#/teams/{hostile.team_id}", ".progress-fill"),
         ("/#/tokens", "main h1"),

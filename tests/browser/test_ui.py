@@ -14,12 +14,16 @@ import re
 import zipfile
 from pathlib import Path
 
+import numpy as np
 import pytest
 from PIL import Image
+from playwright.sync_api import expect
 
+from tests.browser.conftest import ZOOM_SIZE
 from tests.conftest import synthetic_photo
 
 TIMEOUT = 120_000
+PHOTO_NAME = r"(photo\d\d\.jpg|more\.zip/inside/z\d\.jpg)"
 
 
 def photo_files(folder: Path, count: int) -> list[Path]:
@@ -114,26 +118,101 @@ def test_make_a_collage_and_watch_its_passes(page, screenshot, tmp_path, state) 
     assert page.console_errors == []
 
 
+_VIEWER_READY = ("() => document.querySelector('pc-deep-zoom')?.viewer?.world.getItemCount() > 0"
+                 " && document.querySelector('pc-deep-zoom').viewer.world.getItemAt(0)"
+                 ".getFullyLoaded()")
+
+
 def test_open_a_tiles_source_photo(page, screenshot, state) -> None:
     page.goto(state["collage_url"])
-    viewer = page.locator("pc-zoom")
+    viewer = page.locator("pc-deep-zoom")
     viewer.wait_for(state="visible", timeout=TIMEOUT)
+    page.wait_for_function(_VIEWER_READY, timeout=TIMEOUT)
     page.wait_for_timeout(500)  # the label map loads
     box = viewer.bounding_box()
     page.mouse.click(box["x"] + box["width"] * 0.3, box["y"] + box["height"] * 0.4)
     info = page.locator(".tile-info")
     info.get_by_role("link", name="Open the photo").wait_for(timeout=10_000)
     name = info.locator(".tile-name").inner_text()
-    assert re.fullmatch(r"(photo\d\d\.jpg|more\.zip/inside/z\d\.jpg)", name), name
+    assert re.fullmatch(PHOTO_NAME, name), name
     href = info.get_by_role("link", name="Open the photo").get_attribute("href")
     response = page.request.get(href)
     assert response.ok and response.headers["content-type"] == "image/jpeg"
-    # keyboard: zoom in, and Enter picks the tile in the middle
-    viewer.focus()
+    # keyboard: + zooms in (OpenSeadragon's own keys), Enter picks the tile in the middle
+    zoom = "() => document.querySelector('pc-deep-zoom').viewer.viewport.getZoom(true)"
+    before = page.evaluate(zoom)
+    page.locator(".openseadragon-canvas").focus()
     page.keyboard.press("+")
-    assert "scale(1.5)" in page.locator(".zoom-stage").get_attribute("style")
+    page.wait_for_function(f"() => ({zoom})() > {before} * 1.05")
     page.keyboard.press("Enter")
     screenshot("tile")
+    assert page.console_errors == []
+
+
+def _png_array(response) -> np.ndarray:
+    return np.asarray(Image.open(io.BytesIO(response.body())).convert("RGB")).astype(int)
+
+
+def test_the_deep_zoom_view_shows_the_print_up_close(page, screenshot, state) -> None:
+    """The pyramid made after the collage replaces the working image in the viewer; at its
+    deepest level, shown 1:1, the screen is the print render pixel for pixel (within JPEG
+    error), and hovering there names the photo of the tile under the pointer."""
+    page.goto(state["collage_url"])
+    page.wait_for_function("() => document.querySelector('pc-deep-zoom')?.dataset.view "
+                           "=== 'deep'", timeout=TIMEOUT)
+    # the pyramid is all the view holds (the working image is gone, even if it opened late)
+    page.wait_for_timeout(500)
+    assert page.evaluate("() => document.querySelector('pc-deep-zoom').viewer.world"
+                         ".getItemCount()") == 1
+    assert "Print-size view: 1536 px" in page.locator(".zoom-note").inner_text()
+    job_id = state["collage_url"].rsplit("/", 1)[1]
+    # the print render of the pyramid's size, as a PNG: 5.12 in at 300 dpi = 1536 px
+    page.get_by_label("Size in").select_option("in")
+    page.get_by_label("Long side (length)").fill("5.12")
+    page.get_by_label("Resolution").select_option("300")
+    page.get_by_role("button", name="Render for print").click()
+    save = page.get_by_role("link", name="Save 1536 px PNG, 300 dpi")
+    save.wait_for(timeout=TIMEOUT)
+    render = _png_array(page.request.get(save.get_attribute("href")))
+    assert max(render.shape[:2]) == ZOOM_SIZE
+    # the deepest level, one print pixel per screen pixel, the view's corner at (x, y)
+    x, y = 700, 300
+    shown = page.evaluate("""([x, y]) => {
+        const viewer = document.querySelector('pc-deep-zoom').viewer;
+        const item = viewer.world.getItemAt(0), viewport = viewer.viewport;
+        viewport.zoomTo(item.imageToViewportZoom(1), null, true);
+        const size = viewport.getContainerSize();
+        viewport.panTo(item.imageToViewportCoordinates(x + size.x / 2, y + size.y / 2), true);
+        return [size.x, size.y, item.source.maxLevel];
+    }""", [x, y])
+    width, height, deepest = shown
+    page.wait_for_function(f"""() => {{
+        const item = document.querySelector('pc-deep-zoom').viewer.world.getItemAt(0);
+        return item.getFullyLoaded() && item.lastDrawn.length > 0
+            && item.lastDrawn.every(t => t.level === {deepest});
+    }}""", timeout=TIMEOUT)
+    page.wait_for_timeout(300)  # the last draw reaches the screen
+    stage = page.locator(".deep-zoom-stage")
+    shot = np.asarray(Image.open(io.BytesIO(stage.screenshot())).convert("RGB")).astype(int)
+    assert shot.shape[0] >= height - 1 and shot.shape[1] >= width - 1  # the whole view
+    size = 240  # the top-left corner: clear of the zoom buttons
+    error = np.abs(shot[:size, :size] - render[y:y + size, x:x + size]).mean()
+    off = np.abs(shot[:size, :size] - render[y:y + size, x + 1:x + 1 + size]).mean()
+    print(f"deep-zoom screen vs the print: mean abs error {error:.2f} (1 px off: {off:.2f})")
+    assert error < 4.0 and off > 1.5 * error
+    screenshot("deep-zoom")
+    # hovering names the photo of the tile under the pointer, read from the label map
+    plan = page.request.get(f"/collages/{job_id}/plan").json()
+    labels = _png_array(page.request.get(f"/collages/{job_id}/labels.png"))
+    box = stage.bounding_box()
+    page.mouse.move(box["x"] + 100, box["y"] + 120)
+    factor = ZOOM_SIZE / max(plan["size"])
+    tile = labels[int((y + 120) / factor), int((x + 100) / factor)]
+    expected = plan["tiles"][tile[0] + 256 * tile[1]]["photo"]["name"]
+    info = page.locator(".tile-info .tile-name")
+    info.wait_for(timeout=10_000)
+    expect(info).to_have_text(expected)
+    assert re.fullmatch(PHOTO_NAME, expected)
     assert page.console_errors == []
 
 
@@ -148,7 +227,7 @@ def test_render_for_print_and_save_it(page, screenshot, state) -> None:
     page.get_by_role("button", name="Render for print").click()
     save = page.get_by_role("link", name="Save 384 px PNG")
     save.wait_for(timeout=TIMEOUT)
-    assert "384 px print ready" in page.locator(".print [role=status]").inner_text()
+    assert "384 px PNG print ready" in page.locator(".print [role=status]").inner_text()
     response = page.request.get(save.get_attribute("href"))
     assert response.ok and response.headers["content-type"] == "image/png"
     assert max(Image.open(io.BytesIO(response.body())).size) == 384
@@ -158,7 +237,7 @@ def test_render_for_print_and_save_it(page, screenshot, state) -> None:
     page.get_by_role("link", name="Save 384 px PNG").wait_for(timeout=10_000)
     job_id = state["collage_url"].rsplit("/", 1)[1]
     items = page.request.get(f"/collages/{job_id}/prints").json()["items"]
-    assert [(p["size"], p["attempts"]) for p in items] == [(384, 1)]
+    assert [(p["format"], p["attempts"]) for p in items if p["size"] == 384] == [("png", 1)]
     assert page.console_errors == []
 
 

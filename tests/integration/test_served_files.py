@@ -114,6 +114,26 @@ def _print(finished: Finished) -> httpx.Response:
     return wait_for(rendered, timeout=120, interval=0.5, what="the print render")
 
 
+def _pyramid(finished: Finished) -> list[tuple[httpx.Response, str, str]]:
+    """The deep-zoom pyramid at the plan's own size, asked for by POST: its descriptor and
+    its deepest corner tile, with the type and disposition each must have."""
+    url = finished.job["urls"]["prints"]
+    size = min(finished.http.get(url).json()["sizes"])
+    asked = finished.http.post(url, json={"size": size, "format": "dzi"})
+    assert asked.status_code in (200, 202), asked.text
+    base = f"/collages/{finished.job['id']}"
+
+    def rendered() -> httpx.Response | None:
+        response = finished.http.get(f"{base}/zoom.dzi", params={"size": size})
+        return response if response.status_code == 200 else None
+
+    dzi = wait_for(rendered, timeout=120, interval=0.5, what="the pyramid")
+    level = (size - 1).bit_length()
+    tile = finished.http.get(f"{base}/zoom_files/{level}/0_0.jpg", params={"size": size})
+    return [(dzi, "application/xml", 'inline; filename="zoom.xml"'),
+            (tile, "image/jpeg", f'inline; filename="zoom-{level}-0-0.jpg"')]
+
+
 def test_every_file_route_serves_what_the_file_is(finished: Finished) -> None:
     job, http = finished.job, finished.http
     cat = finished.photos["cat.html"]
@@ -136,6 +156,7 @@ def test_every_file_route_serves_what_the_file_is(finished: Finished) -> None:
     responses = [(http.get(url), media, disposition) for url, media, disposition in expected]
     responses.append((_print(finished), "image/png",
                       f'attachment; filename="collage-{job["id"]}-256.png"'))
+    responses.extend(_pyramid(finished))
     for response, media, disposition in responses:
         where = str(response.request.url)
         assert response.status_code == 200, (where, response.text)
@@ -146,6 +167,8 @@ def test_every_file_route_serves_what_the_file_is(finished: Finished) -> None:
         assert response.headers["x-frame-options"] == "DENY", where
         if media in FORMATS:  # the body is what the type says
             assert Image.open(io.BytesIO(response.content)).format == FORMATS[media], where
+        elif media == "application/xml":
+            assert b"<Image" in response.content and b'TileSize="254"' in response.content
         else:
             assert json.loads(response.content)["tiles"], where
 

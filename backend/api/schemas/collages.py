@@ -7,7 +7,7 @@ from pydantic import BaseModel, Field
 
 from backend import events
 from backend.api.schemas.base import RequestModel
-from backend.db.models import Collage, CollageState, PrintJob, Target
+from backend.db.models import Collage, CollagePass, CollageState, PrintJob, Target
 
 
 class CollageCreate(RequestModel):
@@ -51,9 +51,25 @@ class TargetPage(BaseModel):
 
 
 class PassOut(BaseModel):
+    """A published pass, in the shape of its ``pass`` event: its metrics, its tile counts
+    and its images."""
+
     level: int
     metrics: dict[str, Any]
+    tiles: int | None = None
+    refined: int | None = None
+    next_active: int | None = None
     urls: dict[str, str]
+
+    @classmethod
+    def of(cls, row: CollagePass) -> PassOut:
+        """The pass of ``row``, whose ``metrics`` column holds the pass's record
+        (``{"level", "tiles", "refined", "next_active", "metrics"}``)."""
+        record = row.metrics or {}
+        return cls(level=row.level, metrics=record.get("metrics", {}),
+                   tiles=record.get("tiles"), refined=record.get("refined"),
+                   next_active=record.get("next_active"),
+                   urls=events.pass_urls(row.collage_id, row.level, active=bool(row.active_key)))
 
 
 class CollageOut(BaseModel):
@@ -90,9 +106,7 @@ class CollageOut(BaseModel):
         if job.state == CollageState.SUCCEEDED:
             urls |= events.collage_urls(job.id) | {"prints": f"{base}/prints",
                                                     "labels": f"{base}/labels.png"}
-        passes = [PassOut(level=p.level, metrics=p.metrics,
-                          urls=events.pass_urls(job.id, p.level, active=bool(p.active_key)))
-                  for p in job.passes]
+        passes = [PassOut.of(p) for p in job.passes]
         return cls(id=job.id, state=job.state, library_id=job.library_id,
                    target_id=job.target_id, parent_id=job.parent_id, preset=job.preset,
                    params=job.params, seed=job.seed, stage=job.stage,

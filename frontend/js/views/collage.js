@@ -1,6 +1,7 @@
 // One collage job: live progress and passes over SSE (reconnecting by itself), cancel;
-// then the result: before/after against the target, zoom and pan, every tile's source photo,
-// the metrics, downloads, print render, the passes as an animation, and "tweak and rerun".
+// then the result: the deep-zoom viewer (the working image at once, the print-size pyramid
+// as soon as it exists), before/after against the target, every tile's source photo at any
+// zoom, the metrics, downloads, print renders, the passes as an animation, "tweak and rerun".
 import { api } from "../api.js";
 import { formatDate, formatSeconds, h, mount, progressBar, stateBadge, toast } from "../ui.js";
 
@@ -102,6 +103,7 @@ export async function render(view, [collageId]) {
     resultSection.hidden = false;
     resultSection.replaceChildren(...resultParts(job, plan));
     setupTiles(resultSection, job, plan);
+    watchPyramid(job, resultSection);
     if (measuring(job, plan.metrics)) waitForMeasure(collageId, resultSection);
   }
 
@@ -114,7 +116,7 @@ export async function render(view, [collageId]) {
     h("p", { class: "muted" }, `Started ${formatDate(job.created_at)} · preset ${job.preset} · seed ${job.seed}`),
     bar, status, connection, errorBox, resultSection,
     h("h2", null, "Passes"), h("p", { class: "muted" }, "Each pass refines the tiles where the match was poorest."), passes);
-  for (const p of job.passes) addPass(p.level, p.urls, p.metrics.metrics || p.metrics);
+  for (const p of job.passes) addPass(p.level, p.urls, p.metrics);
   update();
   if (job.state === "succeeded") await showResult();
   listen();
@@ -168,9 +170,10 @@ function resultParts(job, plan) {
   const tiles = m.tiles;
   const targetUrl = `/targets/${job.target_id}/image`;
   const [height, width] = plan.size;
-  const viewer = h("pc-zoom", { class: "viewer", "aria-label": "The collage: hover or tap a tile to see its photo; + and - zoom, arrows pan, Enter picks the tile in the middle" },
-    h("img", { src: job.urls.result, alt: "The finished photocollage", width: String(width), height: String(height), class: "result-image" }),
+  const viewer = h("pc-deep-zoom", { class: "viewer", image: job.urls.result, width: String(width), height: String(height),
+    "aria-label": "The collage: hover or tap a tile to see its photo; + and - zoom, arrows pan, Enter picks the tile in the middle" },
     h("canvas", { class: "tile-outline", width: String(width), height: String(height), "aria-hidden": "true" }));
+  const zoomNote = h("p", { class: "muted small zoom-note", role: "status" }, "The working image; the print-size view follows.");
   const tileInfo = h("aside", { class: "tile-info", "aria-live": "polite" },
     h("p", { class: "muted" }, "Hover or tap a tile to see which photo it came from."));
   const views = h("fieldset", { class: "toggle" }, h("legend", { class: "visually-hidden" }, "Compare"),
@@ -185,7 +188,7 @@ function resultParts(job, plan) {
     h("h2", null, "Result"),
     views,
     h("div", { class: "result-grid" },
-      h("div", { dataset: { panel: "zoom" } }, viewer),
+      h("div", { dataset: { panel: "zoom" } }, viewer, zoomNote),
       h("div", { dataset: { panel: "compare" }, hidden: true }, h("pc-compare", { before: targetUrl, after: job.urls.result })),
       h("div", { dataset: { panel: "side" }, class: "side-by-side", hidden: true },
         h("figure", null, h("img", { src: targetUrl, alt: "The target image" }), h("figcaption", null, "Target")),
@@ -203,63 +206,44 @@ function resultParts(job, plan) {
       h("a", { class: "button primary", href: job.urls.result, download: `collage-${job.id}.png` }, "Download PNG"),
       h("a", { class: "button ghost", href: job.urls.plan, download: `collage-${job.id}.json` }, "Download plan"),
       h("a", { class: "button ghost", href: job.urls.animation, download: `collage-${job.id}.gif` }, "Passes animation (GIF)"),
-      printPanel(job)),
+      h("pc-prints", { prints: job.urls.prints, collage: job.id })),
     h("figure", { class: "animation" }, h("img", { src: job.urls.animation, alt: "The passes, one after another", loading: "lazy" }),
       h("figcaption", { class: "muted small" }, "The passes, then the result")),
   ];
 }
 
+const PYRAMID_POLL_MS = 2000;
+
 /**
- * Print renders: a size from the server's list, "Render for print" queues a render job
- * (POST), then its state is polled until the PNG can be saved. Finished prints are
- * offered at once; a GET never starts a render.
+ * The deep-zoom pyramid: show the largest finished one in the viewer, and while one is
+ * being made (the one started after the collage succeeded, or a deeper one asked for
+ * here) say so and look again. A button asks for the deepest the install allows.
  */
-function printPanel(job) {
-  const select = h("select", { id: "print-size", "aria-label": "Print size (long side)" });
-  const status = h("span", { class: "muted small", role: "status" });
-  const saved = h("span", { class: "print-files" });
-  const button = h("button", { type: "button", class: "ghost", disabled: true }, "Render for print");
-  button.addEventListener("click", () => renderPrint(job, Number(select.value), button, status, saved));
-  api(job.urls.prints).then((list) => {
-    select.replaceChildren(...list.sizes.map((s) => h("option", { value: String(s), selected: s === 8000 }, `${s} px`)));
-    for (const item of list.items) if (item.state === "succeeded") offerPrint(saved, job, item);
-    button.disabled = list.sizes.length === 0;
-  }).catch((error) => { status.textContent = error.message; });
-  return h("span", { class: "print" }, select, button, status, saved);
-}
-
-function offerPrint(saved, job, item) {
-  const name = `collage-${job.id}-${item.size}.png`;
-  if (saved.querySelector(`[download="${name}"]`)) return null;
-  const link = h("a", { href: item.urls.file, download: name, class: "button ghost" }, `Save ${item.size} px PNG`);
-  saved.append(link);
-  return link;
-}
-
-async function renderPrint(job, size, button, status, saved) {
-  button.disabled = true;
-  status.textContent = "Queued…";
-  try {
-    let item = await api(job.urls.prints, { method: "POST", json: { size } });
-    while (item.state === "queued" || item.state === "running") {
-      status.textContent = item.state === "running" ? `Rendering ${size} px… ${Math.round(item.percent)}%` : "Queued…";
-      await new Promise((r) => setTimeout(r, 1500));
-      const list = await api(job.urls.prints);
-      item = list.items.find((p) => p.id === item.id) || item;
-    }
-    if (item.state !== "succeeded") throw new Error(item.error || `the print render ${item.state}`);
-    status.textContent = `${size} px print ready`;
-    const link = offerPrint(saved, job, item);
-    if (link) link.focus();
-  } catch (error) {
-    status.textContent = error.message;
-  } finally {
-    button.disabled = false;
+async function watchPyramid(job, section) {
+  const viewer = section.querySelector("pc-deep-zoom");
+  const note = section.querySelector(".zoom-note");
+  for (;;) {
+    const list = await api(job.urls.prints).catch(() => null);
+    if (!list || !viewer.isConnected) return;
+    const pyramids = list.items.filter((p) => p.format === "dzi");
+    const done = pyramids.filter((p) => p.state === "succeeded").sort((a, b) => b.size - a.size)[0];
+    const making = pyramids.find((p) => p.state === "queued" || p.state === "running");
+    if (done && viewer.getAttribute("dzi") !== done.urls.zoom) viewer.setAttribute("dzi", done.urls.zoom);
+    const deepest = Math.max(...list.sizes);
+    const deeper = !making && (!done || done.size < deepest) ? h("button", { type: "button", class: "ghost small", onclick: async (e) => {
+      e.currentTarget.disabled = true;
+      try { await api(job.urls.prints, { method: "POST", json: { size: deepest, format: "dzi" } }); watchPyramid(job, section); } catch (error) { note.textContent = error.message; }
+    } }, `Zoom deeper (${deepest} px)`) : "";
+    const state = making ? `Preparing the ${making.size} px view… ${Math.round(making.percent)}%`
+      : done ? `Print-size view: ${done.size} px, every tile's photo up close.` : "The working image.";
+    note.replaceChildren(state, " ", deeper);
+    if (!making) return;
+    await new Promise((r) => setTimeout(r, PYRAMID_POLL_MS));
   }
 }
 
 function setupTiles(section, job, plan) {
-  const viewer = section.querySelector("pc-zoom");
+  const viewer = section.querySelector("pc-deep-zoom");
   const canvas = section.querySelector("canvas.tile-outline");
   const info = section.querySelector(".tile-info");
   const [height, width] = plan.size;
