@@ -10,10 +10,12 @@ pyramid's, revalidated (a larger one may be made later).
 
 from __future__ import annotations
 
-from fastapi import APIRouter, Response, status
+from typing import Annotated
+
+from fastapi import APIRouter, Path, Query, Response, status
 from fastapi.responses import JSONResponse
 
-from backend.api.deps import CurrentUser, QueueDep, SessionDep, SettingsDep, StorageDep
+from backend.api.deps import MAX_INT, CurrentUser, QueueDep, SessionDep, SettingsDep, StorageDep
 from backend.api.routers.files import image_bytes, stored_image, xml_bytes
 from backend.api.schemas.collages import PrintList, PrintOut, PrintRequest
 from backend.db.models import CollageState
@@ -23,6 +25,11 @@ router = APIRouter()
 
 #: Cache-Control of a pyramid answer without ``?size=``: the largest pyramid may change.
 REVALIDATE = "private, no-cache"
+#: ``?size=``: the long side of the pyramid meant (default: the largest finished one).
+PyramidSize = Annotated[int | None, Query(ge=1, le=MAX_INT,
+                                          description="The pyramid's long side (px).")]
+#: A tile's level, column or row.
+TileIndex = Annotated[int, Path(ge=0, le=MAX_INT)]
 
 
 @router.post("/collages/{collage_id}/prints", response_model=PrintOut,
@@ -79,7 +86,7 @@ def render_file(collage_id: str, print_id: str, session: SessionDep, storage: St
 @router.get("/collages/{collage_id}/zoom.dzi", response_class=Response,
             responses={200: {"content": {"application/xml": {}}}})
 def zoom_descriptor(collage_id: str, session: SessionDep, storage: StorageDep,
-                    me: CurrentUser, size: int | None = None):
+                    me: CurrentUser, size: PyramidSize = None):
     """The Deep Zoom descriptor of the collage's pyramid of ``size`` px (default: the
     largest finished one); 404 if none was made, 409 while it is being made."""
     render = prints.finished_zoom(session, me, collage_id, size)
@@ -89,8 +96,9 @@ def zoom_descriptor(collage_id: str, session: SessionDep, storage: StorageDep,
 
 @router.get("/collages/{collage_id}/zoom_files/{level}/{col}_{row}.jpg",
             response_class=Response, responses={200: {"content": {"image/jpeg": {}}}})
-def zoom_tile(collage_id: str, level: int, col: int, row: int, session: SessionDep,
-              storage: StorageDep, me: CurrentUser, size: int | None = None):
+def zoom_tile(collage_id: str, level: TileIndex, col: TileIndex, row: TileIndex,
+              session: SessionDep, storage: StorageDep, me: CurrentUser,
+              size: PyramidSize = None):
     """One JPEG tile of the pyramid (``level`` 0 is one pixel; the deepest is the print's
     own pixels)."""
     render = prints.finished_zoom(session, me, collage_id, size)

@@ -132,8 +132,8 @@ class PrintRequest(RequestModel):
 
     size: int | None = Field(None, description="Long side in px: 4000, 8000, 12000, 16000 "
                              "(up to the install's limit) or the plan's own size.")
-    length: float | None = Field(None, gt=0, description="Or the long side as a physical "
-                                 "length in ``unit`` (printed at ``dpi``).")
+    length: float | None = Field(None, gt=0, le=10_000, description="Or the long side as a "
+                                 "physical length in ``unit`` (printed at ``dpi``).")
     unit: Literal["cm", "in"] = "cm"
     dpi: Literal[150, 300] | None = Field(None, description="Pixels per inch written into "
                                           "the file; needed with ``length``.")
