@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from backend.db.models import Collage, CollageState, PrintJob
-from backend.services import job_lease
+from backend.services import job_lease, prints
 from backend.storage import CorruptObject, StorageUnavailable
 from worker import print_files
 from worker.context import WorkerContext
@@ -34,7 +34,7 @@ from worker.reporting import Heartbeat, JobLost
 #: zlib level of print PNGs (photographic content gains little from higher levels).
 PNG_LEVEL = 6
 #: A tile's photo enlarged more than this prints soft (the print says how many are).
-SHARP_UPSCALE = 2.0
+SHARP_UPSCALE = prints.SHARP_UPSCALE
 
 
 @dataclass(frozen=True, slots=True)

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import sqlalchemy as sa
 from sqlalchemy.orm import Session
 
-from backend.db.models import Collage, CollageState, PrintJob
+from backend.db.models import Collage, CollageState, Photo, PrintJob
 from backend.queue import RENDER_PRINT, TaskQueue
 from backend.services import access, job_slots
 from backend.services.access import Action, Principal
@@ -107,6 +107,27 @@ def plan_size(storage: Storage, job: Collage) -> int:
     """The long side of the collage's plan (its own size, at working resolution)."""
     plan = json.loads(storage.read_bytes(job.plan_key))
     return max(int(v) for v in plan["size"])
+
+
+#: A print enlarging a tile's original more than this prints soft.
+SHARP_UPSCALE = 2.0
+
+
+def sharp_size(session: Session, storage: Storage, job: Collage) -> int | None:
+    """The largest long side (px) at which no tile's original photo is enlarged more
+    than :data:`SHARP_UPSCALE` times (long side of the photo in the print over the
+    original's), from the plan and the photos' stored sizes; ``None`` if no size is known.
+    The print job measures the same on the decoded originals once it has rendered."""
+    plan = json.loads(storage.read_bytes(job.plan_key))
+    long_side = max(int(v) for v in plan["size"])
+    shas = {tile["photo"]["sha256"] for tile in plan["tiles"]}
+    rows = session.execute(sa.select(Photo.sha256, Photo.width, Photo.height).where(
+        Photo.library_id == job.library_id, Photo.sha256.in_(shas))) if shas else []
+    originals = {sha: max(width or 0, height or 0) for sha, width, height in rows}
+    limits = [SHARP_UPSCALE * long_side * originals[tile["photo"]["sha256"]]
+              / max(int(v) for v in tile["size"])
+              for tile in plan["tiles"] if originals.get(tile["photo"]["sha256"])]
+    return int(min(limits)) if limits else None
 
 
 def allowed_sizes(settings: Settings, own: int) -> list[int]:

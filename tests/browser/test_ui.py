@@ -170,6 +170,10 @@ def test_the_deep_zoom_view_shows_the_print_up_close(page, screenshot, state) ->
     page.get_by_label("Size in").select_option("in")
     page.get_by_label("Long side (length)").fill("5.12")
     page.get_by_label("Resolution").select_option("300")
+    # before rendering: whether that size enlarges a photo more than 2x (the server's limit)
+    sharp = page.request.get(f"/collages/{job_id}/prints").json()["sharp_size"]
+    word = "some photos are enlarged more than 2×" if sharp < ZOOM_SIZE else "every photo"
+    expect(page.locator("pc-prints .sharpness")).to_contain_text(f"At {ZOOM_SIZE} px {word}")
     page.get_by_role("button", name="Render for print").click()
     save = page.get_by_role("link", name="Save 1536 px PNG, 300 dpi")
     save.wait_for(timeout=TIMEOUT)

@@ -300,6 +300,11 @@ def test_jpeg_and_tiff_prints_carry_the_dpi_asked_for(stack, finished_job):
         assert tuple(round(v) for v in image.info["dpi"]) == (dpi, dpi)
     jpeg = next(done[i] for i, k in ids.items() if k == "jpeg")
     assert jpeg["quality"] == 80
+    # what the page says before a render (sharp up to N px) is what the render measured
+    sharp = api.get(prints).json()["sharp_size"]
+    for render in done.values():
+        assert abs(render["upscale"] - 2 * render["size"] / sharp) < 0.02 * render["upscale"]
+        assert (render["upscaled_tiles"] > 0) == (render["size"] > sharp), (render, sharp)
     # physical sizes are converted, not restricted to the pixel set, but stay in bounds
     assert api.post(prints, json={"length": 500, "unit": "cm", "dpi": 300}).status_code == 422
     assert api.post(prints, json={"size": 4000, "format": "png", "quality": 70}).status_code == 422

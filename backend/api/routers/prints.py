@@ -57,9 +57,11 @@ def list_prints(collage_id: str, session: SessionDep, storage: StorageDep,
                 settings: SettingsDep, me: CurrentUser) -> PrintList:
     """The collage's print renders and their states, and the sizes one may ask for."""
     job, rows = prints.list_prints(session, me, collage_id)
-    sizes = (prints.allowed_sizes(settings, prints.plan_size(storage, job))
-             if job.state == CollageState.SUCCEEDED else [])
-    return PrintList(items=[PrintOut.of(r) for r in rows], sizes=sizes)
+    if job.state != CollageState.SUCCEEDED:
+        return PrintList(items=[PrintOut.of(r) for r in rows], sizes=[])
+    return PrintList(items=[PrintOut.of(r) for r in rows],
+                     sizes=prints.allowed_sizes(settings, prints.plan_size(storage, job)),
+                     sharp_size=prints.sharp_size(session, storage, job))
 
 
 @router.get("/collages/{collage_id}/prints/{size}.png", response_class=Response,

@@ -185,3 +185,5 @@ class PrintOut(BaseModel):
 class PrintList(BaseModel):
     items: list[PrintOut]
     sizes: list[int] = Field(description="The sizes one may ask for (long side, px).")
+    sharp_size: int | None = Field(None, description="The largest long side (px) at which "
+                                   "no tile's original photo is enlarged more than 2x.")

@@ -1,9 +1,11 @@
 // <pc-prints prints="/collages/{id}/prints" collage="{id}"> : print renders people can take
 // to a printer. The size in pixels (the server's list) or as a physical length in cm or
 // inches at 150 or 300 dpi; PNG, JPEG (with its quality) or TIFF, with the DPI written.
-// "Render for print" queues a render job (POST); every render of the collage is listed,
-// also after a reload, with its progress while it runs, then a link to save it and a word
-// when it enlarges its photos more than 2x. A GET never starts a render.
+// Before rendering it says whether the size enlarges a tile's photo more than 2x (the
+// server's `sharp_size`). "Render for print" queues a render job (POST); every render of
+// the collage is listed, also after a reload, with its progress while it runs, then a link
+// to save it and, when it enlarges its photos more than 2x, by how much. A GET never starts
+// a render.
 import { api } from "../api.js";
 import { h } from "../ui.js";
 
@@ -37,13 +39,15 @@ class PcPrints extends HTMLElement {
       ...FORMATS.map(([value, text]) => h("option", { value }, text)));
     this.quality = h("input", { id: "print-quality", type: "number", min: "1", max: "100", value: "90", "aria-label": "JPEG quality", hidden: true });
     this.status = h("span", { class: "muted small", role: "status" });
+    this.sharpness = h("p", { class: "muted small sharpness", "aria-live": "polite" });
     this.files = h("ul", { class: "print-files", "aria-label": "Print renders" });
     this.button = h("button", { type: "button", class: "ghost", disabled: true }, "Render for print");
-    this.unit.addEventListener("change", () => this.showFields());
-    this.format.addEventListener("change", () => this.showFields());
+    for (const field of [this.unit, this.format, this.size, this.length, this.dpi]) {
+      field.addEventListener(field === this.length ? "input" : "change", () => this.showFields());
+    }
     this.button.addEventListener("click", () => this.request(url));
     this.form = h("span", { class: "print" }, this.unit, this.size, this.length, this.dpi, this.format, this.quality, this.button, this.status);
-    this.append(this.form, this.files);
+    this.append(this.form, this.sharpness, this.files);
     this.showFields();
     this.load(url);
   }
@@ -55,6 +59,23 @@ class PcPrints extends HTMLElement {
     this.dpi.options[0].hidden = physical;
     if (physical && !this.dpi.value) this.dpi.value = "300";
     this.quality.hidden = this.format.value !== "jpeg";
+    this.sayHowSharp();
+  }
+
+  /** The long side (px) the form asks for. */
+  pixels() {
+    if (this.unit.value === "px") return Number(this.size.value);
+    const inches = Number(this.length.value) / (this.unit.value === "cm" ? 2.54 : 1);
+    return Math.round(inches * Number(this.dpi.value || 0));
+  }
+
+  /** Whether the size asked for enlarges a tile's original photo more than 2x. */
+  sayHowSharp() {
+    const px = this.pixels();
+    if (!this.sharp || !px) { this.sharpness.textContent = ""; return; }
+    this.sharpness.textContent = px > this.sharp
+      ? `At ${px} px some photos are enlarged more than 2× and print soft (sharp up to ${this.sharp} px).`
+      : `At ${px} px every photo is enlarged at most 2× (sharp up to ${this.sharp} px).`;
   }
 
   async load(url) {
@@ -62,6 +83,8 @@ class PcPrints extends HTMLElement {
       const list = await api(url);
       this.size.replaceChildren(...list.sizes.map((s) => h("option", { value: String(s), selected: s === 8000 }, `${s} px`)));
       this.button.disabled = list.sizes.length === 0;
+      this.sharp = list.sharp_size;
+      this.sayHowSharp();
       for (const item of list.items) this.show(item);
       const running = list.items.filter((p) => p.format !== "dzi" && ["queued", "running"].includes(p.state));
       for (const item of running) this.follow(url, item);

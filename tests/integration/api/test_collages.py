@@ -119,7 +119,8 @@ def test_results_of_an_unfinished_job_are_not_ready(client: TestClient,
     assert client.get(f"/collages/{job['id']}/passes/0/other.png").status_code == 404
     early = client.post(f"/collages/{job['id']}/prints", json={"size": 4000})
     assert early.status_code == 409 and error_of(early)["code"] == "not_ready"
-    assert client.get(f"/collages/{job['id']}/prints").json() == {"items": [], "sizes": []}
+    assert client.get(f"/collages/{job['id']}/prints").json() == {"items": [], "sizes": [],
+                                                                "sharp_size": None}
     assert client.get(f"/collages/{job['id']}/prints/4000.png").status_code == 404
 
 
