@@ -108,9 +108,10 @@ def render_to_storage(context: WorkerContext, work: PrintWork,
             out.flush()
             return storage.put_file(out.name, suffix=".png"), upscale, upscaled
     with tempfile.TemporaryDirectory(dir=context.settings.work_dir, prefix="print-") as tmp:
+        # the rows are 90% of the work; libvips writes the file or pyramid after them
         out = print_files.render_file(Path(tmp), plan, labels, correction, strength,
                                       load_photo, size=work.size, output=work.output,
-                                      on_rows=on_rows)
+                                      on_rows=lambda done, total: on_rows(9 * done, 10 * total))
         key = storage.put_file(out, suffix=print_files.SUFFIXES[work.output.format])
         return key, upscale, upscaled
 
