@@ -146,6 +146,12 @@ def test_open_a_tiles_source_photo(page, screenshot, state) -> None:
     page.wait_for_function(f"() => ({zoom})() > {before} * 1.05")
     page.keyboard.press("Enter")
     screenshot("tile")
+    # full screen holds the viewer with its buttons; the same button leaves it
+    full = viewer.get_by_role("button", name="Full screen")
+    full.click()
+    page.wait_for_function("() => document.fullscreenElement?.localName === 'pc-deep-zoom'")
+    full.click()
+    page.wait_for_function("() => document.fullscreenElement === null")
     assert page.console_errors == []
 
 

@@ -86,7 +86,7 @@ class PcDeepZoom extends HTMLElement {
     for (const [label, text, action] of [
       ["Zoom in", "+", () => zoom(1.5)], ["Zoom out", "−", () => zoom(1 / 1.5)],
       ["Reset zoom", "1:1", () => this.viewer.viewport.goHome()],
-      ["Full screen", "⛶", () => this.toggleFullScreen()]]) {
+      ["Full screen", "Full screen", () => this.toggleFullScreen()]]) {
       const button = document.createElement("button");
       button.type = "button";
       button.textContent = text;
