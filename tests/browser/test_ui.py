@@ -313,5 +313,14 @@ def test_the_result_page_fits_a_phone(phone_page, screenshot, state) -> None:
     phone_page.locator(".result").wait_for(state="visible", timeout=TIMEOUT)
     overflow = phone_page.evaluate("document.documentElement.scrollWidth - window.innerWidth")
     assert overflow <= 1
+    # touch: a tap on the deep-zoom viewer names the tile's photo
+    phone_page.wait_for_function(_VIEWER_READY, timeout=TIMEOUT)
+    phone_page.wait_for_timeout(500)  # the label map loads
+    viewer = phone_page.locator("pc-deep-zoom")
+    box = viewer.bounding_box()
+    viewer.tap(position={"x": box["width"] * 0.3, "y": box["height"] * 0.4})
+    name = phone_page.locator(".tile-info .tile-name")
+    name.wait_for(timeout=10_000)
+    assert re.fullmatch(PHOTO_NAME, name.inner_text())
     screenshot("phone-collage", phone_page)
     assert phone_page.console_errors == []
