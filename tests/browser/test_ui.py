@@ -223,6 +223,11 @@ def test_the_deep_zoom_view_shows_the_print_up_close(page, screenshot, state) ->
     info.wait_for(timeout=10_000)
     expect(info).to_have_text(expected)
     assert re.fullmatch(PHOTO_NAME, expected)
+    # and outlines it, on a layer that follows the zoom: 1:1 here, the print's width
+    path = page.locator(".tile-outline path")
+    expect(path).to_have_attribute("d", re.compile(r"^M\d"))
+    layer = page.locator(".tile-outline").bounding_box()
+    assert abs(layer["width"] - ZOOM_SIZE) < 2, layer
     assert page.console_errors == []
 
 

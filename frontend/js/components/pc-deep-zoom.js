@@ -1,8 +1,9 @@
 // <pc-deep-zoom image="url" width="W" height="H" [dzi="url"]> : the collage in OpenSeadragon
 // (vendored in /vendor/openseadragon/, BSD licence). It opens on the working-size image at
 // once; set `dzi` to the print render's Deep Zoom pyramid and it switches to it as soon as
-// the pyramid's first view has loaded, keeping where one is looking. A child <canvas> of
-// W x H is laid over the image as the tile outline, so it follows every zoom level.
+// the pyramid's first view has loaded, keeping where one is looking. A child with class
+// "tile-outline" (an SVG in W x H image pixels) is laid over the image, so it follows every
+// zoom level.
 // Wheel, drag, pinch, double-tap; + and - zoom, arrow keys pan, 0 resets, Enter picks the
 // tile in the middle; buttons for zoom, reset and full screen.
 // Emits "pc-point" events with the image coordinates (fractions 0..1) under the pointer
@@ -33,7 +34,7 @@ class PcDeepZoom extends HTMLElement {
     this._ready = true;
     this.dataset.view = "image";
     this.setAttribute("role", "group");
-    this.outline = this.querySelector("canvas");
+    this.outline = this.querySelector(".tile-outline");
     this.style.aspectRatio = `${this.getAttribute("width")} / ${this.getAttribute("height")}`;
     this.stage = document.createElement("div");
     this.stage.className = "deep-zoom-stage";

@@ -172,7 +172,7 @@ function resultParts(job, plan) {
   const [height, width] = plan.size;
   const viewer = h("pc-deep-zoom", { class: "viewer", image: job.urls.result, width: String(width), height: String(height),
     "aria-label": "The collage: hover or tap a tile to see its photo; + and - zoom, arrows pan, Enter picks the tile in the middle" },
-    h("canvas", { class: "tile-outline", width: String(width), height: String(height), "aria-hidden": "true" }));
+    outlineLayer(width, height));
   const zoomNote = h("p", { class: "muted small zoom-note", role: "status" }, "The working image; the print-size view follows.");
   const tileInfo = h("aside", { class: "tile-info", "aria-live": "polite" },
     h("p", { class: "muted" }, "Hover or tap a tile to see which photo it came from."));
@@ -244,7 +244,7 @@ async function watchPyramid(job, section) {
 
 function setupTiles(section, job, plan) {
   const viewer = section.querySelector("pc-deep-zoom");
-  const canvas = section.querySelector("canvas.tile-outline");
+  const layer = section.querySelector(".tile-outline");
   const info = section.querySelector(".tile-info");
   const [height, width] = plan.size;
   let labels = null;
@@ -268,32 +268,44 @@ function setupTiles(section, job, plan) {
     const tile = labels[row * width + col];
     if (tile === current && event.detail.kind === "hover") return;
     current = tile;
-    outline(canvas, labels, width, plan.tiles[tile]);
+    outline(layer, labels, width, plan.tiles[tile]);
     describe(info, plan.tiles[tile]);
   });
 }
 
-function outline(canvas, labels, width, tile) {
-  const ctx = canvas.getContext("2d");
-  ctx.clearRect(0, 0, canvas.width, canvas.height);
+const SVG = "http://www.w3.org/2000/svg";
+
+/** The layer the hovered tile's outline is drawn on: an SVG in working-image pixels, laid
+ * over the image at every zoom; its line stays 2 screen pixels wide (non-scaling stroke). */
+function outlineLayer(width, height) {
+  const svg = document.createElementNS(SVG, "svg");
+  svg.setAttribute("class", "tile-outline");
+  svg.setAttribute("viewBox", `0 0 ${width} ${height}`);
+  svg.setAttribute("preserveAspectRatio", "none");
+  svg.setAttribute("aria-hidden", "true");
+  const path = document.createElementNS(SVG, "path");
+  path.setAttribute("vector-effect", "non-scaling-stroke");
+  svg.append(path);
+  return svg;
+}
+
+/** Outline `tile`: every edge between one of its pixels and a pixel of another tile. */
+function outline(layer, labels, width, tile) {
+  const height = labels.length / width;
   const [r0, c0, r1, c1] = tile.bbox;
-  const w = c1 - c0;
-  const hgt = r1 - r0;
-  if (w <= 0 || hgt <= 0) return;
-  const pixels = ctx.createImageData(w, hgt);
   const id = tile.id;
+  const edges = [];
   for (let r = r0; r < r1; r += 1) {
     for (let c = c0; c < c1; c += 1) {
       const k = r * width + c;
       if (labels[k] !== id) continue;
-      const edge = c === c0 || c === c1 - 1 || r === r0 || r === r1 - 1
-        || labels[k - 1] !== id || labels[k + 1] !== id || labels[k - width] !== id || labels[k + width] !== id;
-      const o = ((r - r0) * w + (c - c0)) * 4;
-      if (edge) { pixels.data[o] = 255; pixels.data[o + 1] = 190; pixels.data[o + 2] = 60; pixels.data[o + 3] = 255; }
-      else { pixels.data[o + 3] = 0; }
+      if (r === 0 || labels[k - width] !== id) edges.push(`M${c} ${r}h1`);
+      if (r === height - 1 || labels[k + width] !== id) edges.push(`M${c} ${r + 1}h1`);
+      if (c === 0 || labels[k - 1] !== id) edges.push(`M${c} ${r}v1`);
+      if (c === width - 1 || labels[k + 1] !== id) edges.push(`M${c + 1} ${r}v1`);
     }
   }
-  ctx.putImageData(pixels, c0, r0);
+  layer.querySelector("path").setAttribute("d", edges.join(""));
 }
 
 function describe(info, tile) {
