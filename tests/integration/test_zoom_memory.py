@@ -61,7 +61,9 @@ def test_a_16000_px_pyramid_is_made_in_under_3_gib(tmp_path: Path) -> None:
         cwd=Path(__file__).resolve().parents[2])
     peak, code, seconds = answer.stdout.split("PEAK ")[1].split()
     assert int(code) == 0, answer.stderr
-    print(f"{SIZE} px pyramid: peak RSS {int(peak) / 2**20:.0f} MiB, {seconds} s")
+    stored = (folder / "zoom.zip").stat().st_size
+    print(f"{SIZE} px pyramid: peak RSS {int(peak) / 2**20:.0f} MiB, {seconds} s, "
+          f"{stored / 2**20:.0f} MiB stored")
     assert int(peak) < LIMIT_BYTES, f"{int(peak) / 2**30:.2f} GiB"
     height, width = json.loads(plan.read_text())["size"]
     rows = round(height * SIZE / width)
