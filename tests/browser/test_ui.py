@@ -228,6 +228,22 @@ def test_the_deep_zoom_view_shows_the_print_up_close(page, screenshot, state) ->
     expect(path).to_have_attribute("d", re.compile(r"^M\d"))
     layer = page.locator(".tile-outline").bounding_box()
     assert abs(layer["width"] - ZOOM_SIZE) < 2, layer
+    # before/after at this zoom: the target left of the split, the print right of it
+    page.mouse.move(box["x"] + 5, box["y"] + box["height"] - 5)  # clear the outline
+    page.get_by_label("Before and after: move right").fill("50")
+    page.wait_for_function("""() => {
+        const world = document.querySelector('pc-deep-zoom').viewer.world;
+        return world.getItemCount() === 2 && world.getItemAt(0).getFullyLoaded()
+            && world.getItemAt(1).getClip() !== null;
+    }""", timeout=30_000)
+    page.wait_for_timeout(300)  # the last draw reaches the screen
+    split = ZOOM_SIZE // 2 - x  # the image's middle, on the screen
+    both = np.asarray(Image.open(io.BytesIO(stage.screenshot())).convert("RGB")).astype(int)
+    right = np.abs(both[:size, split + 4:split + 4 + size]
+                   - render[y:y + size, x + split + 4:x + split + 4 + size]).mean()
+    left = np.abs(both[:size, :split - 4] - render[y:y + size, x:x + split - 4]).mean()
+    print(f"before/after: print side {right:.2f}, target side {left:.2f}")
+    assert right < 4.0 and left > 2 * right
     assert page.console_errors == []
 
 

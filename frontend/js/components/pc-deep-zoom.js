@@ -1,11 +1,12 @@
-// <pc-deep-zoom image="url" width="W" height="H" [dzi="url"]> : the collage in OpenSeadragon
+// <pc-deep-zoom image="url" before="url" width="W" height="H" [dzi="url"]> : the collage in OpenSeadragon
 // (vendored in /vendor/openseadragon/, BSD licence). It opens on the working-size image at
 // once; set `dzi` to the print render's Deep Zoom pyramid and it switches to it as soon as
 // the pyramid's first view has loaded, keeping where one is looking. A child with class
 // "tile-outline" (an SVG in W x H image pixels) is laid over the image, so it follows every
 // zoom level.
 // Wheel, drag, pinch, double-tap; + and - zoom, arrow keys pan, 0 resets, Enter picks the
-// tile in the middle; buttons for zoom, reset and full screen.
+// tile in the middle; buttons for zoom, reset and full screen; a before/after slider shows the
+// target (`before`) left of the split at any zoom.
 // Emits "pc-point" events with the image coordinates (fractions 0..1) under the pointer
 // ({x, y, kind: "hover" | "tap"}) and "pc-deep" once the pyramid shows.
 // `data-view` is "image" or "deep"; `viewer` is the OpenSeadragon viewer.
@@ -70,7 +71,7 @@ class PcDeepZoom extends HTMLElement {
     });
     // once the pyramid shows, the working image has no place in the view (it may open late)
     this.viewer.world.addHandler("add-item", ({ item }) => {
-      if (this.deep && !item.source.tilesUrl) this.viewer.world.removeItem(item);  // DZI sources have tilesUrl
+      if (this.deep && !item.source.tilesUrl && !this.addingBefore) this.viewer.world.removeItem(item);  // DZI sources have tilesUrl
     });
     this.opened = true;
     if (this.getAttribute("dzi")) this.viewer.addOnceHandler("open", () => this.shown(this.viewer.world.getItemAt(0), this.getAttribute("dzi")));
@@ -95,7 +96,39 @@ class PcDeepZoom extends HTMLElement {
       button.addEventListener("click", () => { if (this.viewer) action(); });
       bar.append(button);
     }
+    if (this.getAttribute("before")) {
+      const split = document.createElement("input");
+      Object.assign(split, { type: "range", min: "0", max: "100", value: "0", className: "compare-range" });
+      split.setAttribute("aria-label", "Before and after: move right to show the target left of the line");
+      split.addEventListener("input", () => { if (this.viewer) this.setSplit(Number(split.value) / 100); });
+      bar.prepend(split);
+    }
     return bar;
+  }
+
+  /** Show the target left of `fraction` of the width (0: the collage only). */
+  setSplit(fraction) {
+    this.split = fraction;
+    if (fraction > 0 && !this.beforeItem && !this.addingBefore) {
+      this.addingBefore = true;
+      this.viewer.addTiledImage({
+        tileSource: { type: "image", url: this.getAttribute("before"), buildPyramid: false },
+        index: 0, x: 0, y: 0, width: 1,
+        success: ({ item }) => { this.beforeItem = item; this.addingBefore = false; this.applySplit(); },
+        error: () => { this.addingBefore = false; },
+      });
+    }
+    this.applySplit();
+  }
+
+  applySplit() {
+    const world = this.viewer.world;
+    for (let i = 0; i < world.getItemCount(); i += 1) {
+      const item = world.getItemAt(i);
+      if (item === this.beforeItem) { item.setOpacity(this.split > 0 ? 1 : 0); continue; }
+      const { x: width, y: height } = item.source.dimensions;
+      item.setClip(this.split > 0 ? new this.OSD.Rect(this.split * width, 0, width * (1 - this.split), height) : null);
+    }
   }
 
   toggleFullScreen() {
@@ -119,8 +152,9 @@ class PcDeepZoom extends HTMLElement {
     this.deep = item;
     for (let i = this.viewer.world.getItemCount() - 1; i >= 0; i -= 1) {
       const other = this.viewer.world.getItemAt(i);
-      if (other !== item) this.viewer.world.removeItem(other);
+      if (other !== item && other !== this.beforeItem) this.viewer.world.removeItem(other);
     }
+    if (this.split) this.applySplit();
     this.dataset.view = "deep";
     this.dispatchEvent(new CustomEvent("pc-deep", { detail: { url } }));
   }

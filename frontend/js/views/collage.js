@@ -170,7 +170,7 @@ function resultParts(job, plan) {
   const tiles = m.tiles;
   const targetUrl = `/targets/${job.target_id}/image`;
   const [height, width] = plan.size;
-  const viewer = h("pc-deep-zoom", { class: "viewer", image: job.urls.result, width: String(width), height: String(height),
+  const viewer = h("pc-deep-zoom", { class: "viewer", image: job.urls.result, before: targetUrl, width: String(width), height: String(height),
     "aria-label": "The collage: hover or tap a tile to see its photo; + and - zoom, arrows pan, Enter picks the tile in the middle" },
     outlineLayer(width, height));
   const zoomNote = h("p", { class: "muted small zoom-note", role: "status" }, "The working image; the print-size view follows.");
