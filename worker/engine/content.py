@@ -39,6 +39,7 @@ __all__ = [
     "content_map",
     "detect_faces",
     "keypoint_density",
+    "merge_boxes",
     "saliency_map",
     "structure_map",
 ]
@@ -157,7 +158,7 @@ def detect_faces(rgb8: np.ndarray) -> np.ndarray:
         boxes.extend(tuple(int(v) for v in box) for box in np.reshape(found, (-1, 4)))
     if not boxes:
         return np.zeros((0, 4), np.float32)
-    merged = _merge_boxes(np.array([(y, x, y + bh, x + bw) for x, y, bw, bh in boxes], float))
+    merged = merge_boxes(np.array([(y, x, y + bh, x + bw) for x, y, bw, bh in boxes], float))
     grow = 0.15 * (merged[:, 2:] - merged[:, :2])
     merged[:, :2] -= grow
     merged[:, 2:] += grow
@@ -165,8 +166,9 @@ def detect_faces(rgb8: np.ndarray) -> np.ndarray:
     return np.clip(merged / scale, 0.0, 1.0).astype(np.float32)
 
 
-def _merge_boxes(boxes: np.ndarray) -> np.ndarray:
-    """Union of (r0, c0, r1, c1) boxes that overlap, repeated until none does."""
+def merge_boxes(boxes: np.ndarray) -> np.ndarray:
+    """Union of (r0, c0, r1, c1) boxes that overlap, repeated until none does (float
+    array in, float array out; boxes that only touch stay apart)."""
     boxes = boxes.copy()
     merged = True
     while merged and len(boxes) > 1:

@@ -16,6 +16,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from .content import merge_boxes
 from .matching import Candidate
 
 __all__ = ["face_boxes", "keep_faces_whole"]
@@ -37,6 +38,15 @@ def face_boxes(candidate: Candidate, faces: np.ndarray,
     return boxes
 
 
+def _face_groups(boxes: list[tuple[int, int, int, int]]) -> list[tuple[int, int, int, int]]:
+    """Overlapping face boxes of one photo (the faces of a group photo, grown by 15% at
+    index time) as their unions: kept whole or left out together, since a face kept
+    whole next to a neighbour left out would lose the pixels they share."""
+    if len(boxes) < 2:
+        return boxes
+    return [tuple(int(v) for v in box) for box in merge_boxes(np.array(boxes, float))]
+
+
 def keep_faces_whole(labels: np.ndarray, chosen: Sequence[Candidate], library,
                       protected: np.ndarray, region: np.ndarray | None) -> None:
     """No seam through a face (issue 14; thesis figure 7.3 names the weakness).
@@ -55,7 +65,8 @@ def keep_faces_whole(labels: np.ndarray, chosen: Sequence[Candidate], library,
     covers = [(c.offset[0], c.offset[1], c.offset[0] + c.size[0], c.offset[1] + c.size[1])
               for c in chosen]
     for i, candidate in enumerate(chosen):
-        for r0, c0, r1, c1 in face_boxes(candidate, faces_of(candidate.photo), labels.shape):
+        for r0, c0, r1, c1 in _face_groups(face_boxes(candidate, faces_of(candidate.photo),
+                                                      labels.shape)):
             window = labels[r0:r1, c0:c1]
             mine = window == i
             if not mine.any():

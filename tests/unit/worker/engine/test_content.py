@@ -227,3 +227,40 @@ def test_the_content_term_weighs_most_where_the_target_is_not_flat() -> None:
     textured = content_gain(params, _texture((64, 64)), mask)
     assert flat < textured <= full
     assert content_gain(make_params({"w_content": 0.0}), _texture((64, 64)), mask) == 0.0
+
+
+class _FacesOf:
+    """A library stand-in holding only what keep_faces_whole reads: face boxes."""
+
+    def __init__(self, boxes: list[tuple[float, float, float, float]]) -> None:
+        self.boxes = np.array(boxes, np.float32)
+
+    def faces(self, photo: int) -> np.ndarray:
+        return self.boxes
+
+
+def test_overlapping_faces_of_a_group_photo_are_kept_or_left_out_together() -> None:
+    """Two faces whose grown boxes overlap (a group photo): in a refinement pass that may
+    draw the first face but not all of the second, neither is kept half; before, the
+    first was kept and lost the pixels it shares with the second, left out."""
+    from worker.engine.faces import keep_faces_whole
+    from worker.engine.matching import Candidate
+
+    shape = (40, 40)
+    placed = Candidate(0, (40, 40), (0, 0), 0.0)
+    # face boxes in fractions: (10..20, 10..20) and (10..20, 18..28) overlap in columns 18-19
+    library = _FacesOf([(0.25, 0.25, 0.5, 0.5), (0.25, 0.45, 0.5, 0.7)])
+    labels = np.zeros(shape, np.int64)  # the tile (index 0) holds both after the seams
+    region = np.ones(shape, bool)
+    region[10:20, 27:] = False  # the pass may not draw the second face's last column
+    protected = np.zeros(shape, bool)
+    keep_faces_whole(labels, [placed], library, protected, region)
+    for r0, c0, r1, c1 in face_boxes(placed, library.faces(0), shape):
+        share = float((labels[r0:r1, c0:c1] == 0).mean())
+        assert share in (0.0, 1.0), f"a face {share:.0%} inside its tile"
+    # and one face alone is kept whole and protected from later levels
+    alone = _FacesOf([(0.25, 0.25, 0.5, 0.5)])
+    labels = np.zeros(shape, np.int64)
+    labels[10:20, 18:20] = -1  # the seams gave a sliver of it to the previous collage
+    keep_faces_whole(labels, [placed], alone, protected := np.zeros(shape, bool), region)
+    assert (labels[10:20, 10:20] == 0).all() and protected[10:20, 10:20].all()
