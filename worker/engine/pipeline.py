@@ -21,7 +21,7 @@ from typing import Any, Literal
 import cv2
 import numpy as np
 
-from . import compositing, metrics, postprocess, refine, seams, tiling
+from . import compositing, metrics, postprocess, refine, seams, tiling, visualise
 from .color import rgb_to_yiq
 from .faces import keep_faces_whole
 from .features import edge_maps, salience_map, texture_contrast
@@ -38,6 +38,7 @@ from .matching import (
     select_placements,
 )
 from .params import Params, library_size_problem, use_limit, working_shape
+from .plan import PlacedTile, collage_plan
 
 __all__ = [
     "MIN_LIBRARY_PHOTOS",
@@ -119,23 +120,12 @@ MatchRunner = Callable[[Sequence[TileJob], MatchTarget, Params], Iterator[list[l
 
 
 @dataclass
-class _Placed:
-    """A tile as composited: the photo, where it sits, and which level made it."""
-
-    photo: int
-    level: int
-    size: tuple[int, int]
-    offset: tuple[int, int]
-    energy: float
-
-
-@dataclass
 class _State:
     canvas: np.ndarray
     owner: np.ndarray  # (H, W) int32 index into placed, -1 = not yet covered
     strength: np.ndarray  # (H, W) edge strength that steered the feathering
     protected: np.ndarray  # (H, W) bool: faces kept whole by a tile; later levels keep off
-    placed: list[_Placed] = field(default_factory=list)
+    placed: list[PlacedTile] = field(default_factory=list)
     use_counts: dict[int, int] = field(default_factory=dict)
 
 
@@ -337,19 +327,6 @@ class _Photos:
         return cv2.resize(preview, (w, h), interpolation=interp)
 
 
-def _overlay(collage: np.ndarray, labels: np.ndarray, active: np.ndarray) -> np.ndarray:
-    """The collage dimmed outside the active tiles, their outlines drawn in."""
-    inside = np.isin(labels, active)
-    out = collage.copy()
-    out[~inside] *= 0.45
-    edges = np.zeros(labels.shape, bool)
-    edges[:, 1:] |= labels[:, 1:] != labels[:, :-1]
-    edges[1:, :] |= labels[1:, :] != labels[:-1, :]
-    edges = cv2.dilate(edges.astype(np.uint8), np.ones((2, 2), np.uint8)).astype(bool) & inside
-    out[edges] = (1.0, 0.25, 0.1)
-    return out
-
-
 def iter_events(
     target: np.ndarray,
     library,
@@ -460,7 +437,8 @@ def iter_events(
                                       structure_sigma=sigma)
             density = refine.error_density(errors, next_tiles.labels, next_tiles.n_tiles)
             next_active = refine.select_active(density, params.refine_fraction)
-            overlay = _overlay(state.canvas, next_tiles.labels, next_active)
+            overlay = visualise.active_tiles_overlay(state.canvas, next_tiles.labels,
+                                                      next_active)
             lap("tiling")
         else:
             errors = refine.error_map(collage_yiq, yiq, salience, edge_full[level],
@@ -492,7 +470,8 @@ def iter_events(
     report = metrics.collage_metrics(result, image, labels, photo_ids, uncorrected=uncorrected)
     report["uncorrected"] = metrics.accuracy_at_distance(uncorrected, image)
     lap("metrics")
-    plan = _plan(state, visible, labels, library, params, shape, timings, report)
+    plan = collage_plan([state.placed[i] for i in visible], labels, library, params,
+                        timings, report)
     yield Finished(result, uncorrected, labels, (result - uncorrected).astype(np.float32),
                    state.strength, plan)
 
@@ -601,7 +580,7 @@ def _composite(state: _State, tiles: tiling.Tiling, active: np.ndarray,
                                          disagreement=params.seam_contrast)
     base = len(state.placed)
     for c in chosen:
-        state.placed.append(_Placed(c.photo, level, c.size, c.offset, c.energy))
+        state.placed.append(PlacedTile(c.photo, level, c.size, c.offset, c.energy))
     inside = labels >= 0
     state.owner[inside] = labels[inside] + base
     state.strength[inside] = strength[inside]
@@ -619,35 +598,6 @@ def _prominent_radius(areas: np.ndarray) -> float:
     cumulative = np.cumsum(order)
     median_area = order[np.searchsorted(cumulative, cumulative[-1] / 2)]
     return max(4.0, math.sqrt(median_area / math.pi))
-
-
-def _plan(state: _State, visible: np.ndarray, labels: np.ndarray, library, params: Params,
-          shape: tuple[int, int], timings: dict[str, float], report: dict[str, Any]) -> dict:
-    boxes = tiling.Tiling(np.zeros((len(visible), 2)), labels).bboxes()
-    areas = np.bincount(labels.ravel(), minlength=len(visible))
-    tiles = []
-    for i, owner in enumerate(visible):
-        placed = state.placed[owner]
-        height, width = (int(v) for v in library.sizes[placed.photo])
-        tiles.append({
-            "id": i,
-            "photo": {"sha256": library.sha256[placed.photo], "name": library.names[placed.photo]},
-            "level": placed.level,
-            "size": list(placed.size),
-            "scale": placed.size[0] / height,
-            "translation": list(placed.offset),
-            "bbox": [int(v) for v in boxes[i]],
-            "area": int(areas[i]),
-            "energy": placed.energy,
-        })
-    return {
-        "format": 1,
-        "size": list(shape),
-        "params": params.to_dict(),
-        "timings": {k: round(v, 4) for k, v in timings.items()},
-        "tiles": tiles,
-        "metrics": report,
-    }
 
 
 def run(target: np.ndarray, library, params: Params, **kwargs: Any) -> Finished:

@@ -1,12 +1,13 @@
-"""Images for people: the error map as a heat map (ALGORITHM.md section 6, eq 4.8) and
-an animation of the refinement passes (section 7) for sharing."""
+"""Images for people: the error map as a heat map (ALGORITHM.md section 6, eq 4.8), the
+tiles chosen for refinement over the collage (section 6) and an animation of the
+refinement passes (section 7) for sharing."""
 
 from __future__ import annotations
 
 import cv2
 import numpy as np
 
-__all__ = ["error_heatmap", "passes_animation"]
+__all__ = ["active_tiles_overlay", "error_heatmap", "passes_animation"]
 
 
 def error_heatmap(error_map: np.ndarray, *, percentile: float = 99.5) -> np.ndarray:
@@ -19,6 +20,21 @@ def error_heatmap(error_map: np.ndarray, *, percentile: float = 99.5) -> np.ndar
     scale = float(np.percentile(values, percentile)) or 1.0
     grey = np.clip(values / scale * 255.0, 0, 255).astype(np.uint8)
     return np.ascontiguousarray(cv2.applyColorMap(grey, cv2.COLORMAP_INFERNO)[..., ::-1])
+
+
+def active_tiles_overlay(collage: np.ndarray, labels: np.ndarray,
+                         active: np.ndarray) -> np.ndarray:
+    """The collage (M, N, 3) float dimmed outside the ``active`` tiles of ``labels``
+    (M, N), their outlines drawn in orange: the next level's tiles to refine."""
+    inside = np.isin(labels, active)
+    out = collage.copy()
+    out[~inside] *= 0.45
+    edges = np.zeros(labels.shape, bool)
+    edges[:, 1:] |= labels[:, 1:] != labels[:, :-1]
+    edges[1:, :] |= labels[1:, :] != labels[:-1, :]
+    edges = cv2.dilate(edges.astype(np.uint8), np.ones((2, 2), np.uint8)).astype(bool) & inside
+    out[edges] = (1.0, 0.25, 0.1)
+    return out
 
 
 def passes_animation(frames: list[np.ndarray], *, max_side: int = 640, frame_ms: int = 900,

@@ -3,7 +3,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from worker.engine.visualise import error_heatmap
+from worker.engine.visualise import active_tiles_overlay, error_heatmap
 
 
 def test_heatmap_is_rgb_uint8_and_brighter_where_the_error_is_larger() -> None:
@@ -45,3 +45,13 @@ def test_passes_animation_is_a_looping_gif_with_one_frame_per_image() -> None:
     assert means[0] < means[1] < means[2]
     with pytest.raises(ValueError, match="one shape"):
         passes_animation([frames[0], frames[0][:10]])
+
+
+def test_active_tiles_overlay_dims_the_rest_and_outlines_the_active_tiles() -> None:
+    collage = np.full((20, 30, 3), 0.8, np.float32)
+    labels = np.repeat(np.arange(3), 10)[None, :].repeat(20, axis=0)  # 3 vertical tiles
+    out = active_tiles_overlay(collage, labels, np.array([1]))
+    np.testing.assert_allclose(out[:, :9], 0.8 * 0.45)  # tile 0 dimmed
+    np.testing.assert_allclose(out[5, 14], 0.8)  # tile 1 as it is inside
+    assert np.allclose(out[5, 10], (1.0, 0.25, 0.1))  # and outlined at its border
+    assert np.array_equal(collage, np.full((20, 30, 3), 0.8, np.float32))  # not mutated
