@@ -160,7 +160,13 @@ def test_the_app_pages_raise_no_policy_violation_and_log_nothing(
         if route.startswith("/#/collages/"):
             _compare_view_is_styled(page)
         if route.startswith("/#/teams/"):
-            # quota meters are sized through the CSSOM (a style="" attribute is refused)
+            # quota meters are sized through the CSSOM (a style="" attribute is refused);
+            # the page renders its meters again when the team's usage arrives, so wait for
+            # the meters there, then read them (reading at once raced the re-render in CI)
+            page.wait_for_function("""() => {
+                const els = [...document.querySelectorAll(".progress-fill")];
+                return els.length > 0 && els.every(e => e.style.width.endsWith("%"));
+            }""", timeout=TIMEOUT)
             widths = page.eval_on_selector_all(".progress-fill",
                                                "els => els.map(e => e.style.width)")
             assert widths and all(w.endswith("%") for w in widths), widths
