@@ -410,7 +410,8 @@ def match_tile(
     fine_window = (fine_box[2] - fine_box[0], fine_box[3] - fine_box[1])
     t_fine, w_fine, m_fine = _window(target.fine, target.edge_fine[job.level], job.mask,
                                      fine_box)
-    gain = content_gain(params, t_fine[..., 0], m_fine) if cache.with_content else 0.0
+    gain = (content_gain(params, t_fine[..., 0], m_fine, level=job.level)
+            if cache.with_content else 0.0)
     coarse_window = t_coarse.shape[:2]
     shapes = library.pyramid_shapes[photos, 0]
     fine_sizes = [_fine_size((int(h), int(w)), bbox_shape, params.s_roi, fine_window)
@@ -473,10 +474,14 @@ CONTENT_SCALE = 0.01
 #: Share of the content term kept over a flat part of the target (a clear sky): there a
 #: flat crop is what accuracy asks for, and the colour correction cannot add structure.
 CONTENT_FLOOR = 0.35
+#: The same share for the first level's tiles: the big tiles are the collage's point, and
+#: a big tile cut from a flat photo shows nothing up close (balanced, dev set: level-0
+#: tiles recognised 84% -> 87% of their area, discernible area 82% -> 84%, for 0.37 dB).
+LEVEL0_CONTENT_FLOOR = 0.7
 
 
 def content_gain(params: Params, target_y: np.ndarray | None = None,
-                 mask: np.ndarray | None = None) -> float:
+                 mask: np.ndarray | None = None, *, level: int = 1) -> float:
     """Weight of the content term in the match energy (issue 14, not in the thesis):
     ``E' = E + gain (1 - mean_M(K))``, ``K`` the photo's content map over the tile's
     mask ``M``: among crops that match about as well, the one that keeps the photo's
@@ -484,14 +489,16 @@ def content_gain(params: Params, target_y: np.ndarray | None = None,
 
     ``gain = w_content * CONTENT_SCALE * (f + (1 - f) s)`` with ``s`` the target's own
     structure under the mask (:func:`worker.engine.content.structure_map` of its
-    luminance ``target_y``; 1 when not given) and ``f`` = :data:`CONTENT_FLOOR`: flat
-    crops are penalised most where the target is not flat."""
+    luminance ``target_y``; 1 when not given) and ``f`` = :data:`CONTENT_FLOOR`
+    (:data:`LEVEL0_CONTENT_FLOOR` for the tiles of ``level`` 0): flat crops are penalised
+    most where the target is not flat, and the first level's big tiles everywhere more."""
     gain = float(params.w_content) * CONTENT_SCALE
     if target_y is None or mask is None or gain == 0 or not target_y.size:
         return gain
     weight = float(mask.sum())
     structure = float((structure_map(target_y) * mask).sum()) / weight if weight > 0 else 1.0
-    return gain * (CONTENT_FLOOR + (1.0 - CONTENT_FLOOR) * structure)
+    floor = LEVEL0_CONTENT_FLOOR if level == 0 else CONTENT_FLOOR
+    return gain * (floor + (1.0 - floor) * structure)
 
 
 def _content(mask: np.ndarray, gain: float) -> tuple[np.ndarray, float] | None:

@@ -156,7 +156,7 @@ PRESETS: dict[str, dict[str, Any]] = {
     # few, large tiles; most of each photo kept; gentle correction
     "discernible": {"initial_tiles": 7.0, "s_roi": 1.3, "levels": 2, "refine_fraction": 0.12,
                     "post_strength": 0.8, "detail_amount": 0.3, "w_content": 6.0,
-                    "keep_contrast": 0.4},
+                    "keep_contrast": 0.3},
     # the refinement's structure error wins accuracy back: fewer, larger refinement tiles
     # and the content term spend it on photos people recognise (README, issue 14)
     "balanced": {"w_content": 6.0, "refine_fraction": 0.15, "keep_contrast": 0.5},

@@ -216,7 +216,12 @@ def test_face_fractions_measure_the_share_of_a_face_inside_the_tile() -> None:
 
 
 def test_the_content_term_weighs_most_where_the_target_is_not_flat() -> None:
-    from worker.engine.matching import CONTENT_FLOOR, CONTENT_SCALE, content_gain
+    from worker.engine.matching import (
+        CONTENT_FLOOR,
+        CONTENT_SCALE,
+        LEVEL0_CONTENT_FLOOR,
+        content_gain,
+    )
 
     params = make_params({"w_content": 2.0})
     mask = np.ones((64, 64), np.float32)
@@ -224,6 +229,9 @@ def test_the_content_term_weighs_most_where_the_target_is_not_flat() -> None:
     assert content_gain(params) == pytest.approx(full)
     flat = content_gain(params, np.full((64, 64), 0.3, np.float32), mask)
     assert flat == pytest.approx(CONTENT_FLOOR * full)
+    # the first level's big tiles keep more of it over a flat target
+    first = content_gain(params, np.full((64, 64), 0.3, np.float32), mask, level=0)
+    assert first == pytest.approx(LEVEL0_CONTENT_FLOOR * full) and first > flat
     textured = content_gain(params, _texture((64, 64)), mask)
     assert flat < textured <= full
     assert content_gain(make_params({"w_content": 0.0}), _texture((64, 64)), mask) == 0.0
