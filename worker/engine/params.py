@@ -1,7 +1,8 @@
 """The collage parameters: thesis defaults, ranges, explanations, presets, JSON schema.
 
-One frozen dataclass, :class:`Params`. Every field carries its range and a
-one-line explanation in its metadata; :meth:`Params.validate` checks them all
+One frozen dataclass, :class:`Params`. Every field carries its range, a one-line
+technical explanation (the thesis's terms) and, for people, a label and a sentence in
+plain words in its metadata; :meth:`Params.validate` checks them all
 before any work starts and names the parameter and its range in the error.
 The same metadata generates the JSON schema the UI renders (``json_schema``).
 """
@@ -21,8 +22,12 @@ __all__ = ["PRESETS", "Params", "json_schema", "library_size_problem", "make_par
            "planned_tiles", "use_limit", "working_shape"]
 
 
-def _p(default: float | int, lo: float | int, hi: float | int, doc: str, group: str) -> Any:
-    return field(default=default, metadata={"min": lo, "max": hi, "doc": doc, "group": group})
+def _p(default: float | int, lo: float | int, hi: float | int, doc: str, group: str, *,
+       label: str, help: str) -> Any:
+    """A field with its range, its technical explanation (``doc``, the thesis's terms),
+    its group, and for people a ``label`` and a one-sentence ``help`` in plain words."""
+    return field(default=default, metadata={"min": lo, "max": hi, "doc": doc, "group": group,
+                                            "label": label, "help": help})
 
 
 @dataclass(frozen=True)
@@ -31,98 +36,177 @@ class Params:
 
     # output
     size: int = _p(1024, 128, 4096, "Long side of the collage in pixels (working resolution).",
-                   "output")
+                   "output", label="Collage size",
+                   help="The long side of the collage in pixels; larger takes longer.")
     # tiling (section 3)
-    levels: int = _p(3, 1, 5, "Refinement levels: 1 is a single pass of large tiles.", "tiling")
+    levels: int = _p(3, 1, 5, "Refinement levels: 1 is a single pass of large tiles.", "tiling",
+                     label="Passes",
+                     help="The first pass lays large tiles; each further pass redoes the "
+                          "worst matched places with smaller ones.")
     initial_tiles: float = _p(10.0, 1.0, 200.0,
-                              "Tiles at level 0 for a 640x480 target; scaled by area.", "tiling")
+                              "Tiles at level 0 for a 640x480 target; scaled by area.", "tiling",
+                              label="Tiles in the first pass",
+                              help="How many large tiles the first pass lays on a 640×480 "
+                                   "picture (more on a larger one): fewer tiles show each "
+                                   "photo larger.")
     tile_growth: float = _p(5.0, 2.0, 8.0,
                             "How many times more tiles each level has than the one before.",
-                            "tiling")
+                            "tiling", label="More tiles each pass",
+                            help="How many times more (and so smaller) tiles each pass has "
+                                 "than the one before.")
     lloyd_iterations: int = _p(7, 0, 30, "Lloyd iterations of the centroidal Voronoi tiling.",
-                               "tiling")
+                               "tiling", label="Tile evening-out steps",
+                               help="How many times the tiles are evened out in size and "
+                                    "shape; 0 leaves them irregular.")
     # matching (section 4)
     s_roi: float = _p(1.5, 1.0, 3.0,
-                      "Photo size relative to its tile: small keeps more of each photo, "
-                      "large gives more positions to choose from.", "matching")
+                      "Photo size relative to its tile (S_ROI): small keeps more of each "
+                      "photo, large gives more positions to choose from.", "matching",
+                      label="Photo size under its tile",
+                      help="How large each photo is laid under its tile: small shows more "
+                           "of the photo, large gives more crops to choose from.")
     w_luminance: float = _p(1.0, 0.0, 4.0, "Weight of luminance (Y) in the match energy.",
-                            "matching")
+                            "matching", label="Importance of brightness",
+                            help="How much matching the target's brightness counts when a "
+                                 "photo is chosen for a tile.")
     w_chroma: float = _p(0.5, 0.0, 4.0, "Weight of chrominance (I, Q) in the match energy.",
-                         "matching")
+                         "matching", label="Importance of colour",
+                         help="How much matching the target's colour counts when a photo is "
+                              "chosen for a tile.")
     w_texture: float = _p(0.0, 0.0, 4.0, "Weight of texture contrast in the match energy.",
-                          "matching")
+                          "matching", label="Importance of texture",
+                          help="How much matching the target's fine texture counts; 0 "
+                               "ignores it.")
     reduction_coarse: float = _p(0.33, 0.01, 1.0,
                                  "Share of the library kept by the histogram pre-selection.",
-                                 "matching")
+                                 "matching", label="Photos kept by the quick sort",
+                                 help="The share of your photos a quick colour comparison "
+                                      "keeps for each tile; lower is faster.")
     reduction_fine: float = _p(0.06, 0.002, 1.0,
-                               "Share of the library searched at 1/4 resolution.", "matching")
+                               "Share of the library searched at 1/4 resolution.", "matching",
+                               label="Photos compared closely",
+                               help="The share of your photos compared closely (at a "
+                                    "quarter of full size) for each tile; lower is faster.")
     max_candidates_coarse: int = _p(300, 10, 5000,
                                     "Cap on photos searched at 1/16 resolution per tile.",
-                                    "matching")
+                                    "matching", label="Most photos tried roughly",
+                                    help="At most this many photos are tried at a rough, "
+                                         "small size for each tile.")
     candidate_decay: float = _p(0.5, 0.1, 1.0,
                                 "Each refinement level searches this share of the previous "
-                                "level's candidate cap (its tiles are smaller).", "matching")
+                                "level's candidate cap (its tiles are smaller).", "matching",
+                                label="Fewer photos tried per later pass",
+                                help="Each later pass tries this share of the photos the pass "
+                                     "before tried per tile (its tiles are smaller).")
     max_candidates_fine: int = _p(40, 2, 1000,
                                   "Cap on photos searched at 1/4 resolution per tile.",
-                                  "matching")
+                                  "matching", label="Most photos tried closely",
+                                  help="At most this many photos are compared closely for "
+                                       "each tile.")
     fine_radius: int = _p(3, 0, 64,
                           "Translations searched at 1/4 resolution around the 1/16 match, in "
-                          "pixels there (0: all translations, as in the thesis).", "matching")
+                          "pixels there (0: all translations, as in the thesis).", "matching",
+                          label="Close search reach",
+                          help="How far the close comparison moves a photo around its rough "
+                               "position, in pixels at a quarter size; 0 tries every position.")
     tile_margin: float = _p(0.15, 0.0, 0.5,
                             "Tiles are matched this much beyond their bounding box so seams "
-                            "can move.", "matching")
+                            "can move.", "matching", label="Room for the seams",
+                            help="How far beyond its tile each photo is matched, so that the "
+                                 "seams between photos can move to fit.")
     centre_bias: float = _p(0.15, 0.0, 2.0,
-                            "Preference for the central part of each photo.", "matching")
+                            "Preference for the central part of each photo.", "matching",
+                            label="Prefer the middle of photos",
+                            help="How much the middle of each photo is preferred over its "
+                                 "edges.")
     repetition_penalty: float = _p(0.5, 0.0, 4.0,
                                    "Penalty for reusing a photo (more next to its own copy); "
-                                   "0 allows free repetition.", "matching")
+                                   "0 allows free repetition.", "matching",
+                                   label="Avoid repeating photos",
+                                   help="How strongly a photo already used is avoided, more so "
+                                        "next to its own copy; 0 lets photos repeat freely.")
     w_content: float = _p(3.0, 0.0, 8.0,
                           "Preference for crops that keep each photo's subject (its distinctive "
                           "points, salient region and faces) over flat, empty corners.",
-                          "matching")
+                          "matching", label="Keep each photo's subject",
+                          help="How strongly crops showing what a photo is of (faces, its "
+                               "striking parts) are preferred over its empty corners.")
     face_penalty: float = _p(4.0, 0.0, 16.0,
                              "Penalty for a tile that cuts a face in its photo (faces are kept "
-                             "whole or left out); 0 ignores faces.", "matching")
+                             "whole or left out); 0 ignores faces.", "matching",
+                             label="Keep faces whole",
+                             help="How strongly a tile that would cut through a face is "
+                                  "avoided; 0 ignores faces.")
     max_uses: int = _p(0, 0, 1000,
                        "Each photo at most this many times in the whole collage (every "
-                       "level); 0: no limit.", "matching")
+                       "level); 0: no limit.", "matching", label="Most uses of one photo",
+                       help="Each photo appears at most this many times in the whole collage; "
+                            "0 means no limit.")
     spread_photos: int = _p(0, 0, 1,
                             "1: use as many different photos as possible (each photo at most "
                             "ceil(tiles / photos) times, so none repeats before the tiles "
-                            "outnumber the photos); 0: off.", "matching")
+                            "outnumber the photos); 0: off.", "matching",
+                            label="Use as many photos as possible",
+                            help="1: no photo repeats until every photo is used; 0: off.")
     # feature maps (section 1)
-    edge_floor: float = _p(0.1, 0.0, 0.95, "Minimum weight c of the edge map F.", "features")
-    salience_floor: float = _p(0.2, 0.0, 1.0, "Minimum of the salience map S.", "features")
+    edge_floor: float = _p(0.1, 0.0, 0.95, "Minimum weight c of the edge map F.", "features",
+                           label="Weight of flat areas",
+                           help="How much the target's flat areas count in the match, next "
+                                "to its edges (which count fully).")
+    salience_floor: float = _p(0.2, 0.0, 1.0, "Minimum of the salience map S.", "features",
+                               label="Weight of quiet areas",
+                               help="How much the target's unremarkable areas count when the "
+                                    "places to redo are chosen, next to its eye-catching ones.")
     # compositing (section 5)
     feather: float = _p(8.0, 0.0, 64.0,
                         "Largest feathering radius in pixels (used in smooth regions).",
-                        "compositing")
+                        "compositing", label="Seam softness",
+                        help="How far, in pixels, neighbouring photos blend into each other "
+                             "in smooth areas.")
     seam_contrast: float = _p(0.06, 0.0, 0.5,
                               "Seams turn crisp where the photos on either side differ by "
                               "about this much in brightness (no ghosted double exposure); "
-                              "0 feathers everywhere as the thesis does.", "compositing")
+                              "0 feathers everywhere as the thesis does.", "compositing",
+                              label="Crisp seams between unlike photos",
+                              help="Where two neighbouring photos differ in brightness by "
+                                   "about this much the seam is cut sharp, not blended; 0 "
+                                   "blends everywhere.")
     # refinement (section 6)
     refine_fraction: float = _p(0.25, 0.0, 1.0,
                                 "Share of the next level's tiles refined (the worst matched).",
-                                "refinement")
+                                "refinement", label="Share of tiles redone",
+                                help="The share of each further pass's tiles that is laid, "
+                                     "where the match is worst.")
     # post-processing (section 7)
     post_strength: float = _p(1.0, 0.0, 1.0,
                               "Colour correction towards the target: 0 none, 1 full.",
-                              "postprocess")
+                              "postprocess", label="Colour correction strength",
+                              help="How far the collage's colours are pulled towards the "
+                                   "target: 0 not at all, 1 fully.")
     correction_scale: float = _p(0.5, 0.25, 2.0,
                                  "Scale of the colour correction relative to the most "
                                  "prominent tiles: smaller reads better from afar.",
-                                 "postprocess")
+                                 "postprocess", label="Colour correction grain",
+                                 help="How fine the colour correction is next to the largest "
+                                      "tiles: finer reads better from afar.")
     base_blend: float = _p(0.67, 0.0, 1.0,
                            "Weight of the new (target) base against the collage's own base.",
-                           "postprocess")
+                           "postprocess", label="Target's share of the broad colours",
+                           help="How much of the target's broad colours replaces the "
+                                "collage's own.")
     detail_amount: float = _p(0.5, 0.0, 2.0,
                               "Detail enhancement: target detail bent into the photos' texture.",
-                              "postprocess")
+                              "postprocess", label="Target detail added",
+                              help="How much of the target's fine detail is worked into the "
+                                   "photos.")
     keep_contrast: float = _p(0.0, 0.0, 1.0,
                               "Share of each photo's own shapes (their contrast) the colour "
                               "correction keeps: 0 replaces them with the target's, as the "
-                              "thesis does; 1 only bends the photo's colours.", "postprocess")
+                              "thesis does; 1 only bends the photo's colours.", "postprocess",
+                              label="Keep the photos' own contrast",
+                              help="How much of each photo's own light and shade the colour "
+                                   "correction keeps: 0 takes the target's, 1 only shifts "
+                                   "the colours.")
 
     def validate(self) -> Params:
         """Raise ``ValueError`` naming the first parameter out of its range."""
@@ -286,7 +370,9 @@ def json_schema() -> dict[str, Any]:
             "default": getattr(defaults, f.name),
             "minimum": f.metadata["min"],
             "maximum": f.metadata["max"],
+            "title": f.metadata["label"],
             "description": f.metadata["doc"],
+            "x-help": f.metadata["help"],
             "x-group": f.metadata["group"],
         }
     return {

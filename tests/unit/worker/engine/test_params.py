@@ -73,6 +73,20 @@ def test_json_schema_describes_every_field() -> None:
     assert set(schema["x-presets"]) == set(PRESETS)
 
 
+def test_every_field_has_a_label_and_a_sentence_in_plain_words() -> None:
+    """The page shows ``title`` and ``x-help``; the API name (and the thesis's symbols
+    in ``description``) stays out of them."""
+    properties = json_schema()["properties"]
+    labels = [prop["title"] for prop in properties.values()]
+    assert len(set(labels)) == len(labels)  # no two alike
+    for name, prop in properties.items():
+        label, sentence = prop["title"], prop["x-help"]
+        assert label[0].isupper() and "_" not in label and len(label) <= 40, (name, label)
+        assert name.replace("_", " ").lower() != label.lower(), (name, label)
+        assert sentence.endswith(".") and "_" not in sentence, (name, sentence)
+        assert sentence.count(". ") == 0, (name, sentence)  # one sentence
+
+
 def test_planned_tiles_use_the_tilings_counts() -> None:
     from worker.engine.params import planned_tiles, working_shape
     from worker.engine.tiling import tile_counts
