@@ -2,7 +2,8 @@
 // then the result: the deep-zoom viewer (the working image at once, the print-size pyramid
 // as soon as it exists), before/after against the target, every tile's source photo at any
 // zoom, the metrics, downloads, print renders, the passes as an animation, "tweak and rerun".
-import { api } from "../api.js";
+import { api, paramSchema } from "../api.js";
+import { changedSettings, changesText, settingsSummary } from "../settings.js";
 import { formatDate, formatSeconds, h, mount, progressBar, stateBadge, toast } from "../ui.js";
 
 const STAGES = {
@@ -18,7 +19,7 @@ function stageText(job, stage, level) {
 }
 
 export async function render(view, [collageId]) {
-  let job = await api(`/collages/${collageId}`);
+  let [job, schema] = await Promise.all([api(`/collages/${collageId}`), paramSchema()]);
   let source = null;
   const finished = () => ["succeeded", "failed", "cancelled"].includes(job.state);
 
@@ -66,9 +67,10 @@ export async function render(view, [collageId]) {
         radio.addEventListener("change", () => { img.src = urls[key]; img.alt = `Pass ${level + 1}: ${label.toLowerCase()}`; });
         return h("span", null, radio, h("label", { for: id }, label));
       }));
-    const psnr = metrics && metrics.psnr_y ? ` · ${metrics.psnr_y["0.02"].toFixed(1)} dB` : "";
+    const psnr = metrics && metrics.psnr_y
+      ? h("span", { class: "muted", title: LIKENESS_TECH }, ` · likeness ${dB(metrics.psnr_y)} before colour correction`) : "";
     const item = h("li", { class: "pass", dataset: { level: String(level) } },
-      h("h3", null, `Pass ${level + 1}`, h("span", { class: "muted" }, psnr)), img, toggles);
+      h("h3", null, `Pass ${level + 1}`, psnr), img, toggles);
     const after = [...passes.children].find((li) => Number(li.dataset.level) > level);
     passes.insertBefore(item, after || null);
   }
@@ -113,9 +115,11 @@ export async function render(view, [collageId]) {
   mount(view, "Collage",
     h("p", { class: "crumbs" }, h("a", { href: "#/history" }, "History"), " / "),
     header,
-    h("p", { class: "muted" }, `Started ${formatDate(job.created_at)} · preset ${job.preset} · seed ${job.seed}`),
+    h("p", { class: "muted" }, `Started ${formatDate(job.created_at)} · seed ${job.seed}`),
+    settingsLine(job, schema),
     bar, status, connection, errorBox, resultSection,
-    h("h2", null, "Passes"), h("p", { class: "muted" }, "Each pass refines the tiles where the match was poorest."), passes);
+    h("h2", null, "Passes"), h("p", { class: "muted" }, "Each pass redoes the tiles where the match was poorest. "
+      + "A pass's likeness is measured on the photos as laid, before the colour correction the result gets."), passes);
   for (const p of job.passes) addPass(p.level, p.urls, p.metrics);
   update();
   if (job.state === "succeeded") await showResult();
@@ -123,8 +127,39 @@ export async function render(view, [collageId]) {
   return () => { if (source) source.close(); };
 }
 
-function metric(label, value, hint) {
-  return h("div", { class: "metric" }, h("dt", null, label), h("dd", null, value), hint ? h("dd", { class: "muted small" }, hint) : "");
+/** The settings a job ran with: its preset and what was changed from it, named. */
+function settingsLine(job, schema) {
+  const changes = changedSettings(job.params, job.preset, schema);
+  return h("p", { class: "settings-line", dataset: { changed: String(changes.length) } },
+    h("strong", null, settingsSummary(job.params, job.preset, schema)),
+    changes.length ? h("span", { class: "muted" }, `: ${changesText(changes)}`) : "");
+}
+
+// One vocabulary for the figures: "likeness" is how close the collage is to the target
+// seen from afar (PSNR of brightness after a blur of 2% of the diagonal), always said with
+// "after" or "before colour correction"; "photos" are library photos, "tiles" the places.
+const LIKENESS_TECH = "PSNR of brightness (Y), both images blurred by 2% of their diagonal";
+const dB = (psnr) => `${psnr["0.02"].toFixed(1)} dB`;
+
+function metric(label, value, hint, tech) {
+  return h("div", { class: "metric", title: tech || null }, h("dt", null, label), h("dd", null, value), hint ? h("dd", { class: "muted small" }, hint) : "");
+}
+
+/** "160 tiles from 32 photos: each photo appears 5 times on average". */
+function photosHint(tiles) {
+  const n = tiles.tile_count;
+  const photos = tiles.distinct_photos;
+  const once = n - tiles.repeats; // photos placed in one tile only
+  if (!tiles.repeats) return `${n} tiles, each with a photo of its own`;
+  if (!once) return `${n} tiles from ${photos} photos: each photo appears ${(n / photos).toFixed(1).replace(/\.0$/, "")} times on average`;
+  return `${n} tiles from ${photos} photos: ${once} appear once, ${photos - once} more than once (in ${tiles.repeats} tiles)`;
+}
+
+function likeness(m) {
+  const before = m.uncorrected || m.accuracy_uncorrected;
+  return metric("Likeness from afar", dB(m.accuracy.psnr_y),
+    `after colour correction${before ? `; ${dB(before.psnr_y)} before it` : ""}. Higher is closer to the target seen from a distance`,
+    LIKENESS_TECH);
 }
 
 // The discernibility measure arrives a few seconds after the collage (the worker takes it
@@ -166,7 +201,6 @@ async function waitForMeasure(collageId, section) {
 
 function resultParts(job, plan) {
   const m = plan.metrics;
-  const psnr = m.accuracy.psnr_y["0.02"];
   const tiles = m.tiles;
   const targetUrl = `/targets/${job.target_id}/image`;
   const [height, width] = plan.size;
@@ -195,10 +229,11 @@ function resultParts(job, plan) {
         h("figure", null, h("img", { src: job.urls.result, alt: "The photocollage" }), h("figcaption", null, "Collage"))),
       tileInfo),
     h("dl", { class: "metrics", "aria-label": "Metrics" },
-      metric("Likeness at a distance", `${psnr.toFixed(1)} dB`, "PSNR of brightness, seen from 50× the image's size; higher is closer to the target"),
-      metric("Colour difference", m.accuracy.ciede2000_2pct.toFixed(1), "CIEDE2000 at a distance; below 5 is hard to tell apart"),
-      metric("Tiles", String(tiles.tile_count), `median tile ${tiles.median_area_cells.toFixed(1)}× a 32 px cell`),
-      metric("Photos used", String(tiles.distinct_photos), tiles.repeats ? `${tiles.repeats} tiles repeat a photo` : "no photo repeats"),
+      likeness(m),
+      metric("Colour difference from afar", m.accuracy.ciede2000_2pct.toFixed(1), "after colour correction; below 5 is hard to tell apart, 0 is identical",
+        "CIEDE2000, both images blurred by 2% of their diagonal"),
+      metric("Tiles", String(tiles.tile_count), `the places photos are laid; the median one is ${tiles.median_area_cells.toFixed(1)}× a 32 px square`),
+      metric("Photos used", String(tiles.distinct_photos), photosHint(tiles)),
       recognisable(job, "discernibility" in plan.metrics ? plan.metrics : (job.metrics || plan.metrics)),
       m.detail_retention
         ? metric("Photo detail kept", `${Math.round(m.detail_retention.area_mean * 100)}%`, "how much of each photo's own detail (its contrast, not only its pattern) survives the colour correction at screen size")

@@ -3,8 +3,8 @@
 import { api, paramSchema } from "../api.js";
 import { h, mount, toast } from "../ui.js";
 import { ownerText } from "./libraries.js";
+import { PRESETS, inForce, labelOf, presetName, tooltipOf } from "../settings.js";
 
-const PRESETS = ["discernible", "balanced", "accurate"];
 const PRESET_TEXT = {
   discernible: "Few, large tiles: every photo easy to recognise",
   balanced: "A balance of likeness and recognisable photos",
@@ -85,13 +85,23 @@ export async function render(view, _match, query) {
   if (wanted) librarySelect.value = wanted;
 
   // --- preset slider
-  const slider = h("input", { type: "range", id: "preset-slider", min: "0", max: "2", step: "1",
-    value: String(PRESETS.indexOf(preset)), "aria-valuetext": preset, "aria-describedby": "preset-text" });
+  const slider = h("input", { type: "range", id: "preset-slider", min: "0", max: String(PRESETS.length - 1), step: "1",
+    value: String(PRESETS.indexOf(preset)), "aria-valuetext": presetName(preset), "aria-describedby": "preset-text" });
   const presetText = h("p", { id: "preset-text", class: "muted" }, PRESET_TEXT[preset]);
+  // the stops under the slider, named; a click on a name moves the slider there
+  const stops = h("div", { class: "slider-stops", "aria-hidden": "true" },
+    ...PRESETS.map((name, i) => h("span", { class: "slider-stop", dataset: { preset: name }, onclick: () => {
+      slider.value = String(i);
+      slider.dispatchEvent(new Event("input"));
+    } }, presetName(name))));
+  function showPreset() {
+    slider.setAttribute("aria-valuetext", presetName(preset));
+    presetText.textContent = PRESET_TEXT[preset];
+    for (const stop of stops.children) stop.classList.toggle("current", stop.dataset.preset === preset);
+  }
   slider.addEventListener("input", () => {
     preset = PRESETS[Number(slider.value)];
-    slider.setAttribute("aria-valuetext", preset);
-    presetText.textContent = PRESET_TEXT[preset];
+    showPreset();
     for (const field of fields.values()) field.input.placeholder = String(presetValue(field.name));
     validate();
   });
@@ -108,22 +118,27 @@ export async function render(view, _match, query) {
       step: spec.type === "integer" ? "1" : "any", min: String(spec.minimum), max: String(spec.maximum),
       placeholder: String(presetValue(name)), "aria-describedby": `${id}-help ${id}-error` });
     const error = h("p", { class: "field-error", id: `${id}-error`, role: "alert", hidden: true });
-    const label = name.replaceAll("_", " ");
-    const field = { name, spec, input, error, label };
+    const label = labelOf(name, spec);
+    const source = h("span", { class: "in-force", id: `${id}-source` });
+    const reset = h("button", { type: "button", class: "link reset", hidden: true,
+      "aria-label": `${label}: back to the preset's value`, onclick: () => { input.value = ""; validate(); input.focus(); } }, "Reset");
+    const field = { name, spec, input, error, label, source, reset };
     fields.set(name, field);
     if (from && from.params[name] !== undefined && from.params[name] !== presetValue(name)) {
       input.value = String(from.params[name]);
     }
     input.addEventListener("input", validate);
-    groups.get(group).push(h("div", { class: "field", dataset: { param: name } },
-      h("label", { for: id }, label),
+    field.el = h("div", { class: "field", dataset: { param: name } },
+      h("div", { class: "field-head" }, h("label", { for: id, title: tooltipOf(name, spec) }, label), reset),
       input,
-      h("p", { class: "field-help", id: `${id}-help` }, spec.description, " ",
-        h("span", { class: "muted" }, `Default ${spec.default}, range ${spec.minimum} – ${spec.maximum}.`)),
-      error));
+      h("p", { class: "field-help", id: `${id}-help` }, spec["x-help"] || spec.description, " ",
+        source, " ", h("span", { class: "muted" }, `Range ${spec.minimum} – ${spec.maximum}.`)),
+      error);
+    groups.get(group).push(field.el);
   }
-  const advanced = h("details", { class: "advanced" }, h("summary", null, "Advanced parameters"),
-    h("p", { class: "muted" }, "Empty fields take the preset's value (shown greyed)."),
+  const changedCount = h("span", { class: "changed-count" });
+  const advanced = h("details", { class: "advanced" }, h("summary", null, "Advanced parameters", changedCount),
+    h("p", { class: "muted" }, "Empty fields take the preset's value (shown greyed). Hover a name for its name in the API."),
     ...[...groups].map(([group, items]) => h("fieldset", null, h("legend", null, GROUP_TITLES[group] || group), ...items)));
   const seed = h("input", { type: "number", id: "seed-input", min: "0", step: "1", inputmode: "numeric",
     placeholder: "random", value: from && from.seed !== null ? String(from.seed) : "" });
@@ -139,7 +154,14 @@ export async function render(view, _match, query) {
       field.error.textContent = message || "";
       field.input.setAttribute("aria-invalid", message ? "true" : "false");
       if (message) ok = false;
+      const now = inForce(field.spec, preset, presetValue(field.name), field.input.value.trim(), !message);
+      field.source.textContent = now.text;
+      field.source.dataset.source = now.source;
+      field.el.classList.toggle("changed", now.source === "changed");
+      field.reset.hidden = field.input.value.trim() === "";
     }
+    const changed = [...fields.values()].filter((f) => f.el.classList.contains("changed")).length;
+    changedCount.textContent = changed ? ` · ${changed} changed` : "";
     if (!targetFile && !targetId) ok = false;
     if (!librarySelect.value) ok = false;
     submit.disabled = !ok;
@@ -165,8 +187,8 @@ export async function render(view, _match, query) {
       libraries.items.length ? librarySelect : h("p", null, "No library yet: ", h("a", { href: "#/libraries" }, "create one")),
     ),
     h("section", { class: "panel" }, h("h2", null, "3. Look"),
-      h("label", { for: "preset-slider" }, "Accuracy ↔ discernibility"),
-      h("div", { class: "slider-row" }, h("span", null, "Photos"), slider, h("span", null, "Likeness")),
+      h("label", { for: "preset-slider" }, "Recognisable photos ↔ likeness to the target"),
+      h("div", { class: "slider-row" }, h("span", null, "Photos"), h("div", { class: "slider-track" }, slider, stops), h("span", null, "Likeness")),
       presetText, advanced,
       h("div", { class: "field" }, h("label", { for: "seed-input" }, "Seed"), seed,
         h("p", { class: "field-help" }, "The same seed and settings make the same collage."))),
@@ -214,5 +236,6 @@ export async function render(view, _match, query) {
     h("h1", null, from ? "Tweak and rerun" : "New collage"),
     h("p", { class: "lede" }, "A picture made of your own photos: a few large tiles, cut along the photos' own edges."),
     form);
+  showPreset();
   validate();
 }
