@@ -270,13 +270,14 @@ def phone_page(request: pytest.FixtureRequest, browser: Any, served: Served,
 @pytest.fixture
 def new_page(request: pytest.FixtureRequest, browser: Any,
              served: Served) -> Iterator[Callable[..., Any]]:
-    """``new_page(storage_state=None, phone=False)``: a page in a context of its own
-    (another person, or the same one in another browser), closed after the test."""
+    """``new_page(storage_state=None, phone=False, **context_options)``: a page in a context
+    of its own (another person, or the same one in another browser), closed after the test;
+    ``context_options`` go to ``browser.new_context`` (e.g. ``color_scheme="dark"``)."""
     opened: list[tuple[Any, Any, str]] = []
 
-    def open_one(storage_state: Any = None, phone: bool = False) -> Any:
+    def open_one(storage_state: Any = None, phone: bool = False, **context_options: Any) -> Any:
         options: dict[str, Any] = ({"viewport": PHONE, "is_mobile": True, "has_touch": True}
-                                   if phone else {"viewport": DESKTOP})
+                                   if phone else {"viewport": DESKTOP}) | context_options
         if storage_state is not None:
             options["storage_state"] = (str(storage_state) if isinstance(storage_state, Path)
                                         else storage_state)
