@@ -152,7 +152,7 @@ function photosHint(tiles) {
   const once = n - tiles.repeats; // photos placed in one tile only
   if (!tiles.repeats) return `${n} tiles, each with a photo of its own`;
   if (!once) return `${n} tiles from ${photos} photos: each photo appears ${(n / photos).toFixed(1).replace(/\.0$/, "")} times on average`;
-  return `${n} tiles from ${photos} photos: ${once} appear once, ${photos - once} more than once (in ${tiles.repeats} tiles)`;
+  return `${n} tiles from ${photos} photos: ${once} ${once === 1 ? "photo appears" : "photos appear"} once, the other ${photos - once} in ${tiles.repeats} tiles`;
 }
 
 function likeness(m) {
