@@ -212,53 +212,70 @@ def _luminance(css: str) -> float:
     return 0.2126 * linear(r) + 0.7152 * linear(g) + 0.0722 * linear(b)
 
 
-_COLOURS = """(selector) => [...document.querySelectorAll(selector)]
-    .filter(el => el.offsetParent !== null && el.textContent.trim()).slice(0, 3).map(el => {
+#: Every visible piece of text on the page: [text, colour, background, large]. The
+#: background is the nearest one that is not transparent (a translucent one over an image
+#: counts as it is); disabled controls are left out (WCAG exempts them).
+_TEXTS = """() => [...document.querySelectorAll('body *')]
+    .filter(el => [...el.childNodes].some(n => n.nodeType === 3 && n.textContent.trim()))
+    .filter(el => el.getClientRects().length && !el.closest('[hidden], [aria-hidden="true"]')
+                  && !el.closest(':disabled') && getComputedStyle(el).visibility !== 'hidden'
+                  && !el.closest('.visually-hidden, .skip-link'))
+    .map(el => {
         let bg = null;
         for (let node = el; node; node = node.parentElement) {
             const c = getComputedStyle(node).backgroundColor;
             if (!/rgba\\(.*, 0\\)$/.test(c) && c !== 'transparent') { bg = c; break; }
         }
-        return [el.textContent.trim().slice(0, 30), getComputedStyle(el).color,
-                bg || getComputedStyle(document.documentElement).backgroundColor];
+        const style = getComputedStyle(el);
+        const size = parseFloat(style.fontSize), bold = Number(style.fontWeight) >= 700;
+        return [[...el.childNodes].filter(n => n.nodeType === 3).map(n => n.textContent).join('')
+                    .trim().slice(0, 40), style.color,
+                bg || getComputedStyle(document.documentElement).backgroundColor,
+                size >= 24 || (bold && size >= 18.66)];
     })"""
 
-#: What a person reads on the home and result pages: 4.5:1 at least (WCAG AA).
-_READ = {
-    "/#/new": ["h1", ".lede", "label", ".field-help", ".in-force", ".muted", "nav a",
-               ".primary", "a", ".slider-stop", ".slider-stop.current", "summary"],
-    "result": [".metric dt", ".metric dd", ".metric dd.small", ".badge", ".settings-line",
-               ".settings-line .muted", ".toggle label", ".button.ghost", ".status-line"],
-}
+
+def _low_contrast(page, where: str) -> list[tuple]:
+    """The text on ``page`` under 4.5:1 against its background (3:1 if large)."""
+    low = []
+    for text, colour, background, large in page.evaluate(_TEXTS):
+        lighter, darker = sorted((_luminance(colour), _luminance(background)), reverse=True)
+        ratio = (lighter + 0.05) / (darker + 0.05)
+        if ratio < (3.0 if large else 4.5):
+            low.append((where, text, colour, background, round(ratio, 2)))
+    return low
 
 
 @pytest.mark.parametrize("scheme", ["light", "dark"])
 def test_the_text_is_readable_and_the_pages_are_shown_in_both_themes(
         new_page, admin, screenshot, state, scheme) -> None:
     page = new_page(admin.storage_state, color_scheme=scheme)
-    low: list[tuple] = []
-    for route, selectors in _READ.items():
-        if route == "result":
-            page.goto(state["collage_url"])
-            page.locator(".result").wait_for(state="visible", timeout=TIMEOUT)
-            page.locator(".pass").first.wait_for()
-        else:
-            page.goto(route)
-            page.locator("#preset-slider").wait_for()
-            page.locator("summary", has_text="Advanced parameters").click()
-        assert _theme(page) == scheme
-        for selector in selectors:
-            for text, colour, background in page.evaluate(_COLOURS, selector):
-                lighter, darker = sorted((_luminance(colour), _luminance(background)),
-                                         reverse=True)
-                ratio = (lighter + 0.05) / (darker + 0.05)
-                if ratio < 4.5:
-                    low.append((route, selector, text, colour, background, round(ratio, 2)))
-        if route == "result":
-            screenshot(f"theme-result-{scheme}", page)
-        else:
-            page.locator("summary", has_text="Advanced parameters").click()  # closed again
-            screenshot(f"theme-home-{scheme}", page)
+    page.goto("/#/new")
+    page.locator("#preset-slider").wait_for()
+    assert _theme(page) == scheme
+    low = _low_contrast(page, "home")
+    screenshot(f"theme-home-{scheme}", page)
+    page.locator("summary", has_text="Advanced parameters").click()
+    page.locator("#param-tile_margin").fill("0.2")  # one changed: its marks are read too
+    page.locator("#param-levels").fill("9")  # and one refused, with its error
+    low += _low_contrast(page, "parameters")
+    page.evaluate("() => window.scrollTo(0, 0)")  # the sticky header at the top
+    screenshot(f"theme-parameters-{scheme}", page)
+    page.goto(state["collage_url"])
+    page.locator(".result").wait_for(state="visible", timeout=TIMEOUT)
+    page.locator(".pass").first.wait_for()
+    page.wait_for_function("() => /\\d+%/.test(document.querySelector("
+                           "'[data-metric=\"discernibility\"]')?.textContent || '')",
+                           timeout=TIMEOUT)
+    low += _low_contrast(page, "result")
+    page.evaluate("() => window.scrollTo(0, 0)")
+    screenshot(f"theme-result-{scheme}", page)
+    for route, ready in (("/#/history", ".history-card"), ("/#/libraries", ".card"),
+                         (f"/#/libraries/{state['library_id']}", ".thumb img"),
+                         ("/#/teams", "h1"), ("/#/tokens", "h1")):
+        page.goto(route)
+        page.locator(ready).first.wait_for()
+        page.wait_for_load_state("networkidle")
+        low += _low_contrast(page, route)
     assert low == [], low
     assert page.console_errors == []
-
