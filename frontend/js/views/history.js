@@ -20,7 +20,7 @@ export async function render(view) {
   const [page, schema] = await Promise.all([api("/collages?limit=100"), paramSchema()]);
   const list = h("ul", { class: "history-grid", "aria-label": "Collages" },
     ...page.items.map((job) => h("li", { class: "history-card" },
-      h("a", { href: `#/collages/${job.id}`, "aria-label": `Collage of ${formatDate(job.created_at)}, ${job.state}` },
+      h("a", { href: `#/collages/${job.id}`, "aria-label": `Collage of ${formatDate(job.created_at)}, ${job.state}, ${settingsSummary(job.params, job.preset, schema)}` },
         h("img", { src: thumbnail(job), alt: "", loading: "lazy" }),
         h("div", { class: "history-meta" }, stateBadge(job.state),
           h("span", null, formatDate(job.created_at)),
