@@ -279,3 +279,22 @@ def test_the_text_is_readable_and_the_pages_are_shown_in_both_themes(
         low += _low_contrast(page, route)
     assert low == [], low
     assert page.console_errors == []
+
+
+def test_the_named_stops_and_the_parameters_fit_a_phone(new_page, admin, screenshot) -> None:
+    page = new_page(admin.storage_state, phone=True, color_scheme="light")
+    page.goto("/#/new")
+    page.locator(".slider-stop").first.wait_for()
+    page.locator("summary", has_text="Advanced parameters").click()
+    page.locator("#param-initial_tiles").fill("12")
+    expect(page.locator("#param-initial_tiles-source")).to_have_attribute("data-source",
+                                                                         "changed")
+    # clientWidth: a mobile browser widens its layout viewport (innerWidth) to what overflows
+    assert page.evaluate("() => document.documentElement.scrollWidth"
+                         " - document.documentElement.clientWidth") <= 1
+    boxes = [page.locator(".slider-stop").nth(i).bounding_box() for i in range(3)]
+    for left, right in zip(boxes, boxes[1:], strict=False):
+        assert left["x"] + left["width"] <= right["x"], boxes  # no two names overlap
+    page.evaluate("() => window.scrollTo(0, 0)")
+    screenshot("theme-home-phone-light", page)
+    assert page.console_errors == []
