@@ -138,7 +138,7 @@ export async function render(view, _match, query) {
   }
   const changedCount = h("span", { class: "changed-count" });
   const advanced = h("details", { class: "advanced" }, h("summary", null, "Advanced parameters", changedCount),
-    h("p", { class: "muted" }, "Empty fields take the preset's value (shown greyed). Hover a name for its name in the API."),
+    h("p", { class: "muted" }, "Empty fields take the preset's value (shown greyed). Hover a name to see what the API calls it."),
     ...[...groups].map(([group, items]) => h("fieldset", null, h("legend", null, GROUP_TITLES[group] || group), ...items)));
   const seed = h("input", { type: "number", id: "seed-input", min: "0", step: "1", inputmode: "numeric",
     placeholder: "random", value: from && from.seed !== null ? String(from.seed) : "" });
