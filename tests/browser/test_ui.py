@@ -287,6 +287,9 @@ def test_change_a_parameter_and_rerun(page, screenshot, state) -> None:
     job = page.request.get(f"/collages/{job_id}").json()
     assert job["params"]["levels"] == 2 and job["params"]["size"] == 384
     assert job["seed"] == 5 and job["parent_id"] == state["collage_url"].rsplit("/", 1)[1]
+    # the page says the settings differ from the preset, and which
+    expect(page.locator(".settings-line")).to_have_text(
+        "Balanced, 2 settings changed: Collage size 384 (preset 1024), Passes 2 (preset 3)")
     screenshot("rerun")
 
 
@@ -332,7 +335,9 @@ def test_every_control_has_a_label(page) -> None:
 def test_the_result_page_fits_a_phone(phone_page, screenshot, state) -> None:
     phone_page.goto(state["collage_url"])
     phone_page.locator(".result").wait_for(state="visible", timeout=TIMEOUT)
-    overflow = phone_page.evaluate("document.documentElement.scrollWidth - window.innerWidth")
+    # clientWidth: a mobile layout viewport (innerWidth) widens to what overflows
+    overflow = phone_page.evaluate("document.documentElement.scrollWidth"
+                                   " - document.documentElement.clientWidth")
     assert overflow <= 1
     # touch: a tap on the deep-zoom viewer names the tile's photo
     phone_page.wait_for_function(_VIEWER_READY, timeout=TIMEOUT)
