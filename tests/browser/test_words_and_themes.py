@@ -255,6 +255,11 @@ def test_the_text_is_readable_and_the_pages_are_shown_in_both_themes(
     assert _theme(page) == scheme
     low = _low_contrast(page, "home")
     screenshot(f"theme-home-{scheme}", page)
+    page.locator("pc-account .account-button").click()
+    page.locator("#account-menu").wait_for()
+    low += _low_contrast(page, "account menu")
+    page.keyboard.press("Escape")
+    page.locator("#account-menu").wait_for(state="hidden")
     page.locator("summary", has_text="Advanced parameters").click()
     page.locator("#param-tile_margin").fill("0.2")  # one changed: its marks are read too
     page.locator("#param-levels").fill("9")  # and one refused, with its error
@@ -277,6 +282,11 @@ def test_the_text_is_readable_and_the_pages_are_shown_in_both_themes(
         page.locator(ready).first.wait_for()
         page.wait_for_load_state("networkidle")
         low += _low_contrast(page, route)
+    signed_out = new_page(color_scheme=scheme)
+    signed_out.goto("/#/login")
+    signed_out.get_by_role("heading", level=1).wait_for()
+    assert _theme(signed_out) == scheme
+    low += _low_contrast(signed_out, "login")
     assert low == [], low
     assert page.console_errors == []
 
