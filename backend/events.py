@@ -8,7 +8,7 @@ scaled out. The job row, not this stream, is the truth about the job's state.
 
 from __future__ import annotations
 
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, Literal, get_args
 
 import sqlalchemy as sa
 from pydantic import BaseModel, Field, TypeAdapter
@@ -22,55 +22,71 @@ class _Event(BaseModel):
 
 
 class StateEvent(_Event):
-    """The job changed state (``queued``, ``running``), with its attempt number."""
+    """The job changed state."""
 
     type: Literal["state"] = "state"
-    state: str
-    attempt: int = 0
+    state: str = Field(description="``queued`` or ``running``.")
+    attempt: int = Field(0, description="0 while queued; then the attempt running it (1, "
+                         "more once a lost worker's job is taken over).")
 
 
 class StageEvent(_Event):
+    """A stage of the job started."""
+
     type: Literal["stage"] = "stage"
-    stage: str
-    level: int | None = None
-    percent: float
+    stage: str = Field(description="``indexing`` (waiting for the library's photos), "
+                       "``features``, ``tiling``, ``matching``, ``compositing``, "
+                       "``postprocess`` or ``metrics``.")
+    level: int | None = Field(None, description="The pass it belongs to (0-based), if any.")
+    percent: float = Field(description="Overall progress of the job, 0-100.")
 
 
 class ProgressEvent(_Event):
+    """Progress within a stage (the tiles matched so far)."""
+
     type: Literal["progress"] = "progress"
-    stage: str
-    level: int | None = None
-    done: int
-    total: int
-    percent: float
+    stage: str = Field(description="The stage, e.g. ``matching``.")
+    level: int | None = Field(None, description="The pass (0-based), if any.")
+    done: int = Field(description="Items done so far.")
+    total: int = Field(description="Items in the stage.")
+    percent: float = Field(description="Overall progress of the job, 0-100.")
 
 
 class PassEvent(_Event):
-    """Pass ``level`` (0-based) of ``levels`` is published; ``urls`` of its images."""
+    """A pass is finished and its images can be fetched."""
 
     type: Literal["pass"] = "pass"
-    level: int
-    levels: int
-    tiles: int
-    refined: int
-    next_active: int
-    metrics: dict[str, Any]
-    urls: dict[str, str]
-    percent: float
+    level: int = Field(description="The pass (0-based).")
+    levels: int = Field(description="Passes planned.")
+    tiles: int = Field(description="Tiles in this pass.")
+    refined: int = Field(description="Tiles this pass matched (the active ones).")
+    next_active: int = Field(description="Tiles the next pass will refine.")
+    metrics: dict[str, Any] = Field(description="The pass's quality measures (e.g. PSNR).")
+    urls: dict[str, str] = Field(description="PNG URLs: ``collage``, ``error`` (its error "
+                                 "map) and, but after the last pass, ``tiles`` (the tiles the "
+                                 "next pass refines, outlined).")
+    percent: float = Field(description="Overall progress of the job, 0-100.")
 
 
 class DoneEvent(_Event):
+    """The collage succeeded (the stream ends)."""
+
     type: Literal["done"] = "done"
-    urls: dict[str, str]
-    metrics: dict[str, Any]
+    urls: dict[str, str] = Field(description="``result`` (PNG), ``plan`` (JSON), ``job``, "
+                                 "``animation`` (GIF of the passes).")
+    metrics: dict[str, Any] = Field(description="The collage's quality measures.")
 
 
 class FailedEvent(_Event):
+    """The job failed (the stream ends)."""
+
     type: Literal["failed"] = "failed"
-    reason: str
+    reason: str = Field(description="Why, in words a person can act on.")
 
 
 class CancelledEvent(_Event):
+    """The job was cancelled (the stream ends)."""
+
     type: Literal["cancelled"] = "cancelled"
 
 
@@ -80,6 +96,8 @@ Event = Annotated[
     Field(discriminator="type"),
 ]
 EVENT_ADAPTER: TypeAdapter[Event] = TypeAdapter(Event)
+#: Every event model of the union, in its order (the API's description of the stream).
+EVENT_TYPES: tuple[type[_Event], ...] = get_args(get_args(Event)[0])
 #: After one of these, a stream ends.
 TERMINAL = frozenset({"done", "failed", "cancelled"})
 

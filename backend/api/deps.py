@@ -10,6 +10,7 @@ from typing import Annotated
 
 import anyio.to_thread
 from fastapi import Depends, Query, Request
+from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 from sqlalchemy.orm import Session
 
 from backend.queue import TaskQueue
@@ -91,7 +92,19 @@ PlainText = Depends(_plain_text)
 Offset = Annotated[int, Query(ge=0, le=MAX_INT, description="Items to skip.")]
 
 
-def principal_of(request: Request, session: SessionDep) -> Principal:
+#: The OpenAPI security scheme of API tokens (Swagger UI's Authorize button), on every
+#: operation that depends on :func:`principal_of`. It only documents: it never refuses a
+#: request (``auto_error=False``) and :func:`principal_of` reads the header itself.
+bearer_scheme = HTTPBearer(
+    scheme_name="APIToken", bearerFormat="pct_...", auto_error=False,
+    description="An API token (`POST /tokens`, or the web UI's API tokens page), sent as "
+                "`Authorization: Bearer pct_...`. The web UI's session cookie works too "
+                "(with its `X-CSRF-Token` header on writes).")
+BearerDoc = Annotated[HTTPAuthorizationCredentials | None, Depends(bearer_scheme)]
+
+
+def principal_of(request: Request, session: SessionDep,
+                 _documented: BearerDoc = None) -> Principal:
     """Who is asking: a Bearer token, or the session cookie (with CSRF on writes)."""
     header = request.headers.get("authorization", "")
     if header.lower().startswith("bearer "):

@@ -54,6 +54,7 @@ def auth_status(session: SessionDep, settings: SettingsDep) -> StatusOut:
 @router.post("/auth/signup", response_model=SessionOut, status_code=status.HTTP_201_CREATED)
 def signup(body: SignupIn, response: Response, session: SessionDep,
            settings: SettingsDep) -> SessionOut:
+    """Create an account and sign in (the first account is the administrator)."""
     user = auth.signup(session, settings, email=body.email, password=body.password,
                        name=body.name, invite=body.invite)
     return _session_answer(session, settings, response, user, status.HTTP_201_CREATED)
@@ -62,6 +63,7 @@ def signup(body: SignupIn, response: Response, session: SessionDep,
 @router.post("/auth/login", response_model=SessionOut)
 def login(body: LoginIn, request: Request, response: Response, session: SessionDep,
           settings: SettingsDep) -> SessionOut:
+    """Sign in with e-mail and password: a session cookie and its CSRF token."""
     user = auth.login(session, settings, email=body.email, password=body.password,
                       address=_address(request, settings))
     return _session_answer(session, settings, response, user, status.HTTP_200_OK)
@@ -69,6 +71,7 @@ def login(body: LoginIn, request: Request, response: Response, session: SessionD
 
 @router.post("/auth/logout", status_code=status.HTTP_204_NO_CONTENT)
 def logout(request: Request, session: SessionDep, me: CurrentUser) -> Response:
+    """End this web session (its cookie is cleared)."""
     secret = request.cookies.get(SESSION_COOKIE)
     if secret:
         auth.end_session(session, secret)
@@ -105,6 +108,7 @@ def logout_everywhere(response: Response, session: SessionDep, me: CurrentUser,
 
 @router.get("/auth/me", response_model=SessionOut)
 def me(session: SessionDep, me: CurrentUser) -> SessionOut:
+    """Who I am: my account, my teams and roles, the session's CSRF token."""
     user = session.get(User, me.user_id)
     teams = [TeamBrief(id=t.id, name=t.name, role=role) for t, role in auth.teams_of(session, me)]
     return SessionOut(user=UserOut.of(user), csrf_token=me.csrf_token, teams=teams)
@@ -112,6 +116,9 @@ def me(session: SessionDep, me: CurrentUser) -> SessionOut:
 
 @router.post("/tokens", response_model=TokenOut, status_code=status.HTTP_201_CREATED)
 def create_token(body: TokenIn, session: SessionDep, me: CurrentUser) -> TokenOut:
+    """Create an API token for scripts; its secret is in this answer only.
+
+    Read-write unless ``read_only``; send it as ``Authorization: Bearer pct_...``."""
     row, secret = auth.create_token(session, me, name=body.name, read_only=body.read_only,
                                     expires_in_days=body.expires_in_days)
     session.commit()
@@ -120,11 +127,13 @@ def create_token(body: TokenIn, session: SessionDep, me: CurrentUser) -> TokenOu
 
 @router.get("/tokens", response_model=TokenPage)
 def list_tokens(session: SessionDep, me: CurrentUser) -> TokenPage:
+    """My API tokens (prefix, rights, last use, expiry), without their secrets."""
     return TokenPage(items=[TokenOut.of(t) for t in auth.list_tokens(session, me)])
 
 
 @router.delete("/tokens/{token_id}", status_code=status.HTTP_204_NO_CONTENT)
 def revoke_token(token_id: str, session: SessionDep, me: CurrentUser) -> Response:
+    """Revoke one of my API tokens: it stops working at once."""
     auth.revoke_token(session, me, token_id)
     session.commit()
     return Response(status_code=status.HTTP_204_NO_CONTENT)

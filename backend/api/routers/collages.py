@@ -37,18 +37,22 @@ router = APIRouter(tags=["collages"], responses=ERROR_RESPONSES,
                    dependencies=[PlainText])
 router.include_router(print_routes.router)  # prints and the deep-zoom pyramid
 
+_JSON_CREATE = CollageCreate.model_json_schema()
 _CREATE_BODY = {
     "requestBody": {
         "content": {
-            "application/json": {"schema": CollageCreate.model_json_schema()},
+            "application/json": {"schema": _JSON_CREATE},
             "multipart/form-data": {"schema": {
                 "type": "object",
                 "properties": {
-                    "target": {"type": "string", "format": "binary"},
-                    "target_id": {"type": "string"},
-                    "library_id": {"type": "string"},
-                    "preset": {"type": "string"},
-                    "params": {"type": "string", "description": "JSON object"},
+                    "target": {"type": "string", "format": "binary",
+                               "description": "The target image (or name one as `target_id`)."},
+                    "target_id": {"type": "string", "description":
+                                  _JSON_CREATE["properties"]["target_id"]["description"]},
+                    "library_id": _JSON_CREATE["properties"]["library_id"],
+                    "preset": _JSON_CREATE["properties"]["preset"],
+                    "params": {"type": "string", "description": "A JSON object. "
+                               + _JSON_CREATE["properties"]["params"]["description"]},
                     "seed": {"type": "integer"},
                 },
                 "required": ["library_id"],
@@ -85,6 +89,11 @@ async def _read_create(request: Request) -> tuple[CollageCreate, StarletteUpload
 @router.post("/collages", status_code=status.HTTP_202_ACCEPTED, response_model=CollageOut,
              openapi_extra=_CREATE_BODY)
 async def create_collage(request: Request, me: CurrentUser) -> JSONResponse:
+    """Start a collage: a target (uploaded as ``target`` or ``target_id``) and a library.
+
+    JSON or a multipart form; ``preset`` and ``params`` set the engine's parameters
+    (``GET /params/schema``). Answers ``202`` with the queued job and its ``Location``;
+    follow it with ``GET /collages/{collage_id}/events``."""
     from pydantic import ValidationError
     from starlette.concurrency import run_in_threadpool
 
@@ -125,6 +134,7 @@ def list_collages(session: SessionDep, me: CurrentUser,
                   offset: Offset = 0,
                   limit: Annotated[int, Query(ge=1, le=200)] = 50,
                   library_id: str | None = None) -> CollagePage:
+    """My collages and my teams', newest first, paged (optionally of one library)."""
     rows, total = collages.list_collages(session, me, offset=offset, limit=limit,
                                      library_id=library_id)
     return CollagePage(items=[CollageOut.of(r) for r in rows], total=total, offset=offset,
@@ -133,11 +143,13 @@ def list_collages(session: SessionDep, me: CurrentUser,
 
 @router.get("/collages/{collage_id}", response_model=CollageOut)
 def get_collage(collage_id: str, session: SessionDep, me: CurrentUser) -> CollageOut:
+    """A collage job: state, stage and percent, parameters, metrics, passes, URLs."""
     return CollageOut.of(access.collage(session, me, collage_id, Action.READ))
 
 
 @router.post("/collages/{collage_id}/cancel", response_model=CollageOut)
 def cancel_collage(collage_id: str, session: SessionDep, me: CurrentUser) -> CollageOut:
+    """Cancel a queued or running collage (it stops at its next progress point)."""
     job = collages.cancel(session, me, collage_id)
     session.commit()
     return CollageOut.of(job)
@@ -147,6 +159,7 @@ def cancel_collage(collage_id: str, session: SessionDep, me: CurrentUser) -> Col
              response_model=CollageOut)
 def rerun_collage(collage_id: str, body: RerunRequest, session: SessionDep,
                   settings: SettingsDep, queue: QueueDep, me: CurrentUser) -> CollageOut:
+    """Run the collage again with changed ``params`` (same target, library, seed)."""
     job = collages.rerun(session, me, settings, collage_id, body.params, preset=body.preset,
                      seed=body.seed, keep_seed=not body.new_seed)
     session.commit()
@@ -161,6 +174,7 @@ _PASS_FILES = {"collage": "image_key", "error": "error_map_key", "tiles": "activ
             responses={200: {"content": {"image/png": {}}}})
 def pass_image(collage_id: str, level: int, kind: str, session: SessionDep,
                storage: StorageDep, me: CurrentUser):
+    """A published pass's PNG: ``collage``, ``error`` (its error map) or ``tiles``."""
     job = access.collage(session, me, collage_id, Action.READ)
     if kind not in _PASS_FILES:
         raise NotFound(f"no pass image {kind!r}: one of collage, error, tiles",
@@ -181,6 +195,7 @@ def _finished(job) -> None:
 @router.get("/collages/{collage_id}/result.png", response_class=Response,
             responses={200: {"content": {"image/png": {}}}})
 def result_image(collage_id: str, session: SessionDep, storage: StorageDep, me: CurrentUser):
+    """The finished collage, as a PNG download (409 until it succeeded)."""
     job = access.collage(session, me, collage_id, Action.READ)
     _finished(job)
     return stored_image(storage, job.result_key, f"collage-{job.id}", download=True)
@@ -190,6 +205,7 @@ def result_image(collage_id: str, session: SessionDep, storage: StorageDep, me: 
             responses={200: {"content": {"image/gif": {}}}})
 def passes_animation(collage_id: str, session: SessionDep, storage: StorageDep,
                      me: CurrentUser):
+    """The finished collage's passes as an animated GIF."""
     job = access.collage(session, me, collage_id, Action.READ)
     _finished(job)
     if job.animation_key is None:
@@ -209,6 +225,7 @@ def label_map(collage_id: str, session: SessionDep, storage: StorageDep, me: Cur
 
 @router.get("/collages/{collage_id}/plan")
 def collage_plan(collage_id: str, session: SessionDep, storage: StorageDep, me: CurrentUser):
+    """The finished collage's plan (JSON): each tile, its photo and thumbnail URL."""
     job = access.collage(session, me, collage_id, Action.READ)
     _finished(job)
     return stored_json(storage, job.plan_key, f"collage-{job.id}-plan")
@@ -219,6 +236,7 @@ def collage_plan(collage_id: str, session: SessionDep, storage: StorageDep, me: 
 def upload_target(file: Annotated[UploadFile, File(description="The target image")],
                   session: SessionDep, storage: StorageDep,
                   settings: SettingsDep, me: CurrentUser) -> TargetOut:
+    """Upload a target image, to make collages of it (``target_id``)."""
     target = targets.add_target(session, storage, settings,
                              uploads.client_file_name(file.filename, "target"), file.file,
                              owner_id=me.user_id)
@@ -230,6 +248,7 @@ def upload_target(file: Annotated[UploadFile, File(description="The target image
 def list_targets(session: SessionDep, me: CurrentUser,
                  offset: Offset = 0,
                  limit: Annotated[int, Query(ge=1, le=200)] = 50) -> TargetPage:
+    """My targets, newest first, paged."""
     rows, total = targets.list_targets(session, me, offset=offset, limit=limit)
     return TargetPage(items=[TargetOut.of(t) for t in rows], total=total, offset=offset,
                       limit=limit)
@@ -237,16 +256,22 @@ def list_targets(session: SessionDep, me: CurrentUser,
 
 @router.get("/targets/{target_id}", response_model=TargetOut, tags=["targets"])
 def get_target(target_id: str, session: SessionDep, me: CurrentUser) -> TargetOut:
+    """A target: name, size, image URL."""
     return TargetOut.of(access.target(session, me, target_id, Action.READ))
 
 
 @router.get("/targets/{target_id}/image", response_class=Response, tags=["targets"],
             responses={200: {"content": {"image/*": {}}}})
 def target_image(target_id: str, session: SessionDep, storage: StorageDep, me: CurrentUser):
+    """A target's image file."""
     target = access.target(session, me, target_id, Action.READ)
     return stored_image(storage, target.key, target.name)
 
 
 @router.get("/params/schema", tags=["params"])
 def params_schema() -> dict[str, Any]:
+    """Every engine parameter (default, range, explanation, group) and the presets.
+
+    The names ``params`` of ``POST /collages`` and of a rerun take; ``x-presets`` holds
+    each preset's values."""
     return collages.parameter_schema()

@@ -15,12 +15,12 @@ import json
 from collections.abc import AsyncIterator
 from typing import Annotated
 
-from fastapi import APIRouter, Header, Query, Request
+from fastapi import APIRouter, Depends, Header, Query, Request
 from fastapi.responses import StreamingResponse
 from starlette.concurrency import run_in_threadpool
 
 from backend import events
-from backend.api.deps import MAX_INT, PlainText, principal_of, session_slot
+from backend.api.deps import MAX_INT, PlainText, bearer_scheme, principal_of, session_slot
 from backend.api.schemas.errors import ERROR_RESPONSES
 from backend.event_hub import EventHub
 from backend.services import access
@@ -32,6 +32,31 @@ router = APIRouter(tags=["collages"], responses=ERROR_RESPONSES,
 KEEPALIVE_SECONDS = 10.0
 #: Reconnection delay suggested to clients (ms).
 RETRY_MS = 1000
+
+
+def _event_types() -> str:
+    """One Markdown item per event type of :mod:`backend.events`, with its payload."""
+    lines = []
+    for model in events.EVENT_TYPES:
+        name = model.model_fields["type"].default
+        fields = "; ".join(f"`{field}`: {(info.description or '').rstrip('.')}"
+                           for field, info in model.model_fields.items() if field != "type")
+        lines.append(f"- `{name}`: {(model.__doc__ or '').strip()}"
+                     + (f" Payload: {fields}." if fields else ""))
+    return "\n".join(lines)
+
+
+STREAM_DESCRIPTION = f"""The job's events as server-sent events (`text/event-stream`), from the
+first one (or after `Last-Event-ID`) until the job ends: `curl -N` or an `EventSource`.
+
+Each event has an `id:` (send the last one you saw back as the `Last-Event-ID` header, or
+the `last_event_id` query, to resume without missing one), an `event:` line naming its type
+and a `data:` line holding a JSON object: `type` and the fields below. The stream ends after
+`done`, `failed` or `cancelled`; a `: keep-alive` comment comes every {KEEPALIVE_SECONDS:g} s.
+The job itself (`GET /collages/{{collage_id}}`) is the truth about its state.
+
+{_event_types()}
+"""
 
 
 def format_event(row) -> str:
@@ -57,7 +82,10 @@ async def _stream(hub: EventHub, collage_id: str, after: int) -> AsyncIterator[s
 
 
 @router.get("/collages/{collage_id}/events", response_class=StreamingResponse,
-            responses={200: {"content": {"text/event-stream": {}}}})
+            responses={200: {"content": {"text/event-stream": {}},
+                             "description": "The event stream"}},
+            summary="Follow the job's events", description=STREAM_DESCRIPTION,
+            dependencies=[Depends(bearer_scheme)])
 async def collage_events(
     collage_id: str,
     request: Request,

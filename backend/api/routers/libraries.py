@@ -43,6 +43,7 @@ def _out(session, principal, library) -> LibraryOut:
 
 @router.post("", status_code=status.HTTP_201_CREATED, response_model=LibraryOut)
 def create_library(body: LibraryCreate, session: SessionDep, me: CurrentUser) -> LibraryOut:
+    """Create a library of photos, mine or a team's (``team_id``)."""
     library = libraries.create(session, me, body.name, body.team_id)
     session.commit()
     return _out(session, me, library)
@@ -53,6 +54,7 @@ def list_libraries(session: SessionDep, me: CurrentUser,
                    offset: Offset = 0,
                    limit: Annotated[int, Query(ge=1, le=200)] = 50,
                    team_id: str | None = None) -> LibraryPage:
+    """The libraries I can use (mine, my teams', shared with them), paged."""
     page = libraries.list_libraries(session, me, offset=offset, limit=limit, team_id=team_id)
     return LibraryPage(items=[_out(session, me, lib) for lib in page.items], total=page.total,
                        offset=offset, limit=limit)
@@ -60,12 +62,14 @@ def list_libraries(session: SessionDep, me: CurrentUser,
 
 @router.get("/{library_id}", response_model=LibraryOut)
 def get_library(library_id: str, session: SessionDep, me: CurrentUser) -> LibraryOut:
+    """A library, with its photo counts per index state."""
     return _out(session, me, access.library(session, me, library_id, Action.READ))
 
 
 @router.patch("/{library_id}", response_model=LibraryOut)
 def rename_library(library_id: str, body: LibraryUpdate, session: SessionDep,
                    me: CurrentUser) -> LibraryOut:
+    """Rename a library."""
     library = libraries.rename(session, me, library_id, body.name)
     session.commit()
     return _out(session, me, library)
@@ -74,6 +78,7 @@ def rename_library(library_id: str, body: LibraryUpdate, session: SessionDep,
 @router.delete("/{library_id}", status_code=status.HTTP_204_NO_CONTENT)
 def delete_library(library_id: str, session: SessionDep, storage: StorageDep,
                    settings: SettingsDep, me: CurrentUser) -> Response:
+    """Delete a library, its photos and the collages made from it."""
     libraries.delete(session, me, storage, settings, library_id)
     session.commit()
     return Response(status_code=status.HTTP_204_NO_CONTENT)
@@ -85,6 +90,9 @@ def upload_images(library_id: str, session: SessionDep, storage: StorageDep,
                   settings: SettingsDep, queue: QueueDep, me: CurrentUser,
                   files: Annotated[list[UploadFile], File(description="Images and/or .zip "
                                                                       "archives")]) -> UploadOut:
+    """Upload photos and/or .zip archives (multipart ``files``); indexing is queued.
+
+    Answered per file: ``accepted``, ``duplicate`` or ``rejected`` with the reason."""
     library = access.library(session, me, library_id, Action.WRITE)
     results = uploads.add_uploads(session, storage, settings, library,
                                   [(f.filename or "unnamed", f.file) for f in files],
@@ -105,6 +113,7 @@ def list_images(library_id: str, session: SessionDep, me: CurrentUser,
                 offset: Offset = 0,
                 limit: Annotated[int, Query(ge=1, le=500)] = 100,
                 state: PhotoState | None = None) -> ImagePage:
+    """The library's photos, paged, with their index state and URLs."""
     page = libraries.list_photos(session, me, library_id, offset=offset, limit=limit,
                                  state=state)
     return ImagePage(items=[ImageOut.of(p) for p in page.items], total=page.total,
@@ -114,12 +123,14 @@ def list_images(library_id: str, session: SessionDep, me: CurrentUser,
 @router.get("/{library_id}/images/{image_id}", response_model=ImageOut)
 def get_image(library_id: str, image_id: str, session: SessionDep,
               me: CurrentUser) -> ImageOut:
+    """One photo: its index state (and why it was rejected), size and URLs."""
     return ImageOut.of(access.photo(session, me, library_id, image_id, Action.READ))
 
 
 @router.delete("/{library_id}/images/{image_id}", status_code=status.HTTP_204_NO_CONTENT)
 def delete_image(library_id: str, image_id: str, session: SessionDep, storage: StorageDep,
                  queue: QueueDep, me: CurrentUser) -> Response:
+    """Delete a photo from the library."""
     libraries.delete_photo(session, me, storage, library_id, image_id)
     session.commit()
     libraries.queue_index(queue, library_id)
@@ -130,6 +141,7 @@ def delete_image(library_id: str, image_id: str, session: SessionDep, storage: S
             responses={200: {"content": {"image/jpeg": {}}}})
 def image_thumbnail(library_id: str, image_id: str, session: SessionDep, storage: StorageDep,
                     me: CurrentUser):
+    """A photo's JPEG thumbnail (made when it is indexed)."""
     photo = access.photo(session, me, library_id, image_id, Action.READ)
     if photo.thumbnail_key is None:
         raise NotFound("the thumbnail is made when the photo is indexed",
@@ -141,6 +153,7 @@ def image_thumbnail(library_id: str, image_id: str, session: SessionDep, storage
             responses={200: {"content": {"image/*": {}}}})
 def image_original(library_id: str, image_id: str, session: SessionDep, storage: StorageDep,
                    me: CurrentUser):
+    """A photo's original file, as uploaded."""
     photo = access.photo(session, me, library_id, image_id, Action.READ)
     return stored_image(storage, photo.original_key, photo.original_name)
 

@@ -61,6 +61,7 @@ def _refresh(session, me):
 @router.post("/teams", response_model=TeamOut, status_code=status.HTTP_201_CREATED)
 def create_team(body: TeamIn, session: SessionDep, settings: SettingsDep,
                 me: CurrentUser) -> TeamOut:
+    """Create a team; I am its owner."""
     row = teams.create(session, me, body.name)
     session.commit()
     return _team_out(session, settings, _refresh(session, me), row.id)
@@ -68,6 +69,7 @@ def create_team(body: TeamIn, session: SessionDep, settings: SettingsDep,
 
 @router.get("/teams", response_model=TeamPage)
 def list_teams(session: SessionDep, me: CurrentUser) -> TeamPage:
+    """The teams I belong to, with my role in each."""
     return TeamPage(items=[TeamBrief(id=t.id, name=t.name, role=r)
                            for t, r in auth.teams_of(session, me)])
 
@@ -75,12 +77,14 @@ def list_teams(session: SessionDep, me: CurrentUser) -> TeamPage:
 @router.get("/teams/{team_id}", response_model=TeamOut)
 def get_team(team_id: str, session: SessionDep, settings: SettingsDep,
              me: CurrentUser) -> TeamOut:
+    """A team: its members and roles, quotas and usage."""
     return _team_out(session, settings, me, team_id)
 
 
 @router.patch("/teams/{team_id}", response_model=TeamOut)
 def update_team(team_id: str, body: TeamUpdate, session: SessionDep, settings: SettingsDep,
                 me: CurrentUser) -> TeamOut:
+    """Rename a team (owners) or set its quotas (administrators)."""
     quotas = body.model_dump(exclude={"name"}, exclude_unset=True)
     if body.name is not None:
         teams.rename(session, me, team_id, body.name)
@@ -92,6 +96,7 @@ def update_team(team_id: str, body: TeamUpdate, session: SessionDep, settings: S
 
 @router.delete("/teams/{team_id}", status_code=status.HTTP_204_NO_CONTENT)
 def delete_team(team_id: str, session: SessionDep, me: CurrentUser) -> Response:
+    """Delete a team (owners)."""
     teams.delete(session, me, team_id)
     session.commit()
     return Response(status_code=status.HTTP_204_NO_CONTENT)
@@ -124,6 +129,7 @@ def team_invites(team_id: str, session: SessionDep, me: CurrentUser) -> TeamInvi
 @router.delete("/teams/{team_id}/invites/{invite_id}", status_code=status.HTTP_204_NO_CONTENT)
 def revoke_invite(team_id: str, invite_id: str, session: SessionDep,
                   me: CurrentUser) -> Response:
+    """Revoke one of the team's open invites (owners)."""
     invites.revoke(session, me, team_id, invite_id)
     session.commit()
     return Response(status_code=status.HTTP_204_NO_CONTENT)
@@ -150,11 +156,13 @@ def my_invites(session: SessionDep, me: CurrentUser) -> PendingInvitePage:
 
 @router.post("/invites/{invite_id}/accept", response_model=AcceptOut)
 def accept_my_invite(invite_id: str, session: SessionDep, me: CurrentUser) -> AcceptOut:
+    """Accept an invitation addressed to me: I join the team."""
     return _joined(session, me, invites.accept_mine(session, me, invite_id))
 
 
 @router.post("/invites/{invite_id}/decline", status_code=status.HTTP_204_NO_CONTENT)
 def decline_my_invite(invite_id: str, session: SessionDep, me: CurrentUser) -> Response:
+    """Decline an invitation addressed to me."""
     invites.decline_mine(session, me, invite_id)
     session.commit()
     return Response(status_code=status.HTTP_204_NO_CONTENT)
@@ -180,6 +188,7 @@ def accept_share(team_id: str, library_id: str, session: SessionDep,
 @router.patch("/teams/{team_id}/members/{user_id}", response_model=MemberOut)
 def set_role(team_id: str, user_id: str, body: RoleIn, session: SessionDep,
              me: CurrentUser) -> MemberOut:
+    """Change a member's role (owners)."""
     membership = teams.set_role(session, me, team_id, user_id, body.role)
     session.commit()
     return MemberOut(user=UserOut.of(membership.user), role=Role(membership.role))
@@ -188,6 +197,7 @@ def set_role(team_id: str, user_id: str, body: RoleIn, session: SessionDep,
 @router.delete("/teams/{team_id}/members/{user_id}", status_code=status.HTTP_204_NO_CONTENT)
 def remove_member(team_id: str, user_id: str, session: SessionDep,
                   me: CurrentUser) -> Response:
+    """Remove a member from the team (owners), or leave it (myself)."""
     teams.remove_member(session, me, team_id, user_id)
     session.commit()
     return Response(status_code=status.HTTP_204_NO_CONTENT)
@@ -196,6 +206,7 @@ def remove_member(team_id: str, user_id: str, session: SessionDep,
 @router.post("/teams/{team_id}/transfer", response_model=TeamOut)
 def transfer(team_id: str, body: TransferIn, session: SessionDep, settings: SettingsDep,
              me: CurrentUser) -> TeamOut:
+    """Hand the team's ownership to another member (owners)."""
     teams.transfer(session, me, team_id, body.user_id)
     session.commit()
     return _team_out(session, settings, _refresh(session, me), team_id)
@@ -203,6 +214,7 @@ def transfer(team_id: str, body: TransferIn, session: SessionDep, settings: Sett
 
 @router.get("/teams/{team_id}/audit", response_model=AuditPage)
 def audit_log(team_id: str, session: SessionDep, me: CurrentUser) -> AuditPage:
+    """The team's audit log: uploads, deletions, shares, roles, invites (owners)."""
     teams.team(session, me, team_id, need=Role.OWNER)
     return AuditPage(items=[AuditOut(id=e.id, user=UserOut.of(e.user) if e.user else None,
                                      action=e.action, subject_type=e.subject_type,

@@ -1,30 +1,41 @@
 from __future__ import annotations
 
 from datetime import datetime
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, Field
+from pydantic import BaseModel, Field, WithJsonSchema
 
 from backend import events
 from backend.api.schemas.base import RequestModel
 from backend.db.models import Collage, CollagePass, CollageState, PrintJob, Target
+from worker.engine.params import PRESETS
+
+#: A preset's name: an enum of the engine's presets in the schema. Validated by the service
+#: (``422 invalid_preset`` naming the parameter), so the schema is the only place it is listed.
+PresetName = Annotated[str, WithJsonSchema({"type": "string", "enum": list(PRESETS)})]
+PARAMS_DESCRIPTION = ("Engine parameters by name, over the preset's values: "
+                      "`GET /params/schema` lists every one with its default, range and "
+                      "explanation, and each preset's values.")
 
 
 class CollageCreate(RequestModel):
     """JSON form of ``POST /collages`` (the multipart form has the same fields,
     ``params`` as a JSON string, plus an optional ``target`` file)."""
 
-    library_id: str
-    target_id: str | None = None
-    preset: str = "balanced"
-    params: dict[str, Any] = Field(default_factory=dict)
-    seed: int | None = None
+    library_id: str = Field(description="The library whose photos make the collage.")
+    target_id: str | None = Field(None, description="A target uploaded before "
+                                  "(`POST /targets`); or upload one as the form's `target`.")
+    preset: PresetName = Field("balanced", description="Where the parameters start: few large "
+                               "tiles (`discernible`) to many small ones (`accurate`).")
+    params: dict[str, Any] = Field(default_factory=dict, description=PARAMS_DESCRIPTION)
+    seed: int | None = Field(None, description="Same seed, same collage (default: a new one).")
 
 
 class RerunRequest(RequestModel):
-    params: dict[str, Any] = Field(default_factory=dict)
-    preset: str | None = Field(None, description="Start from this preset instead of the job's "
-                                                 "own parameters.")
+    params: dict[str, Any] = Field(default_factory=dict, description="Changes to the job's "
+                                   "parameters. " + PARAMS_DESCRIPTION)
+    preset: PresetName | None = Field(None, description="Start from this preset instead of "
+                                      "the job's own parameters.")
     seed: int | None = None
     new_seed: bool = Field(False, description="Draw a new seed instead of keeping the job's.")
 
