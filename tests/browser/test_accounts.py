@@ -392,7 +392,8 @@ def test_create_use_and_revoke_a_token(page, screenshot) -> None:
     page.get_by_role("link", name="API tokens").click()
     page.wait_for_url(re.compile(r"#/tokens$"))
     page.get_by_label("Token name").fill("backup script")
-    assert page.get_by_label("Read-only").is_checked()
+    assert not page.get_by_label("Read-only").is_checked()  # read-write by default
+    page.get_by_label("Read-only").check()
     page.get_by_label("Expires after").select_option(label="30 days")
     page.get_by_role("button", name="Create token").click()
     secret = page.get_by_role("textbox", name="Token", exact=True)

@@ -65,8 +65,10 @@ class StatusOut(BaseModel):
 
 class TokenIn(RequestModel):
     name: str = Field(min_length=1, max_length=200)
-    read_only: bool = False
-    expires_in_days: int | None = None
+    read_only: bool = Field(False, description="Only look and download (default: the token "
+                            "can do what I can, writes too).")
+    expires_in_days: int | None = Field(None, description="Days until it expires, 1 to 3650 "
+                                       "(default: never).")
 
 
 class TokenOut(BaseModel):

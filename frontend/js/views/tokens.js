@@ -18,7 +18,7 @@ export async function render(view) {
   const created = h("div", { class: "new-token", "aria-live": "polite" });
   const name = formField("Token name", h("input", { id: "token-name", name: "name", required: true,
     maxlength: "200", autocomplete: "off", placeholder: "e.g. backup script" }), "What the token is for, to recognise it later.");
-  const readOnly = h("input", { type: "checkbox", id: "token-read-only", name: "read_only", checked: true });
+  const readOnly = h("input", { type: "checkbox", id: "token-read-only", name: "read_only" });
   const expiry = h("select", { id: "token-expiry", name: "expires_in_days" },
     ...EXPIRY.map(([value, label]) => h("option", { value, selected: value === "90" }, label)));
   const form = h("form", { class: "panel token-form", "aria-labelledby": "new-token-heading", novalidate: true },
