@@ -30,6 +30,8 @@ PyramidSize = Annotated[int | None, Query(ge=1, le=MAX_INT,
                                           description="The pyramid's long side (px).")]
 #: A tile's level, column or row.
 TileIndex = Annotated[int, Path(ge=0, le=MAX_INT)]
+#: A print's long side in a path (a larger number was a 500 on PostgreSQL's integer column).
+PrintSize = Annotated[int, Path(ge=1, le=MAX_INT, description="The long side (px).")]
 
 
 @router.post("/collages/{collage_id}/prints", response_model=PrintOut,
@@ -66,7 +68,7 @@ def list_prints(collage_id: str, session: SessionDep, storage: StorageDep,
 
 @router.get("/collages/{collage_id}/prints/{size}.png", response_class=Response,
             responses={200: {"content": {"image/png": {}}}})
-def print_file(collage_id: str, size: int, session: SessionDep, storage: StorageDep,
+def print_file(collage_id: str, size: PrintSize, session: SessionDep, storage: StorageDep,
                me: CurrentUser):
     """The finished plain PNG render of ``size`` (never starts one: 409 while it runs,
     404 if not asked)."""

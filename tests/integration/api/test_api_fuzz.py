@@ -137,6 +137,10 @@ def test_integers_beyond_the_database_columns_are_refused(client: TestClient,
         assert error_of(response)["details"]["field"] == "offset"
     assert client.get("/libraries", params={"offset": 2**31 - 1}).status_code == 200
     job = post_collage(client, photos_uploaded).json()
+    # a print's size in the path (PostgreSQL: integer out of range)
+    too_big = client.get(f"/collages/{job['id']}/prints/{2**44}.png")
+    assert too_big.status_code == 422 and error_of(too_big)["details"]["field"] == "size"
+    assert client.get(f"/collages/{job['id']}/prints/{2**31 - 1}.png").status_code == 404
     events = f"/collages/{job['id']}/events"
     assert client.get(events, params={"last_event_id": 2**40}).status_code == 422
     client.post(job["urls"]["cancel"])  # the stream ends with the job's last event
