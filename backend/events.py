@@ -61,7 +61,9 @@ class PassEvent(_Event):
     tiles: int = Field(description="Tiles in this pass.")
     refined: int = Field(description="Tiles this pass matched (the active ones).")
     next_active: int = Field(description="Tiles the next pass will refine.")
-    metrics: dict[str, Any] = Field(description="The pass's quality measures (e.g. PSNR).")
+    metrics: dict[str, Any] = Field(description="How close the pass is to the target: "
+                                    "``psnr_y`` and ``ssim_y`` by blur (a share of the long "
+                                    "side), ``ciede2000_2pct`` (colour difference).")
     urls: dict[str, str] = Field(description="PNG URLs: ``collage``, ``error`` (its error "
                                  "map) and, but after the last pass, ``tiles`` (the tiles the "
                                  "next pass refines, outlined).")
@@ -74,7 +76,9 @@ class DoneEvent(_Event):
     type: Literal["done"] = "done"
     urls: dict[str, str] = Field(description="``result`` (PNG), ``plan`` (JSON), ``job``, "
                                  "``animation`` (GIF of the passes).")
-    metrics: dict[str, Any] = Field(description="The collage's quality measures.")
+    metrics: dict[str, Any] = Field(description="The collage's measures: ``accuracy`` (as "
+                                    "in a pass) and ``accuracy_uncorrected``, ``tiles`` "
+                                    "(counts, sizes, photos used), ``detail_retention``.")
 
 
 class FailedEvent(_Event):
