@@ -5,15 +5,17 @@ from __future__ import annotations
 
 from typing import Any
 
-from tests.browser.conftest import Served
+from tests.browser.conftest import Account, Served
 
 EMAIL = "swagger@example.com"
 PASSWORD = "correct horse battery"
 
 
-def test_swaggers_authorize_sends_the_token(new_page: Any, served: Served,
+def test_swaggers_authorize_sends_the_token(new_page: Any, served: Served, admin: Account,
                                             screenshot: Any) -> None:
-    owner = new_page()  # someone of their own: the administrator's tokens stay as they are
+    # someone of their own (after the administrator, the fresh service's first visitor):
+    # the administrator's tokens stay as the other tests expect them
+    owner = new_page()
     signed_up = owner.request.post("/auth/signup", data={"email": EMAIL, "password": PASSWORD,
                                                          "name": "Swagger user"})
     assert signed_up.ok, signed_up.text()
