@@ -272,6 +272,6 @@ def target_image(target_id: str, session: SessionDep, storage: StorageDep, me: C
 def params_schema() -> dict[str, Any]:
     """Every engine parameter (default, range, explanation, group) and the presets.
 
-    The names ``params`` of ``POST /collages`` and of a rerun take; ``x-presets`` holds
-    each preset's values."""
+    Its names are what ``params`` of ``POST /collages`` and of a rerun accept;
+    ``x-presets`` holds each preset's values."""
     return collages.parameter_schema()

@@ -52,7 +52,8 @@ first one (or after `Last-Event-ID`) until the job ends: `curl -N` or an `EventS
 Each event has an `id:` (send the last one you saw back as the `Last-Event-ID` header, or
 the `last_event_id` query, to resume without missing one), an `event:` line naming its type
 and a `data:` line holding a JSON object: `type` and the fields below. The stream ends after
-`done`, `failed` or `cancelled`; a `: keep-alive` comment comes every {KEEPALIVE_SECONDS:g} s.
+`done`, `failed` or `cancelled`; a `: keep-alive` comment comes after {KEEPALIVE_SECONDS:g} s
+without an event.
 The job itself (`GET /collages/{{collage_id}}`) is the truth about its state.
 
 {_event_types()}
