@@ -62,8 +62,9 @@ def _migrate(settings) -> None:
 
 
 def create_sample_library(settings) -> str | None:
-    """On a fresh install: a "Sample photos" library from scikit-image's bundled
-    photos (and crops of them), queued for indexing, plus the demo target."""
+    """On a fresh install: the "Sample photos" library from the photos shipped in
+    ``worker/sample`` (queued for indexing), and the sample targets ("Sample: ...",
+    the default one created last so that it is the newest)."""
     import sqlalchemy as sa
 
     from backend.db.models import Library
@@ -71,8 +72,10 @@ def create_sample_library(settings) -> str | None:
     from backend.queue import TaskQueue
     from backend.services import libraries, targets, uploads
     from backend.storage import LocalStorage
+    from worker import sample
 
-    if not settings.sample_library or not engine_cli.demo_sources():
+    photos = sample.photos()
+    if not settings.sample_library or not photos:
         return None
     engine = create_engine_for(settings.resolved_database_url)
     queue = TaskQueue(settings)
@@ -82,14 +85,14 @@ def create_sample_library(settings) -> str | None:
                 return None
             storage = LocalStorage(settings.storage_dir)
             library = libraries.create(session, None, SAMPLE_LIBRARY)  # the first account adopts it
-            photos = engine_cli.demo_library(settings.data_dir / "sample-photos")
             with contextlib.ExitStack() as stack:
-                handles = [(name, stack.enter_context(open(path, "rb")))
-                           for name, path in sorted(photos.items())]
+                handles = [(photo.name, stack.enter_context(photo.open("rb")))
+                           for photo in photos]
                 uploads.add_uploads(session, storage, settings, library, handles)
-            target = engine_cli.demo_sources()[engine_cli.DEMO_TARGET]
-            with open(target, "rb") as handle:
-                targets.add_target(session, storage, settings, target.name, handle)
+            for target in reversed(sample.targets()):  # the web page lists the newest first
+                with target.open("rb") as handle:
+                    targets.add_target(session, storage, settings, sample.target_name(target),
+                                       handle)
             session.commit()
             libraries.queue_index(queue, library.id)
             return library.id

@@ -41,6 +41,11 @@ export async function render(view, _match, query) {
   let preset = from ? from.preset : "balanced";
   let targetFile = null;
   let targetId = from ? from.target_id : null;
+  // first use: while every target is a sample one ("Sample: …", worker/sample), the newest
+  // (the sample's default) is preselected, so a first collage is one click
+  if (!targetId && targets.items.length && targets.items.every((t) => t.name.startsWith("Sample: "))) {
+    targetId = targets.items[0].id;
+  }
 
   // --- target
   const preview = h("img", { class: "target-preview", alt: "Target preview", hidden: true });
