@@ -16,7 +16,9 @@ def test_the_sample_target_is_preselected_on_first_use(page, screenshot) -> None
     assert page.locator(".target-choice:has(input:checked)").get_attribute("title") == \
         "Sample: flower"
     expect(page.locator(".target-preview")).to_be_visible()
-    expect(page.locator("#library-select option:checked")).to_contain_text("Sample photos")
+    # which library the picker offers first is not this test's business (newest first; earlier
+    # browser tests may have made one), only that one is there
+    expect(page.locator("#library-select option", has_text="Sample photos")).to_have_count(1)
     expect(page.get_by_role("button", name="Make the collage")).to_be_enabled()
     screenshot("first-use")
     assert page.console_errors == []
