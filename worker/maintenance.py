@@ -10,17 +10,10 @@ from pathlib import Path
 
 import sqlalchemy as sa
 
-from backend.db.models import Collage, CollagePass, Library, Photo, PhotoState, PrintJob, Target
+from backend.db.models import KEY_COLUMNS, Library, Photo, PhotoState
 from backend.storage.base import KEY, digest_of
 from worker.context import WorkerContext
 from worker.indexing import index_library
-
-#: Every column that holds a storage key.
-KEY_COLUMNS = (
-    Photo.original_key, Photo.thumbnail_key, Target.key, Collage.target_key, Collage.result_key,
-    Collage.plan_key, Collage.layers_key, Collage.animation_key, CollagePass.image_key,
-    CollagePass.error_map_key, CollagePass.active_key, PrintJob.result_key,
-)
 
 
 @dataclass

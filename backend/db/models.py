@@ -424,6 +424,8 @@ class Collage(Base):
     finished_at: Mapped[datetime | None]
 
     library: Mapped[Library] = relationship(back_populates="collages")
+    #: The target row (None once it is deleted; the collage keeps ``target_key``).
+    target: Mapped[Target | None] = relationship()
     prints: Mapped[list[PrintJob]] = relationship(
         back_populates="collage", cascade="all, delete-orphan", passive_deletes=True
     )
@@ -534,3 +536,11 @@ class JobEvent(Base):
         sa.Index("ix_job_events_collage_id_id", "collage_id", "id"),
         {"sqlite_autoincrement": True},
     )
+
+
+#: Every column that holds a storage key (an object is removed once none refers to it).
+KEY_COLUMNS = (
+    Photo.original_key, Photo.thumbnail_key, Target.key, Collage.target_key, Collage.result_key,
+    Collage.plan_key, Collage.layers_key, Collage.animation_key, CollagePass.image_key,
+    CollagePass.error_map_key, CollagePass.active_key, PrintJob.result_key,
+)

@@ -17,7 +17,10 @@ it exists); one they may see but not change answers :class:`Forbidden`.
   unless they belong to that team. The creator and that team's owners and editors may
   cancel them and ask for print renders of them (``Action.WRITE``; a print also needs
   ``USE`` of the library).
-- Targets are visible to their owner and to whoever may see a collage made from them.
+- Targets are visible to their owner and to whoever may see a collage made from them;
+  only their owner deletes them (the others who see one get 403).
+- A collage is deleted by whoever may cancel it (its creator, the team's owners and
+  editors); viewers get 403.
 - Administrators may do everything. A read-only token may only read.
 """
 
@@ -208,12 +211,14 @@ def target(session: Session, principal: Principal, target_id: str,
         raise _hidden("target", target_id)
     if principal.is_admin or row.owner_id == principal.user_id:
         return row
-    if action in _READING:
-        used = session.scalars(sa.select(Collage).where(Collage.target_id == row.id,
-                                                        visible_collages(principal)).limit(1))
-        if used.first() is not None:
-            return row
-    raise _hidden("target", target_id)
+    used = session.scalars(sa.select(Collage).where(Collage.target_id == row.id,
+                                                    visible_collages(principal)).limit(1))
+    if used.first() is None:
+        raise _hidden("target", target_id)
+    if action not in _READING:
+        raise Forbidden("only the person who uploaded this target may delete it",
+                        code="forbidden")
+    return row
 
 
 def visible_targets(principal: Principal) -> sa.ColumnElement[bool]:

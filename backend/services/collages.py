@@ -16,7 +16,7 @@ import sqlalchemy as sa
 from sqlalchemy.orm import Session
 
 from backend import events
-from backend.db.models import Collage, CollageState, Photo, PhotoState, Target
+from backend.db.models import Collage, CollageState, Library, Photo, PhotoState, Target
 from backend.queue import RUN_COLLAGE, TaskQueue
 from backend.services import access, job_slots
 from backend.services.access import Action, Principal
@@ -103,11 +103,26 @@ def enqueue(queue: TaskQueue, job: Collage) -> None:
 
 
 def list_collages(session: Session, principal: Principal, *, offset: int = 0,
-                  limit: int = 50, library_id: str | None = None
+                  limit: int = 50, library_id: str | None = None,
+                  workspace: str | None = None, text: str | None = None
                   ) -> tuple[list[Collage], int]:
+    """Visible collages, newest first; ``workspace``: ``"personal"`` (the caller's own,
+    made outside any team) or a team id (made in it); ``text``: in the target's or the
+    library's name (any case)."""
     where = [access.visible_collages(principal)]
     if library_id is not None:
         where.append(Collage.library_id == library_id)
+    if workspace == "personal":
+        where += [Collage.team_id.is_(None), Collage.created_by == principal.user_id]
+    elif workspace:
+        where.append(Collage.team_id == workspace)
+    if text and text.strip():
+        needle = text.strip().lower()
+        names = sa.select(Target.id).where(sa.func.lower(Target.name).contains(
+            needle, autoescape=True))
+        libraries = sa.select(Library.id).where(sa.func.lower(Library.name).contains(
+            needle, autoescape=True))
+        where.append(sa.or_(Collage.target_id.in_(names), Collage.library_id.in_(libraries)))
     query = (sa.select(Collage).where(*where).order_by(Collage.created_at.desc(), Collage.id)
              .offset(offset).limit(limit))
     rows = list(session.scalars(query))

@@ -26,7 +26,7 @@ from typing import BinaryIO, Literal
 import sqlalchemy as sa
 from sqlalchemy.orm import Session
 
-from backend.db.models import Library, Photo, Target, Team, new_id
+from backend.db.models import KEY_COLUMNS, Library, Photo, Team, new_id
 from backend.services import archives, audit, quotas, teams
 from backend.services.errors import InvalidInput
 from backend.services.images import inspect_image
@@ -65,10 +65,10 @@ def _suffix(name: str) -> str:
 
 
 def referenced(session: Session, key: str) -> bool:
-    """Whether any row still refers to storage object ``key``."""
-    photo = session.scalar(sa.select(sa.func.count()).where(Photo.original_key == key))
-    target = session.scalar(sa.select(sa.func.count()).where(Target.key == key))
-    return bool(photo or target)
+    """Whether any row still refers to storage object ``key`` (one query over every
+    column that holds a key: a collage keeps its target's file after the target goes)."""
+    return bool(session.scalar(sa.select(sa.or_(
+        *(sa.exists().where(column == key) for column in KEY_COLUMNS)))))
 
 
 def discard_unreferenced(session: Session, storage: Storage, keys: Iterable[str]) -> None:

@@ -29,7 +29,7 @@ from backend.api.schemas.collages import (
 )
 from backend.api.schemas.errors import ERROR_RESPONSES
 from backend.db.models import CollagePass, CollageState
-from backend.services import access, collages, targets, uploads
+from backend.services import access, collage_deletion, collages, targets, uploads
 from backend.services.access import Action
 from backend.services.errors import Conflict, InvalidInput, NotFound
 
@@ -133,10 +133,17 @@ async def create_collage(request: Request, me: CurrentUser) -> JSONResponse:
 def list_collages(session: SessionDep, me: CurrentUser,
                   offset: Offset = 0,
                   limit: Annotated[int, Query(ge=1, le=200)] = 50,
-                  library_id: str | None = None) -> CollagePage:
-    """My collages and my teams', newest first, paged (optionally of one library)."""
+                  library_id: str | None = None,
+                  workspace: Annotated[str | None, Query(
+                      description="`personal` (mine, made outside any team) or a team id "
+                                  "(made in that team)")] = None,
+                  q: Annotated[str | None, Query(max_length=200, description="Text in the "
+                                                 "target's or the library's name")] = None,
+                  ) -> CollagePage:
+    """My collages and my teams', newest first, paged (optionally of one library,
+    workspace, or with a text in the target's or library's name)."""
     rows, total = collages.list_collages(session, me, offset=offset, limit=limit,
-                                     library_id=library_id)
+                                     library_id=library_id, workspace=workspace, text=q)
     return CollagePage(items=[CollageOut.of(r) for r in rows], total=total, offset=offset,
                        limit=limit)
 
@@ -153,6 +160,25 @@ def cancel_collage(collage_id: str, session: SessionDep, me: CurrentUser) -> Col
     job = collages.cancel(session, me, collage_id)
     session.commit()
     return CollageOut.of(job)
+
+
+@router.delete("/collages/{collage_id}", status_code=status.HTTP_204_NO_CONTENT)
+def delete_collage(collage_id: str, session: SessionDep, storage: StorageDep,
+                   me: CurrentUser) -> Response:
+    """Delete a queued or finished collage, its passes and print renders (409 while it runs:
+    cancel it first)."""
+    collage_deletion.delete_collage(session, me, storage, collage_id)
+    session.commit()
+    return Response(status_code=status.HTTP_204_NO_CONTENT)
+
+
+@router.get("/collages/{collage_id}/target", response_class=Response,
+            responses={200: {"content": {"image/*": {}}}})
+def collage_target(collage_id: str, session: SessionDep, storage: StorageDep,
+                   me: CurrentUser):
+    """The target the collage was made from (its own copy: kept if the target is deleted)."""
+    job = access.collage(session, me, collage_id, Action.READ)
+    return stored_image(storage, job.target_key, f"collage-{job.id}-target")
 
 
 @router.post("/collages/{collage_id}/rerun", status_code=status.HTTP_202_ACCEPTED,
@@ -232,16 +258,20 @@ def collage_plan(collage_id: str, session: SessionDep, storage: StorageDep, me: 
 
 
 @router.post("/targets", status_code=status.HTTP_201_CREATED, response_model=TargetOut,
-             tags=["targets"])
+             tags=["targets"],
+             responses={200: {"model": TargetOut, "description": "The same image was "
+                                                                 "uploaded before: that target"}})
 def upload_target(file: Annotated[UploadFile, File(description="The target image")],
                   session: SessionDep, storage: StorageDep,
-                  settings: SettingsDep, me: CurrentUser) -> TargetOut:
-    """Upload a target image, to make collages of it (``target_id``)."""
-    target = targets.add_target(session, storage, settings,
-                             uploads.client_file_name(file.filename, "target"), file.file,
-                             owner_id=me.user_id)
+                  settings: SettingsDep, me: CurrentUser) -> JSONResponse:
+    """Upload a target image, to make collages of it (``target_id``); the same bytes again
+    answer the earlier target (200)."""
+    target, new = targets.store_target(session, storage, settings,
+                                       uploads.client_file_name(file.filename, "target"),
+                                       file.file, owner_id=me.user_id)
     session.commit()
-    return TargetOut.of(target)
+    return JSONResponse(TargetOut.of(target).model_dump(mode="json"),
+                        status_code=201 if new else 200)
 
 
 @router.get("/targets", response_model=TargetPage, tags=["targets"])
@@ -258,6 +288,16 @@ def list_targets(session: SessionDep, me: CurrentUser,
 def get_target(target_id: str, session: SessionDep, me: CurrentUser) -> TargetOut:
     """A target: name, size, image URL."""
     return TargetOut.of(access.target(session, me, target_id, Action.READ))
+
+
+@router.delete("/targets/{target_id}", status_code=status.HTTP_204_NO_CONTENT,
+               tags=["targets"])
+def delete_target(target_id: str, session: SessionDep, storage: StorageDep,
+                  me: CurrentUser) -> Response:
+    """Delete a target I uploaded; the collages made from it keep showing their copy."""
+    targets.delete_target(session, me, storage, target_id)
+    session.commit()
+    return Response(status_code=status.HTTP_204_NO_CONTENT)
 
 
 @router.get("/targets/{target_id}/image", response_class=Response, tags=["targets"],

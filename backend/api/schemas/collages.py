@@ -87,7 +87,10 @@ class CollageOut(BaseModel):
     id: str
     state: CollageState
     library_id: str
-    target_id: str | None
+    library_name: str | None = Field(None, description="The library's name.")
+    target_id: str | None = Field(description="None once the target was deleted (the "
+                                  "collage keeps its copy: ``urls.target``).")
+    target_name: str | None = Field(None, description="The target's file name.")
     parent_id: str | None
     preset: str
     params: dict[str, Any]
@@ -112,13 +115,14 @@ class CollageOut(BaseModel):
         base = f"/collages/{job.id}"
         urls = {"self": base, "events": f"{base}/events", "cancel": f"{base}/cancel",
                 "rerun": f"{base}/rerun"}
-        if job.target_id:
-            urls["target"] = f"/targets/{job.target_id}/image"
+        urls["target"] = f"{base}/target"  # its own copy, also once the target is deleted
         if job.state == CollageState.SUCCEEDED:
             urls |= events.collage_urls(job.id) | {"prints": f"{base}/prints",
                                                     "labels": f"{base}/labels.png"}
         passes = [PassOut.of(p) for p in job.passes]
         return cls(id=job.id, state=job.state, library_id=job.library_id,
+                   library_name=job.library.name if job.library else None,
+                   target_name=job.target.name if job.target else None,
                    target_id=job.target_id, parent_id=job.parent_id, preset=job.preset,
                    params=job.params, seed=job.seed, stage=job.stage,
                    pass_index=None if job.level is None else job.level + 1,

@@ -346,6 +346,12 @@ def _fresh_queued_collage(w, role):
     return {"collage_id": make_collage(w)[0]}, {}
 
 
+def _fresh_target(w, role):
+    """A target of the editor's used by a queued collage of the team (seen by its members)."""
+    collage = make_collage(w)[0]
+    return {"target_id": w.as_("editor").get(f"/collages/{collage}").json()["target_id"]}, {}
+
+
 def _post_collage(w, role):
     return {}, {"json": {"library_id": w.ids["library"], "target_id": w.ids["target"],
                          "params": {"size": 256}}}
@@ -418,10 +424,15 @@ TABLE: dict[tuple[str, str], tuple[dict[str, Any], Prepare]] = {
     ("GET", "/targets"): (SIGNED_IN, fixed()),
     ("GET", "/targets/{target_id}"): (TEAM_READ, fixed(target_id="target")),
     ("GET", "/targets/{target_id}/image"): (TEAM_READ, fixed(target_id="target")),
+    # only who uploaded a target deletes it; the team sees it through its collage (403)
+    ("DELETE", "/targets/{target_id}"): ({**TEAM_READ, "viewer": 403, "owner": 403},
+                                         _fresh_target),
     ("POST", "/collages"): ({**TEAM_READ}, _post_collage),
     ("GET", "/collages"): (SIGNED_IN, fixed()),
     ("GET", "/collages/{collage_id}"): (TEAM_READ, fixed(collage_id="collage")),
     ("POST", "/collages/{collage_id}/cancel"): (TEAM_MANAGE, _fresh_queued_collage),
+    ("DELETE", "/collages/{collage_id}"): (TEAM_MANAGE, _fresh_queued_collage),
+    ("GET", "/collages/{collage_id}/target"): (TEAM_READ, fixed(collage_id="collage")),
     ("POST", "/collages/{collage_id}/rerun"): (TEAM_READ, fixed(
         collage_id="collage", _options={"json": {"params": {"levels": 2}}})),
     ("GET", "/collages/{collage_id}/passes/{level}/{kind}.png"): (TEAM_READ, lambda w, r: (
