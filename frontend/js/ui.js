@@ -139,3 +139,24 @@ export function errorText(error) {
   }
   return (error && error.message) || String(error);
 }
+
+/**
+ * Ask before something that cannot be undone: a modal <dialog> with the question, an
+ * optional detail line and two buttons; resolves true for `confirm` (default "Delete"),
+ * false for Cancel or Escape. The focus starts on Cancel and goes back to `opener`.
+ * @param {string} question @param {{detail?: string, confirm?: string, opener?: HTMLElement}} [options]
+ * @returns {Promise<boolean>}
+ */
+export function confirmDialog(question, { detail = "", confirm = "Delete", opener = null } = {}) {
+  return new Promise((resolve) => {
+    let answer = false;
+    const no = h("button", { type: "button", class: "ghost", autofocus: true, onclick: () => dialog.close() }, "Cancel");
+    const yes = h("button", { type: "button", class: "danger", onclick: () => { answer = true; dialog.close(); } }, confirm);
+    const dialog = h("dialog", { class: "dialog confirm-dialog", "aria-labelledby": "confirm-question" },
+      h("h2", { id: "confirm-question" }, question),
+      detail ? h("p", { class: "muted" }, detail) : "",
+      h("div", { class: "dialog-foot" }, no, yes));
+    dialog.addEventListener("close", () => resolve(answer), { once: true });
+    openDialog(dialog, opener || document.activeElement);
+  });
+}

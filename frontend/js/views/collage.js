@@ -5,6 +5,7 @@
 import { api, paramSchema } from "../api.js";
 import { changedSettings, changesText, settingsSummary } from "../settings.js";
 import { formatDate, formatSeconds, h, mount, progressBar, stateBadge, toast } from "../ui.js";
+import { deleteCollage } from "./history.js";
 
 const STAGES = {
   starting: "Starting", indexing: "Waiting for the library to be indexed", features: "Reading the target",
@@ -31,6 +32,8 @@ export async function render(view, [collageId]) {
     cancel.disabled = true;
     try { job = await api(`/collages/${collageId}/cancel`, { method: "POST" }); update(); } catch (error) { toast(error.message, "error"); }
   } }, "Cancel");
+  // not while it runs: the server refuses (409), Cancel comes first
+  const remove = h("button", { type: "button", class: "ghost danger", onclick: (e) => deleteCollage(job, e.currentTarget) }, "Delete");
   const passes = h("ol", { class: "passes", "aria-label": "Passes" });
   const resultSection = h("section", { class: "result", "aria-label": "Result", hidden: true });
   const errorBox = h("div", { class: "error-box", role: "alert", hidden: true });
@@ -43,6 +46,7 @@ export async function render(view, [collageId]) {
     bar.set(job.state === "succeeded" ? 100 : pct, `${Math.round(pct)}% · ${line}`);
     status.textContent = `${line} · ${Math.round(job.state === "succeeded" ? 100 : pct)}%`;
     cancel.hidden = finished();
+    remove.hidden = job.state === "running";
     if (job.state === "failed") {
       errorBox.hidden = false;
       errorBox.replaceChildren(h("strong", null, "The collage failed: "), job.error || "no reason given",
@@ -111,7 +115,7 @@ export async function render(view, [collageId]) {
 
   const header = h("div", { class: "title-row" },
     h("h1", null, "Collage ", badge),
-    h("div", { class: "card-actions" }, h("a", { class: "button ghost", href: `#/new?from=${job.id}` }, "Tweak and rerun"), cancel));
+    h("div", { class: "card-actions" }, h("a", { class: "button ghost", href: `#/new?from=${job.id}` }, "Tweak and rerun"), cancel, remove));
   mount(view, "Collage",
     h("p", { class: "crumbs" }, h("a", { href: "#/history" }, "History"), " / "),
     header,
@@ -202,7 +206,7 @@ async function waitForMeasure(collageId, section) {
 function resultParts(job, plan) {
   const m = plan.metrics;
   const tiles = m.tiles;
-  const targetUrl = `/targets/${job.target_id}/image`;
+  const targetUrl = job.urls.target;
   const [height, width] = plan.size;
   const viewer = h("pc-deep-zoom", { class: "viewer", image: job.urls.result, before: targetUrl, width: String(width), height: String(height),
     "aria-label": "The collage: hover or tap a tile to see its photo; + and - zoom, arrows pan, Enter picks the tile in the middle" },

@@ -4,7 +4,7 @@
 // viewer, a library shared with my team) there is nothing to upload or remove.
 import { api, uploadForm } from "../api.js";
 import { openShareDialog } from "../components/share-dialog.js";
-import { formatBytes, h, mount, progressBar, toast } from "../ui.js";
+import { confirmDialog, formatBytes, h, mount, progressBar, toast } from "../ui.js";
 import { photoCount, sharingLine } from "./libraries.js";
 
 const PAGE = 120;
@@ -55,9 +55,13 @@ export async function render(view, [libraryId]) {
       : h("div", { class: `thumb-placeholder state-${image.state}`, role: "img", "aria-label": `${image.name}: ${image.state}` },
         image.state === "pending" ? "indexing…" : "✕");
     const remove = !perms.write ? "" : h("button", { type: "button", class: "icon thumb-remove", "aria-label": `Remove ${image.name}`,
-      onclick: async () => {
+      onclick: async (event) => {
+        const opener = event.currentTarget;
+        if (!await confirmDialog(`Delete ${image.name} from ${lib.name}?`, { opener,
+          detail: "This cannot be undone. Collages already made with it keep their picture." })) return;
         try {
           await api(`/libraries/${libraryId}/images/${image.id}`, { method: "DELETE" });
+          toast(`Deleted ${image.name}`);
           refresh();
         } catch (error) { toast(error.message, "error"); }
       } }, "×");

@@ -1,8 +1,9 @@
 // New collage: a target (upload with preview, or an earlier one), a library, a preset on an
 // accuracy <-> discernibility slider and every engine parameter from GET /params/schema.
 import { api, paramSchema } from "../api.js";
-import { h, mount, toast } from "../ui.js";
-import { ownerText } from "./libraries.js";
+import { confirmDialog, h, mount, toast } from "../ui.js";
+import { session, sessionEvents, workspace } from "../session.js";
+import { inWorkspace, ownerText } from "./libraries.js";
 import { PRESETS, inForce, labelOf, presetName, tooltipOf } from "../settings.js";
 
 const PRESET_TEXT = {
@@ -19,6 +20,30 @@ const GROUP_TITLES = {
 function ownedBy(lib) {
   const who = ownerText(lib);
   return who && who !== "you" ? ` · ${who}` : "";
+}
+
+/** Photos a collage can use now or once indexed (the server counts the same). */
+const usable = (lib) => lib.states.indexed + lib.states.pending;
+const MIN_PHOTOS = 2;
+
+/** Why "Make the collage" cannot be pressed yet, in words (or null). */
+function blocker({ hasTarget, lib, hasLibraries, settingsOk }) {
+  if (!hasTarget) return "Choose a target first: upload one, drop one on the target card or pick an earlier one.";
+  if (!lib) return hasLibraries ? "Choose a library first." : "Create a library with your photos first.";
+  if (usable(lib) === 0) return `The library ${lib.name} has no photos yet: add some on its page, or choose another.`;
+  if (usable(lib) < MIN_PHOTOS) return `The library ${lib.name} has only 1 photo; a collage needs at least ${MIN_PHOTOS}.`;
+  if (!settingsOk) return "Fix the settings marked in red first.";
+  return null;
+}
+
+/** The libraries of the chosen workspace (plus `keep`, the one asked for), and the one
+ * to preselect: `keep`, else the newest with photos, else the newest. */
+function pickLibraries(all, keep) {
+  const space = workspace();
+  const shown = all.filter((lib) => inWorkspace(lib, space) || lib.id === keep);
+  const list = shown.length || space !== "personal" ? shown : all; // an administrator's view of others
+  const chosen = list.find((lib) => lib.id === keep) || list.find((lib) => usable(lib) >= MIN_PHOTOS) || list[0];
+  return [list, chosen ? chosen.id : ""];
 }
 
 /** Why ``raw`` is not a valid value of property ``spec`` (or null). */
@@ -51,27 +76,48 @@ export async function render(view, _match, query) {
       const radio = h("input", { type: "radio", name: "target-choice", value: t.id, id: `target-${t.id}`,
         class: "visually-hidden", checked: t.id === targetId });
       radio.addEventListener("change", () => choose(t));
-      return h("label", { for: `target-${t.id}`, class: "target-choice", title: t.name }, radio,
-        h("img", { src: t.url, alt: t.name, loading: "lazy" }));
+      const item = h("div", { class: "target-item", dataset: { targetId: t.id } },
+        h("label", { for: `target-${t.id}`, class: "target-choice", title: t.name }, radio,
+          h("img", { src: t.url, alt: t.name, loading: "lazy" }), h("span", { class: "target-name" }, t.name)),
+        h("button", { type: "button", class: "icon target-remove", "aria-label": `Delete the target ${t.name}`,
+          onclick: (e) => removeTarget(t, item, e.currentTarget) }, "×"));
+      return item;
     }));
+  async function removeTarget(t, item, opener) {
+    if (!await confirmDialog(`Delete the target ${t.name}?`, { opener,
+      detail: "Collages made from it keep their own copy and stay as they are; they can no longer be rerun." })) return;
+    try {
+      await api(`/targets/${t.id}`, { method: "DELETE" });
+    } catch (error) { toast(error.message, "error"); return; }
+    item.remove();
+    toast(`Deleted the target ${t.name}`);
+    if (targetId === t.id) {
+      targetId = null;
+      preview.hidden = true;
+      validate();
+    }
+  }
   function choose(t) {
     targetId = t.id;
     targetFile = null;
     fileInput.value = "";
+    targetName.textContent = "";
     preview.src = t.url;
     preview.hidden = false;
     validate();
   }
-  fileInput.addEventListener("change", () => {
-    const file = fileInput.files[0];
+  fileInput.addEventListener("change", () => useFile(fileInput.files[0]));
+  function useFile(file) {
     if (!file) return;
     targetFile = file;
     targetId = null;
     for (const radio of targetChoices.querySelectorAll("input")) radio.checked = false;
     preview.src = URL.createObjectURL(file);
     preview.hidden = false;
+    targetName.textContent = file.name;
     validate();
-  });
+  }
+  const targetName = h("p", { class: "muted small target-file-name", "aria-live": "polite" });
   if (targetId) {
     const t = targets.items.find((x) => x.id === targetId);
     preview.src = t ? t.url : `/targets/${targetId}/image`;
@@ -79,10 +125,20 @@ export async function render(view, _match, query) {
   }
 
   // --- library
-  const librarySelect = h("select", { id: "library-select", name: "library_id", required: true },
-    ...libraries.items.map((lib) => h("option", { value: lib.id }, `${lib.name} (${lib.states.indexed} photos)${ownedBy(lib)}`)));
+  const librarySelect = h("select", { id: "library-select", name: "library_id", required: true });
   const wanted = from ? from.library_id : query.get("library");
-  if (wanted) librarySelect.value = wanted;
+  let shownLibraries = [];
+  function fillLibraries(keep) {
+    const [list, chosen] = pickLibraries(libraries.items, keep);
+    shownLibraries = list;
+    librarySelect.replaceChildren(...list.map((lib) => h("option", { value: lib.id },
+      `${lib.name} (${lib.states.indexed} photos${lib.states.pending ? `, ${lib.states.pending} indexing` : ""})${ownedBy(lib)}`)));
+    librarySelect.value = chosen;
+    librarySelect.hidden = !list.length;
+    noLibrary.hidden = list.length > 0;
+  }
+  const noLibrary = h("p", { hidden: true }, "No library in this workspace yet: ", h("a", { href: "#/libraries" }, "create one"));
+  librarySelect.addEventListener("change", () => validate());
 
   // --- preset slider
   const slider = h("input", { type: "range", id: "preset-slider", min: "0", max: String(PRESETS.length - 1), step: "1",
@@ -143,7 +199,8 @@ export async function render(view, _match, query) {
   const seed = h("input", { type: "number", id: "seed-input", min: "0", step: "1", inputmode: "numeric",
     placeholder: "random", value: from && from.seed !== null ? String(from.seed) : "" });
 
-  const submit = h("button", { type: "submit", class: "primary big" }, from ? "Rerun with these settings" : "Make the collage");
+  const submit = h("button", { type: "submit", class: "primary big", "aria-describedby": "submit-reason" }, from ? "Rerun with these settings" : "Make the collage");
+  const submitReason = h("p", { id: "submit-reason", class: "submit-reason muted", "aria-live": "polite", hidden: true });
   const formError = h("p", { class: "form-error", role: "alert", hidden: true });
 
   function validate() {
@@ -162,10 +219,12 @@ export async function render(view, _match, query) {
     }
     const changed = [...fields.values()].filter((f) => f.el.classList.contains("changed")).length;
     changedCount.textContent = changed ? ` · ${changed} changed` : "";
-    if (!targetFile && !targetId) ok = false;
-    if (!librarySelect.value) ok = false;
-    submit.disabled = !ok;
-    return ok;
+    const lib = shownLibraries.find((l) => l.id === librarySelect.value);
+    const reason = blocker({ hasTarget: Boolean(targetFile || targetId), lib, hasLibraries: shownLibraries.length > 0, settingsOk: ok });
+    submitReason.textContent = reason || "";
+    submitReason.hidden = !reason;
+    submit.disabled = Boolean(reason);
+    return !reason;
   }
 
   function changedParams() {
@@ -177,14 +236,31 @@ export async function render(view, _match, query) {
     return params;
   }
 
+  // the target card is also a drop zone: an image dragged onto it becomes the target
+  const targetCard = h("section", { class: "panel target-card", "aria-describedby": "target-drop-help" }, h("h2", null, "1. Target"),
+    h("label", { for: "target-input" }, "Upload a target image"), fileInput,
+    h("p", { id: "target-help", class: "muted" }, "The picture the collage should show from a distance."),
+    h("p", { id: "target-drop-help", class: "muted small drop-hint" }, "You can also drop an image file on this card."),
+    targetName,
+    targets.items.length ? h("p", null, "or pick an earlier one:") : "", targetChoices, preview);
+  for (const type of ["dragenter", "dragover"]) {
+    targetCard.addEventListener(type, (event) => { event.preventDefault(); targetCard.classList.add("over"); });
+  }
+  targetCard.addEventListener("dragleave", (event) => {
+    if (!targetCard.contains(event.relatedTarget)) targetCard.classList.remove("over");
+  });
+  targetCard.addEventListener("drop", (event) => {
+    event.preventDefault();
+    targetCard.classList.remove("over");
+    const file = [...event.dataTransfer.files].find((f) => f.type.startsWith("image/") || /\.(heic|heif)$/i.test(f.name));
+    if (file) useFile(file);
+    else if (event.dataTransfer.files.length) toast("That is not an image: drop a JPEG, PNG, WebP or HEIC file", "error");
+  });
+
   const form = h("form", { class: "collage-form", novalidate: true },
-    h("section", { class: "panel" }, h("h2", null, "1. Target"),
-      h("label", { for: "target-input" }, "Upload a target image"), fileInput,
-      h("p", { id: "target-help", class: "muted" }, "The picture the collage should show from a distance."),
-      targets.items.length ? h("p", null, "or pick an earlier one:") : "", targetChoices, preview),
+    targetCard,
     h("section", { class: "panel" }, h("h2", null, "2. Photos"),
-      h("label", { for: "library-select" }, "Library"),
-      libraries.items.length ? librarySelect : h("p", null, "No library yet: ", h("a", { href: "#/libraries" }, "create one")),
+      h("label", { for: "library-select" }, "Library"), librarySelect, noLibrary,
     ),
     h("section", { class: "panel" }, h("h2", null, "3. Look"),
       h("label", { for: "preset-slider" }, "Recognisable photos ↔ likeness to the target"),
@@ -192,7 +268,7 @@ export async function render(view, _match, query) {
       presetText, advanced,
       h("div", { class: "field" }, h("label", { for: "seed-input" }, "Seed"), seed,
         h("p", { class: "field-help" }, "The same seed and settings make the same collage."))),
-    formError, submit);
+    formError, submit, submitReason);
 
   form.addEventListener("submit", async (event) => {
     event.preventDefault();
@@ -236,6 +312,17 @@ export async function render(view, _match, query) {
     h("h1", null, from ? "Tweak and rerun" : "New collage"),
     h("p", { class: "lede" }, "A picture made of your own photos: a few large tiles, cut along the photos' own edges."),
     form);
+  fillLibraries(wanted);
   showPreset();
   validate();
+  const onWorkspace = () => {
+    if (!session.user) return;
+    api("/libraries?limit=200").then((fresh) => {
+      libraries.items = fresh.items;
+      fillLibraries(null);
+      validate();
+    }).catch((error) => toast(error.message, "error"));
+  };
+  sessionEvents.addEventListener("change", onWorkspace);
+  return () => sessionEvents.removeEventListener("change", onWorkspace);
 }
