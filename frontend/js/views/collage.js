@@ -33,7 +33,8 @@ export async function render(view, [collageId]) {
     try { job = await api(`/collages/${collageId}/cancel`, { method: "POST" }); update(); } catch (error) { toast(error.message, "error"); }
   } }, "Cancel");
   // not while it runs: the server refuses (409), Cancel comes first
-  const remove = h("button", { type: "button", class: "ghost danger", onclick: (e) => deleteCollage(job, e.currentTarget) }, "Delete");
+  const remove = h("button", { type: "button", class: "ghost danger", onclick: (e) => deleteCollage(job, e.currentTarget, {
+    stop: () => resultSection.querySelector("pc-deep-zoom")?.viewer?.destroy(), restore: () => job.state === "succeeded" && showResult() }) }, "Delete");
   const passes = h("ol", { class: "passes", "aria-label": "Passes" });
   const resultSection = h("section", { class: "result", "aria-label": "Result", hidden: true });
   const errorBox = h("div", { class: "error-box", role: "alert", hidden: true });

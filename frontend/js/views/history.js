@@ -22,17 +22,20 @@ export function collageName(job) {
 }
 
 /**
- * Ask, then delete the collage; resolves true once it is gone. A running job is refused
- * by the server: say to cancel it first.
+ * Ask, then delete the collage; resolves true once it is gone. `stop` runs once confirmed,
+ * before the request (the result page stops its viewer, which would ask for tiles of a
+ * deleted collage), `restore` if the server refused (a running job: cancel it first).
  */
-export async function deleteCollage(job, opener) {
+export async function deleteCollage(job, opener, { stop = () => {}, restore = () => {} } = {}) {
   const ok = await confirmDialog(`Delete the collage of ${collageName(job)}?`, { opener,
     detail: "Its picture, passes and print renders are deleted for good. The target and the library stay." });
   if (!ok) return false;
+  stop();
   try {
     await api(`/collages/${job.id}`, { method: "DELETE" });
   } catch (error) {
     toast(error.message, "error");
+    restore();
     return false;
   }
   toast(`Deleted the collage of ${collageName(job)}`);
