@@ -250,7 +250,7 @@ def test_drop_a_target_on_the_target_card(page, screenshot) -> None:
                 { dataTransfer: data, bubbles: true, cancelable: true }));
         }
     }""")
-    expect(page.locator(".target-file-name")).to_have_text("dropped-square.png")
+    expect(page.locator(".target-file-name")).to_have_text("Chosen: dropped-square.png")
     page.wait_for_function("() => { const img = document.querySelector('.target-preview');"
                            " return !img.hidden && img.complete && img.naturalWidth === 200; }")
     expect(page.locator(".target-card")).not_to_have_class(re.compile(r"\bover\b"))

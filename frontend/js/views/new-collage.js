@@ -101,7 +101,7 @@ export async function render(view, _match, query) {
     targetId = t.id;
     targetFile = null;
     fileInput.value = "";
-    targetName.textContent = "";
+    targetName.hidden = true;
     preview.src = t.url;
     preview.hidden = false;
     validate();
@@ -114,10 +114,11 @@ export async function render(view, _match, query) {
     for (const radio of targetChoices.querySelectorAll("input")) radio.checked = false;
     preview.src = URL.createObjectURL(file);
     preview.hidden = false;
-    targetName.textContent = file.name;
+    targetName.textContent = `Chosen: ${file.name}`;
+    targetName.hidden = false;
     validate();
   }
-  const targetName = h("p", { class: "muted small target-file-name", "aria-live": "polite" });
+  const targetName = h("p", { class: "muted small target-file-name", "aria-live": "polite", hidden: true });
   if (targetId) {
     const t = targets.items.find((x) => x.id === targetId);
     preview.src = t ? t.url : `/targets/${targetId}/image`;
