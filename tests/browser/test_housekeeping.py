@@ -285,6 +285,7 @@ def test_the_library_picker_starts_on_one_with_photos_and_says_why_not(page, scr
 def test_a_team_workspace_shows_only_its_own(page, screenshot, world) -> None:
     api = Api(page)
     team = api.call("POST", "/teams", data={"name": "Lab"})["id"]
+    world["team"] = team
     team_library = api.library("Lab bench", 3, seed=900, team_id=team)
     job = api.collage(team_library, "beaker.jpg", seed=901)
     page.goto("/#/history")
@@ -308,3 +309,27 @@ def test_a_team_workspace_shows_only_its_own(page, screenshot, world) -> None:
     page.wait_for_function("() => ![...document.querySelectorAll('#library-select option')]"
                            ".some(o => o.textContent.startsWith('Lab bench'))")
     assert page.console_errors == []
+
+
+def test_a_viewer_of_the_team_is_not_offered_delete(page, new_page, world) -> None:
+    api = Api(page)
+    viewer = new_page()
+    answer = viewer.request.post("/auth/signup", data={
+        "email": "vera@example.com", "password": "correct horse battery", "name": "Vera"})
+    assert answer.status == 201, answer.text()
+    api.call("POST", f"/teams/{world['team']}/invites",
+             data={"email": "vera@example.com", "role": "viewer"})
+    vera = Api(viewer)
+    invite = next(i for i in vera.call("GET", "/invites")["items"]
+                  if i["team"]["id"] == world["team"])
+    vera.call("POST", f"/invites/{invite['id']}/accept")
+    viewer.goto("/#/history")
+    viewer.get_by_label("Workspace").select_option(world["team"])
+    card = viewer.locator(".history-card", has_text="beaker.jpg")
+    card.wait_for()
+    expect(card.get_by_role("button")).to_have_count(0)
+    card.locator("a").click()
+    viewer.wait_for_url(re.compile(r"#/collages/"))
+    viewer.get_by_role("link", name="Tweak and rerun").wait_for()
+    expect(viewer.get_by_role("button", name="Delete", exact=True)).to_be_hidden()
+    assert viewer.console_errors == []

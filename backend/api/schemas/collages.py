@@ -91,6 +91,9 @@ class CollageOut(BaseModel):
     target_id: str | None = Field(description="None once the target was deleted (the "
                                   "collage keeps its copy: ``urls.target``).")
     target_name: str | None = Field(None, description="The target's file name.")
+    created_by: str | None = Field(None, description="Who made it (None once they are gone).")
+    team_id: str | None = Field(None, description="The team it was made in (its members see "
+                                "it; its owners and editors may cancel and delete it).")
     parent_id: str | None
     preset: str
     params: dict[str, Any]
@@ -123,6 +126,7 @@ class CollageOut(BaseModel):
         return cls(id=job.id, state=job.state, library_id=job.library_id,
                    library_name=job.library.name if job.library else None,
                    target_name=job.target.name if job.target else None,
+                   created_by=job.created_by, team_id=job.team_id,
                    target_id=job.target_id, parent_id=job.parent_id, preset=job.preset,
                    params=job.params, seed=job.seed, stage=job.stage,
                    pass_index=None if job.level is None else job.level + 1,

@@ -5,7 +5,7 @@
 import { api, paramSchema } from "../api.js";
 import { changedSettings, changesText, settingsSummary } from "../settings.js";
 import { formatDate, formatSeconds, h, mount, progressBar, stateBadge, toast } from "../ui.js";
-import { deleteCollage } from "./history.js";
+import { deleteCollage, mayDelete } from "./history.js";
 
 const STAGES = {
   starting: "Starting", indexing: "Waiting for the library to be indexed", features: "Reading the target",
@@ -47,7 +47,7 @@ export async function render(view, [collageId]) {
     bar.set(job.state === "succeeded" ? 100 : pct, `${Math.round(pct)}% · ${line}`);
     status.textContent = `${line} · ${Math.round(job.state === "succeeded" ? 100 : pct)}%`;
     cancel.hidden = finished();
-    remove.hidden = job.state === "running";
+    remove.hidden = job.state === "running" || !mayDelete(job);
     if (job.state === "failed") {
       errorBox.hidden = false;
       errorBox.replaceChildren(h("strong", null, "The collage failed: "), job.error || "no reason given",

@@ -21,6 +21,16 @@ export function collageName(job) {
   return job.target_name || "Target deleted";
 }
 
+/** Whether I may delete the collage (as the server decides: its maker, an administrator,
+ * an owner or editor of the team it was made in); the button is not offered otherwise. */
+export function mayDelete(job) {
+  const me = session.user;
+  if (!me) return false;
+  if (me.is_admin || job.created_by === me.id) return true;
+  const role = job.team_id && team(job.team_id)?.role;
+  return role === "owner" || role === "editor";
+}
+
 /**
  * Ask, then delete the collage; resolves true once it is gone. `stop` runs once confirmed,
  * before the request (the result page stops its viewer, which would ask for tiles of a
@@ -52,7 +62,7 @@ function settingsMeta(job, schema) {
 
 function card(job, schema, onDeleted) {
   const name = collageName(job);
-  const remove = job.state === "running" ? "" : h("button", { type: "button", class: "ghost danger small history-delete",
+  const remove = job.state === "running" || !mayDelete(job) ? "" : h("button", { type: "button", class: "ghost danger small history-delete",
     "aria-label": `Delete the collage of ${name}`, onclick: async (e) => { if (await deleteCollage(job, e.currentTarget)) onDeleted(); } }, "Delete");
   return h("li", { class: "history-card", dataset: { collageId: job.id } },
     h("a", { href: `#/collages/${job.id}`, "aria-label": `${name}, ${job.library_name || "library"}, ${formatDate(job.created_at)}, ${job.state}, ${settingsSummary(job.params, job.preset, schema)}` },

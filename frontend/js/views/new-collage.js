@@ -40,8 +40,7 @@ function blocker({ hasTarget, lib, hasLibraries, settingsOk }) {
  * to preselect: `keep`, else the newest with photos, else the newest. */
 function pickLibraries(all, keep) {
   const space = workspace();
-  const shown = all.filter((lib) => inWorkspace(lib, space) || lib.id === keep);
-  const list = shown.length || space !== "personal" ? shown : all; // an administrator's view of others
+  const list = all.filter((lib) => inWorkspace(lib, space) || lib.id === keep);
   const chosen = list.find((lib) => lib.id === keep) || list.find((lib) => usable(lib) >= MIN_PHOTOS) || list[0];
   return [list, chosen ? chosen.id : ""];
 }

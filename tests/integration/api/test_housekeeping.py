@@ -143,7 +143,11 @@ def test_a_team_viewer_sees_but_may_not_delete(app, client: TestClient,
     files = [("files", (f"p{i}.jpg", jpeg_bytes(i), "image/jpeg")) for i in range(3)]
     client.post(f"/libraries/{library}/images", files=files)
     job = _collage(client, library)
-    assert bob.get(f"/collages/{job['id']}").status_code == 200
+    alice = client.get("/auth/me").json()["user"]["id"]
+    seen = bob.get(f"/collages/{job['id']}")
+    assert seen.status_code == 200
+    # what the page needs to offer Delete only to who may: the maker and the team
+    assert (seen.json()["created_by"], seen.json()["team_id"]) == (alice, team)
     assert bob.get(f"/targets/{job['target_id']}").status_code == 200
     for path in (f"/collages/{job['id']}", f"/targets/{job['target_id']}"):
         response = bob.delete(path)
