@@ -106,16 +106,10 @@ def percent(stage: str, level: int | None, fraction: float, levels: int) -> floa
     return round(5.0 + share * (level + within), 2)
 
 
-def _small(image: np.ndarray, side: int = 640) -> np.ndarray:
-    """A uint8 copy with the long side at most ``side`` (animation frames)."""
-    import cv2
-
-    scale = min(1.0, side / max(image.shape[:2]))
-    pixels = (np.clip(image, 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
-    if scale >= 1.0:
-        return pixels
-    size = (max(1, round(image.shape[1] * scale)), max(1, round(image.shape[0] * scale)))
-    return cv2.resize(pixels, size, interpolation=cv2.INTER_AREA)
+def _frame(image: np.ndarray) -> np.ndarray:
+    """A uint8 copy of a pass's collage at its own size (an animation frame; a quarter of
+    the float image's memory)."""
+    return (np.clip(image, 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
 
 
 class Reporter:
@@ -140,7 +134,7 @@ class Reporter:
         self.stage, self.level = "starting", None
         self.passes: list[dict[str, Any]] = []
         self.finished: tuple[Finished, dict[str, Any]] | None = None  # the event, its plan
-        self.frames: list[np.ndarray] = []  # small copies of the pass collages
+        self.frames: list[np.ndarray] = []  # uint8 copies of the pass collages
         self._last_progress = 0.0
         self.runner = runner
 
@@ -217,7 +211,7 @@ class Reporter:
             "metrics": event.metrics,
         }
         self.passes.append(record)
-        self.frames.append(_small(event.collage))
+        self.frames.append(_frame(event.collage))
         with self.context.sessions() as session:
             row = session.scalar(
                 sa.select(CollagePass).where(
@@ -270,7 +264,7 @@ class Reporter:
         )
         layers_key = storage.put_bytes(layers.getvalue(), suffix=".npz")
         animation_key = storage.put_bytes(
-            passes_animation([*self.frames, _small(event.result)]), suffix=".gif")
+            passes_animation([*self.frames, _frame(event.result)]), suffix=".gif")
         with self.context.sessions() as session:
             plan = self._plan(session, event.plan)
             plan_key = storage.put_bytes(json.dumps(plan, default=float).encode(), suffix=".json")

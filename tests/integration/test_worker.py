@@ -145,6 +145,10 @@ def test_a_job_runs_to_the_end_publishing_every_pass(stack, finished_job):
             assert image.shape[:2] == (height, width), kind
     gif = api.get(job["urls"]["animation"])
     assert gif.status_code == 200 and gif.content[:6] == b"GIF89a"
+    animation = Image.open(io.BytesIO(gif.content))
+    # every pass, then the result, at the collage's own size
+    assert animation.n_frames == len(passes) + 1
+    assert animation.size == (width, height)
     # every tile names its library photo, with a thumbnail the API serves
     tile = plan["tiles"][0]["photo"]
     assert api.get(tile["thumbnail"]).status_code == 200

@@ -37,11 +37,15 @@ def active_tiles_overlay(collage: np.ndarray, labels: np.ndarray,
     return out
 
 
-def passes_animation(frames: list[np.ndarray], *, max_side: int = 640, frame_ms: int = 900,
-                     last_ms: int = 2500) -> bytes:
+def passes_animation(frames: list[np.ndarray], *, max_side: int | None = None,
+                     frame_ms: int = 900, last_ms: int = 2500) -> bytes:
     """An endlessly looping GIF of ``frames`` (each (M, N, 3) float in [0, 1] or uint8,
-    all the same shape): the passes, then the result, held longer. Long side at most
-    ``max_side``; each frame gets its own adaptive palette."""
+    all the same shape): the passes, then the result, held longer. At the frames' own
+    size unless ``max_side`` bounds the long side.
+
+    One palette for every frame (made from all of them), without dithering: the parts a
+    pass leaves unchanged stay the same indices, so the GIF writer stores only the
+    rectangle that changed from the frame before (the file stays a few times a PNG)."""
     import io
 
     from PIL import Image
@@ -53,17 +57,24 @@ def passes_animation(frames: list[np.ndarray], *, max_side: int = 640, frame_ms:
     if any(f.shape != shape for f in frames) or len(shape) != 3 or shape[2] != 3:
         msg = f"frames must all be (M, N, 3) of one shape, got {[f.shape for f in frames]}"
         raise ValueError(msg)
-    scale = min(1.0, max_side / max(shape[:2]))
+    scale = 1.0 if max_side is None else min(1.0, max_side / max(shape[:2]))
     size = (max(1, round(shape[1] * scale)), max(1, round(shape[0] * scale)))
-    images = []
+    pixels = []
     for frame in frames:
-        pixels = frame if frame.dtype == np.uint8 else (
+        rgb = frame if frame.dtype == np.uint8 else (
             np.clip(frame, 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
-        small = cv2.resize(np.ascontiguousarray(pixels), size, interpolation=cv2.INTER_AREA)
-        images.append(Image.fromarray(small).quantize(colors=255, method=Image.Quantize.MEDIANCUT,
-                                                      dither=Image.Dither.FLOYDSTEINBERG))
+        rgb = np.ascontiguousarray(rgb)
+        if size != (shape[1], shape[0]):
+            rgb = cv2.resize(rgb, size, interpolation=cv2.INTER_AREA)
+        pixels.append(rgb)
+    # the palette of every frame at once (a sample of each: at most ~250k pixels in all)
+    step = max(1, int(np.sqrt(len(pixels) * size[0] * size[1] / 250_000)))
+    sample = np.concatenate([p[::step, ::step].reshape(-1, 1, 3) for p in pixels])
+    palette = Image.fromarray(sample).quantize(colors=256, method=Image.Quantize.MEDIANCUT)
+    images = [Image.fromarray(p).quantize(palette=palette, dither=Image.Dither.NONE)
+              for p in pixels]
     out = io.BytesIO()
     durations = [frame_ms] * (len(images) - 1) + [last_ms]
     images[0].save(out, "GIF", save_all=True, append_images=images[1:], duration=durations,
-                   loop=0, optimize=False, disposal=1)
+                   loop=0, optimize=True, disposal=1)
     return out.getvalue()

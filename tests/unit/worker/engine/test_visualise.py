@@ -47,6 +47,34 @@ def test_passes_animation_is_a_looping_gif_with_one_frame_per_image() -> None:
         passes_animation([frames[0], frames[0][:10]])
 
 
+def test_passes_animation_keeps_the_collage_size_and_stores_only_what_changed() -> None:
+    """By default every frame is at the collage's own size; one palette for all frames
+    means a pass that changes a corner costs about that corner, not another image."""
+    import io
+
+    from PIL import Image
+
+    from worker.engine.visualise import passes_animation
+
+    rng = np.random.default_rng(3)
+    rows, cols = np.mgrid[0:240, 0:1000] / np.array([[[240]], [[1000]]])
+    first = np.dstack([rows, cols, (rows + cols) / 2]).astype(np.float32)  # smooth colours
+    first += rng.normal(0, 0.02, first.shape).astype(np.float32)
+    frames = [first]
+    for k in range(4):  # each later frame changes one 40 x 40 square
+        frame = frames[-1].copy()
+        frame[:40, 40 * k:40 * k + 40] = rng.random(3)
+        frames.append(frame)
+    one = passes_animation(frames[:1])
+    five = passes_animation(frames)
+    gif = Image.open(io.BytesIO(five))
+    assert gif.n_frames == 5 and gif.size == (1000, 240)
+    assert len(five) < 1.3 * len(one)
+    gif.seek(4)
+    last = np.asarray(gif.convert("RGB")).astype(float)
+    assert np.abs(last - frames[-1] * 255).mean() < 6  # close to the frame it shows
+
+
 def test_active_tiles_overlay_dims_the_rest_and_outlines_the_active_tiles() -> None:
     collage = np.full((20, 30, 3), 0.8, np.float32)
     labels = np.repeat(np.arange(3), 10)[None, :].repeat(20, axis=0)  # 3 vertical tiles
