@@ -75,7 +75,8 @@ class DoneEvent(_Event):
 
     type: Literal["done"] = "done"
     urls: dict[str, str] = Field(description="``result`` (PNG), ``plan`` (JSON), ``job``, "
-                                 "``animation`` (GIF of the passes).")
+                                 "``animation`` (GIF of the passes), ``passes_zip`` (every "
+                                 "pass and its error map, then the result, in a zip).")
     metrics: dict[str, Any] = Field(description="The collage's measures: ``accuracy`` (as "
                                     "in a pass) and ``accuracy_uncorrected``, ``tiles`` "
                                     "(counts, sizes, photos used), ``detail_retention``.")
@@ -109,7 +110,7 @@ TERMINAL = frozenset({"done", "failed", "cancelled"})
 def collage_urls(collage_id: str) -> dict[str, str]:
     base = f"/collages/{collage_id}"
     return {"result": f"{base}/result.png", "plan": f"{base}/plan", "job": base,
-            "animation": f"{base}/animation.gif"}
+            "animation": f"{base}/animation.gif", "passes_zip": f"{base}/passes.zip"}
 
 
 def pass_urls(collage_id: str, level: int, *, active: bool) -> dict[str, str]:

@@ -22,7 +22,16 @@ from starlette.types import ASGIApp, Receive, Scope, Send
 
 from backend.api import errors
 from backend.api.headers import SecurityHeaders
-from backend.api.routers import accounts, collages, docs, events, health, libraries, teams
+from backend.api.routers import (
+    accounts,
+    collages,
+    docs,
+    downloads,
+    events,
+    health,
+    libraries,
+    teams,
+)
 from backend.db.session import create_engine_for, session_factory
 from backend.event_hub import EventHub
 from backend.queue import TaskQueue
@@ -128,7 +137,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     app.add_middleware(BodyLimit)
 
-    for module in (health, accounts, teams, libraries, collages, events, docs):
+    for module in (health, accounts, teams, libraries, collages, downloads, events, docs):
         app.include_router(module.router)
     if FRONTEND.is_dir():
         app.mount("/", StaticFiles(directory=FRONTEND, html=True), name="frontend")

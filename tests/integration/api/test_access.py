@@ -428,6 +428,7 @@ TABLE: dict[tuple[str, str], tuple[dict[str, Any], Prepare]] = {
         {"collage_id": w.ids["collage"], "level": "0", "kind": "error"}, {})),
     ("GET", "/collages/{collage_id}/result.png"): (TEAM_READ, fixed(collage_id="collage")),
     ("GET", "/collages/{collage_id}/animation.gif"): (TEAM_READ, fixed(collage_id="collage")),
+    ("GET", "/collages/{collage_id}/passes.zip"): (TEAM_READ, fixed(collage_id="collage")),
     ("GET", "/collages/{collage_id}/labels.png"): (TEAM_READ, fixed(collage_id="collage")),
     ("GET", "/collages/{collage_id}/plan"): (TEAM_READ, fixed(collage_id="collage")),
     # a print is a job: only who may change the collage asks for one (not viewers);

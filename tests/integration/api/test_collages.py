@@ -2,12 +2,18 @@
 
 from __future__ import annotations
 
+import io
 import json
+import zipfile
 
+import numpy as np
 from fastapi.testclient import TestClient
 
+from backend.db.models import Collage, CollagePass, CollageState
+from backend.db.session import create_engine_for, session_factory
 from backend.settings import Settings
-from tests.integration.api.conftest import jpeg_bytes, queued_tasks
+from backend.storage import LocalStorage
+from tests.integration.api.conftest import jpeg_bytes, png_bytes, queued_tasks
 from tests.integration.api.test_libraries import error_of
 from tests.integration.workers import parse_sse
 
@@ -122,6 +128,37 @@ def test_results_of_an_unfinished_job_are_not_ready(client: TestClient,
     assert client.get(f"/collages/{job['id']}/prints").json() == {"items": [], "sizes": [],
                                                                 "sharp_size": None}
     assert client.get(f"/collages/{job['id']}/prints/4000.png").status_code == 404
+
+
+def test_every_pass_downloads_as_one_zip(client: TestClient, settings: Settings,
+                                        photos_uploaded: str) -> None:
+    job = post_collage(client, photos_uploaded).json()
+    early = client.get(f"/collages/{job['id']}/passes.zip")
+    assert early.status_code == 409 and error_of(early)["code"] == "not_ready"
+    # made finished in the database, with two passes of real stored images
+    storage = LocalStorage(settings.storage_dir)
+    keys = [storage.put_bytes(png_bytes(np.full((8, 12, 3), 40 * i, np.uint8)), suffix=".png")
+            for i in range(5)]
+    engine = create_engine_for(settings.resolved_database_url)
+    with session_factory(engine)() as session:
+        row = session.get(Collage, job["id"])
+        row.state, row.result_key = CollageState.SUCCEEDED, keys[4]
+        for level in (1, 0):
+            session.add(CollagePass(collage_id=job["id"], level=level,
+                                    image_key=keys[2 * level],
+                                    error_map_key=keys[2 * level + 1], metrics={}))
+        session.commit()
+    engine.dispose()
+    answer = client.get(f"/collages/{job['id']}/passes.zip")
+    assert answer.status_code == 200, answer.text
+    assert answer.headers["content-type"] == "application/zip"
+    assert answer.headers["content-disposition"].startswith("attachment;")
+    archive = zipfile.ZipFile(io.BytesIO(answer.content))
+    assert archive.testzip() is None
+    assert archive.namelist() == ["pass-1.png", "pass-1-error-map.png", "pass-2.png",
+                                  "pass-2-error-map.png", "result.png"]
+    for name, key in zip(archive.namelist(), keys, strict=True):
+        assert archive.read(name) == storage.read_bytes(key), name
 
 
 def test_rerun_keeps_the_target_and_seed_and_applies_changes(client: TestClient,
