@@ -39,6 +39,9 @@ class StageEvent(_Event):
                        "``postprocess`` or ``metrics``.")
     level: int | None = Field(None, description="The pass it belongs to (0-based), if any.")
     percent: float = Field(description="Overall progress of the job, 0-100.")
+    eta_seconds: float | None = Field(None, description="About how many seconds the job "
+                                      "still needs, from the stage times measured so far "
+                                      "(and recent collages'); null until it can tell.")
 
 
 class ProgressEvent(_Event):
@@ -50,6 +53,9 @@ class ProgressEvent(_Event):
     done: int = Field(description="Items done so far.")
     total: int = Field(description="Items in the stage.")
     percent: float = Field(description="Overall progress of the job, 0-100.")
+    eta_seconds: float | None = Field(None, description="About how many seconds the job "
+                                      "still needs, from the stage times measured so far "
+                                      "(and recent collages'); null until it can tell.")
 
 
 class PassEvent(_Event):
@@ -68,6 +74,9 @@ class PassEvent(_Event):
                                  "map) and, but after the last pass, ``tiles`` (the tiles the "
                                  "next pass refines, outlined).")
     percent: float = Field(description="Overall progress of the job, 0-100.")
+    eta_seconds: float | None = Field(None, description="About how many seconds the job "
+                                      "still needs, from the stage times measured so far "
+                                      "(and recent collages'); null until it can tell.")
 
 
 class DoneEvent(_Event):

@@ -25,6 +25,7 @@ from worker.engine.io import ImageDecodeError, read_image
 from worker.engine.params import make_params
 from worker.engine.pipeline import features_key, iter_events, prepare_features
 from worker.engine.store import Library, StoreError
+from worker.engine.tiling import tile_counts
 from worker.fanout import PassAbandoned, SharedRunner, worker_name
 from worker.reporting import Heartbeat, JobCancelled, JobLost, Reporter
 
@@ -162,6 +163,10 @@ def run(context: WorkerContext, delivered_id: str) -> str:
             msg = "the library has no indexed photos yet: upload photos and wait for indexing"
             raise ValueError(msg) from None
         features = _cached_features(context, job.target_key, target, params)
+        shape = features.yiq.shape[:2]
+        reporter.expect(tile_counts(shape, initial_tiles=params.initial_tiles,
+                                    growth=params.tile_growth, levels=params.levels),
+                        params.refine_fraction, shape)
         try:
             for event in iter_events(target, library, params, rng=job.seed, runner=runner,
                                      features=features):

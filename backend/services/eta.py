@@ -1,0 +1,183 @@
+"""How long a running collage still needs: from what this job measured so far, else from
+what recent collages took.
+
+A pass costs a time per *active* tile (the tiles it matches and lays: matching, then
+compositing) and a rest that does not depend on them (the next level's tiling, the error
+map, the pass's measures and images); after the last pass the colour correction and the
+final measures take one more stretch (``finish``). The tiles each pass will match are
+known before it starts (the first pass matches every tile, a later one at most
+``refine_fraction`` of its level's tiles, exactly its number once the pass before it
+ended), so the time left is the sum over what is left of those, at the rates measured in
+this job's finished passes (per tile and per pass), or, before the first pass ended, at
+the medians of recent collages (whose rates are kept in their ``timings``). While a pass
+matches, its own pace so far takes over from the rate as more of it is done.
+
+:func:`estimate` is pure (numbers in, seconds out); :func:`recent_rates` reads the history.
+"""
+
+from __future__ import annotations
+
+import math
+import statistics
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import sqlalchemy as sa
+from sqlalchemy.orm import Session
+
+from backend.db.models import Collage, CollageState
+
+#: Recent succeeded collages whose rates make the prior.
+HISTORY = 20
+#: The key of a finished job's ``timings`` that holds its rates (see :meth:`Rates.record`).
+RATES_KEY = "rates"
+
+
+@dataclass(frozen=True)
+class Rates:
+    """Seconds per active tile of ``matching`` and of ``compositing``, seconds of the
+    ``pass_rest`` of each pass and of the ``finish`` (all for this job's size)."""
+
+    matching: float
+    compositing: float
+    pass_rest: float
+    finish: float
+
+    def record(self, megapixels: float) -> dict[str, float]:
+        """What a finished job keeps in its timings: the per-tile rates as they are, the
+        rest scaled to one megapixel (they are whole-image work)."""
+        mp = max(megapixels, 1e-6)
+        return {"matching_per_tile": self.matching, "compositing_per_tile": self.compositing,
+                "pass_rest_per_megapixel": self.pass_rest / mp,
+                "finish_per_megapixel": self.finish / mp}
+
+    @classmethod
+    def of_record(cls, record: dict[str, float], megapixels: float) -> Rates:
+        return cls(record["matching_per_tile"], record["compositing_per_tile"],
+                   record["pass_rest_per_megapixel"] * megapixels,
+                   record["finish_per_megapixel"] * megapixels)
+
+
+@dataclass(frozen=True)
+class PassTime:
+    """One finished pass as measured: its ``active`` tiles and seconds of each part."""
+
+    active: int
+    matching: float
+    compositing: float
+    rest: float
+
+
+@dataclass(frozen=True)
+class Now:
+    """Where the job is: its ``stage`` (``features``, ``tiling``, ``matching``,
+    ``compositing``, ``postprocess`` or ``metrics``), the pass (``level``) it belongs to,
+    seconds ``elapsed`` in it and, while matching, the tiles ``done`` of ``total``.
+
+    ``tiling`` of level 0 comes before the first pass; ``tiling`` of level k > 0 is the
+    rest of pass k - 1. ``between`` (after a pass is published, before the next one
+    starts) is the stage ``passed`` of the pass that ended."""
+
+    stage: str
+    level: int | None = None
+    elapsed: float = 0.0
+    done: int = 0
+    total: int = 0
+
+
+def planned_active(tile_counts: Sequence[int], refine_fraction: float) -> list[int]:
+    """The tiles each pass is expected to match: all of the first level, then at most
+    ``floor(refine_fraction * K)`` of a level of K tiles (``refine.select_active``)."""
+    return [int(n) if k == 0 else int(math.floor(refine_fraction * n + 1e-9))
+            for k, n in enumerate(tile_counts)]
+
+
+def rates_from(passes: Sequence[PassTime], prior: Rates | None) -> Rates | None:
+    """This job's rates from its finished ``passes`` (per tile over all their tiles, the
+    rest a median), the ``prior`` for what they cannot tell (the finish; everything before
+    the first pass ended). None when there is neither."""
+    tiles = sum(p.active for p in passes)
+    if not passes or tiles == 0:
+        return prior
+    rest = statistics.median(p.rest for p in passes)
+    return Rates(matching=sum(p.matching for p in passes) / tiles,
+                 compositing=sum(p.compositing for p in passes) / tiles,
+                 pass_rest=rest, finish=prior.finish if prior is not None else rest)
+
+
+def estimate(active: Sequence[int], now: Now, rates: Rates | None) -> float | None:
+    """Seconds left for a job whose pass k will match ``active[k]`` tiles (a pass with
+    none is not run, nor any after it), standing at ``now``, at ``rates`` (None: unknown
+    yet). Never negative; a stage that overran its estimate counts as about to end."""
+    if rates is None:
+        return None
+    levels = len(active)
+    per_tile = rates.matching + rates.compositing
+
+    def whole(k: int) -> float:
+        return per_tile * active[k] + rates.pass_rest
+
+    def runs(k: int) -> bool:
+        return k < levels and all(active[j] > 0 for j in range(k + 1))
+
+    stage, level, elapsed = now.stage, now.level or 0, now.elapsed
+    if stage in ("postprocess", "metrics"):
+        return max(rates.finish - elapsed, 0.0)
+    if stage in ("features", "starting", "indexing") or (stage == "tiling" and level == 0):
+        first = 0
+        left = 0.0
+    elif stage == "matching":
+        expected = rates.matching * active[level]
+        planned = max(expected - elapsed, 0.0)
+        if now.done > 0 and now.total > 0:
+            share = min(now.done / now.total, 1.0)  # how far its own pace can be trusted
+            paced = elapsed / now.done * max(now.total - now.done, 0)
+            planned = (1.0 - share) * planned + share * paced
+        left = planned + rates.compositing * active[level] + rates.pass_rest
+        first = level + 1
+    elif stage == "compositing":
+        left = max(rates.compositing * active[level] - elapsed, 0.0) + rates.pass_rest
+        first = level + 1
+    elif stage == "tiling":  # the rest of the pass before
+        left = max(rates.pass_rest - elapsed, 0.0)
+        first = level
+    elif stage == "passed":
+        left, first = 0.0, level + 1
+    else:
+        msg = f"unknown stage {stage!r}"
+        raise ValueError(msg)
+    left += sum(whole(k) for k in range(first, levels) if runs(k))
+    return left + rates.finish
+
+
+def recent_rates(session: Session, megapixels: float, *, library_id: str | None = None,
+                 limit: int = HISTORY) -> Rates | None:
+    """The medians of the rates of the ``limit`` most recent succeeded collages that kept
+    them (of ``library_id`` if it has any: matching's pace depends on the library), for a
+    job of ``megapixels``; None when none did."""
+    def rows(where) -> list[dict[str, float]]:
+        query = (sa.select(Collage.timings).where(Collage.state == CollageState.SUCCEEDED,
+                                                  Collage.timings.is_not(None), *where)
+                 .order_by(Collage.finished_at.desc()).limit(limit * 3))
+        found = []
+        for timings in session.scalars(query):
+            record = timings.get(RATES_KEY) if isinstance(timings, dict) else None
+            if isinstance(record, dict) and _complete(record):
+                found.append(record)
+        return found[:limit]
+
+    records = (rows([Collage.library_id == library_id]) if library_id is not None else [])
+    records = records or rows([])
+    if not records:
+        return None
+    median = {name: statistics.median(r[name] for r in records) for name in _FIELDS}
+    return Rates.of_record(median, megapixels)
+
+
+_FIELDS = ("matching_per_tile", "compositing_per_tile", "pass_rest_per_megapixel",
+           "finish_per_megapixel")
+
+
+def _complete(record: dict) -> bool:
+    return all(isinstance(record.get(name), int | float) and record[name] >= 0
+               for name in _FIELDS)
