@@ -140,6 +140,7 @@ class Reporter:
         # the time left (backend.services.eta): each pass's tiles, the rates known before
         # (recent collages'), the passes measured, the stage running and since when
         self.active: list[int] = []
+        self.tile_counts: list[int] = []
         self.prior: eta.Rates | None = None
         self.megapixels = 0.0
         self.pass_times: list[eta.PassTime] = []
@@ -175,6 +176,7 @@ class Reporter:
                shape: tuple[int, int]) -> None:
         """What the job will do (its levels' tile counts at its working ``shape``), and
         the rates of recent collages, for the time left before this one measured any."""
+        self.tile_counts = list(tile_counts)
         self.active = eta.planned_active(tile_counts, refine_fraction)
         self.megapixels = shape[0] * shape[1] / 1e6
         with self.context.sessions() as session:
@@ -199,7 +201,7 @@ class Reporter:
         self._clock = (stage, level, now)
 
     def _pass_time(self, more_rest: float = 0.0) -> eta.PassTime:
-        return eta.PassTime(active=int(self._parts.get("active", 0)),
+        return eta.PassTime(work=self._parts.get("work", 0.0),
                             matching=self._parts.get("matching", 0.0),
                             compositing=self._parts.get("compositing", 0.0),
                             rest=self._parts.get("rest", 0.0) + more_rest)
@@ -216,7 +218,8 @@ class Reporter:
         # a pass just published counts as measured (its rest so far)
         passes = [*self.pass_times, self._pass_time(elapsed)] if stage == "passed" else \
             self.pass_times
-        left = eta.estimate(self.active, now, eta.rates_from(passes, self.prior))
+        work = eta.planned_work(self.active, self.tile_counts, self.megapixels * 1e6)
+        left = eta.estimate(work, now, eta.rates_from(passes, self.prior))
         return None if left is None else round(left, 1)
 
     def rates_record(self) -> dict[str, float] | None:
@@ -267,9 +270,11 @@ class Reporter:
 
     def _pass(self, event: PassDone) -> None:
         self._enter("passed", event.level)
-        self._parts["active"] = event.n_active
-        if event.level < len(self.active):
+        if event.level < len(self.active):  # what the pass did, not what was planned
             self.active[event.level] = event.n_active
+            self.tile_counts[event.level] = event.n_tiles
+            self._parts["work"] = eta.planned_work(
+                [event.n_active], [event.n_tiles], self.megapixels * 1e6)[0]
         if event.level + 1 < len(self.active):
             self.active[event.level + 1] = event.next_active
         keys = {

@@ -1,16 +1,20 @@
 """How long a running collage still needs: from what this job measured so far, else from
 what recent collages took.
 
-A pass costs a time per *active* tile (the tiles it matches and lays: matching, then
-compositing) and a rest that does not depend on them (the next level's tiling, the error
-map, the pass's measures and images); after the last pass the colour correction and the
-final measures take one more stretch (``finish``). The tiles each pass will match are
-known before it starts (the first pass matches every tile, a later one at most
-``refine_fraction`` of its level's tiles, exactly its number once the pass before it
-ended), so the time left is the sum over what is left of those, at the rates measured in
-this job's finished passes (per tile and per pass), or, before the first pass ended, at
-the medians of recent collages (whose rates are kept in their ``timings``). While a pass
-matches, its own pace so far takes over from the rate as more of it is done.
+A pass costs a time per unit of *work* of its active tiles (the tiles it matches and
+lays: matching, then compositing) and a rest that does not depend on them (the next
+level's tiling, the error map, the pass's measures and images); after the last pass the
+colour correction and the final measures take one more stretch (``finish``). A tile's
+work is its side (the square root of its level's mean tile area, in pixels): measured on
+the three passes of 1536 px collages, matching and compositing a tile both cost about
+its side (a level has 5x smaller tiles, each 2.2x cheaper), not a constant nor its area.
+The tiles each pass will match are known before it starts (the first pass matches every
+tile, a later one at most ``refine_fraction`` of its level's tiles, exactly its number
+once the pass before it ended), so the time left is the sum over what is left of that
+work, at the rates measured in this job's finished passes (per unit of work and per
+pass), or, before the first pass ended, at the medians of recent collages (whose rates
+are kept in their ``timings``). While a pass matches, its own pace so far takes over
+from the rate as more of it is done.
 
 :func:`estimate` is pure (numbers in, seconds out); :func:`recent_rates` reads the history.
 """
@@ -35,8 +39,9 @@ RATES_KEY = "rates"
 
 @dataclass(frozen=True)
 class Rates:
-    """Seconds per active tile of ``matching`` and of ``compositing``, seconds of the
-    ``pass_rest`` of each pass and of the ``finish`` (all for this job's size)."""
+    """Seconds per unit of work (a tile's side, in pixels) of ``matching`` and of
+    ``compositing``, seconds of the ``pass_rest`` of each pass and of the ``finish`` (the
+    last two for this job's size)."""
 
     matching: float
     compositing: float
@@ -44,25 +49,26 @@ class Rates:
     finish: float
 
     def record(self, megapixels: float) -> dict[str, float]:
-        """What a finished job keeps in its timings: the per-tile rates as they are, the
-        rest scaled to one megapixel (they are whole-image work)."""
+        """What a finished job keeps in its timings: the rates of the tiles' work as they
+        are, the rest scaled to one megapixel (they are whole-image work)."""
         mp = max(megapixels, 1e-6)
-        return {"matching_per_tile": self.matching, "compositing_per_tile": self.compositing,
+        return {"matching_per_work": self.matching, "compositing_per_work": self.compositing,
                 "pass_rest_per_megapixel": self.pass_rest / mp,
                 "finish_per_megapixel": self.finish / mp}
 
     @classmethod
     def of_record(cls, record: dict[str, float], megapixels: float) -> Rates:
-        return cls(record["matching_per_tile"], record["compositing_per_tile"],
+        return cls(record["matching_per_work"], record["compositing_per_work"],
                    record["pass_rest_per_megapixel"] * megapixels,
                    record["finish_per_megapixel"] * megapixels)
 
 
 @dataclass(frozen=True)
 class PassTime:
-    """One finished pass as measured: its ``active`` tiles and seconds of each part."""
+    """One finished pass as measured: the ``work`` of its active tiles (see
+    :func:`planned_work`) and seconds of each part."""
 
-    active: int
+    work: float
     matching: float
     compositing: float
     rest: float
@@ -92,33 +98,41 @@ def planned_active(tile_counts: Sequence[int], refine_fraction: float) -> list[i
             for k, n in enumerate(tile_counts)]
 
 
+def planned_work(active: Sequence[int], tile_counts: Sequence[int],
+                 pixels: float) -> list[float]:
+    """The work of each pass: its ``active`` tiles times their side, the square root of
+    the mean tile area of its level (``pixels`` / the level's count)."""
+    return [a * math.sqrt(pixels / max(n, 1)) for a, n in zip(active, tile_counts, strict=True)]
+
+
 def rates_from(passes: Sequence[PassTime], prior: Rates | None) -> Rates | None:
-    """This job's rates from its finished ``passes`` (per tile over all their tiles, the
+    """This job's rates from its finished ``passes`` (per unit over all their work, the
     rest a median), the ``prior`` for what they cannot tell (the finish; everything before
     the first pass ended). None when there is neither."""
-    tiles = sum(p.active for p in passes)
-    if not passes or tiles == 0:
+    work = sum(p.work for p in passes)
+    if not passes or work <= 0:
         return prior
     rest = statistics.median(p.rest for p in passes)
-    return Rates(matching=sum(p.matching for p in passes) / tiles,
-                 compositing=sum(p.compositing for p in passes) / tiles,
+    return Rates(matching=sum(p.matching for p in passes) / work,
+                 compositing=sum(p.compositing for p in passes) / work,
                  pass_rest=rest, finish=prior.finish if prior is not None else rest)
 
 
-def estimate(active: Sequence[int], now: Now, rates: Rates | None) -> float | None:
-    """Seconds left for a job whose pass k will match ``active[k]`` tiles (a pass with
-    none is not run, nor any after it), standing at ``now``, at ``rates`` (None: unknown
-    yet). Never negative; a stage that overran its estimate counts as about to end."""
+def estimate(work: Sequence[float], now: Now, rates: Rates | None) -> float | None:
+    """Seconds left for a job whose pass k has ``work[k]`` to do (see
+    :func:`planned_work`; a pass with none is not run, nor any after it), standing at
+    ``now``, at ``rates`` (None: unknown yet). Never negative; a stage that overran its
+    estimate counts as about to end."""
     if rates is None:
         return None
-    levels = len(active)
-    per_tile = rates.matching + rates.compositing
+    levels = len(work)
+    per_work = rates.matching + rates.compositing
 
     def whole(k: int) -> float:
-        return per_tile * active[k] + rates.pass_rest
+        return per_work * work[k] + rates.pass_rest
 
     def runs(k: int) -> bool:
-        return k < levels and all(active[j] > 0 for j in range(k + 1))
+        return k < levels and all(work[j] > 0 for j in range(k + 1))
 
     stage, level, elapsed = now.stage, now.level or 0, now.elapsed
     if stage in ("postprocess", "metrics"):
@@ -127,16 +141,16 @@ def estimate(active: Sequence[int], now: Now, rates: Rates | None) -> float | No
         first = 0
         left = 0.0
     elif stage == "matching":
-        expected = rates.matching * active[level]
+        expected = rates.matching * work[level]
         planned = max(expected - elapsed, 0.0)
         if now.done > 0 and now.total > 0:
             share = min(now.done / now.total, 1.0)  # how far its own pace can be trusted
             paced = elapsed / now.done * max(now.total - now.done, 0)
             planned = (1.0 - share) * planned + share * paced
-        left = planned + rates.compositing * active[level] + rates.pass_rest
+        left = planned + rates.compositing * work[level] + rates.pass_rest
         first = level + 1
     elif stage == "compositing":
-        left = max(rates.compositing * active[level] - elapsed, 0.0) + rates.pass_rest
+        left = max(rates.compositing * work[level] - elapsed, 0.0) + rates.pass_rest
         first = level + 1
     elif stage == "tiling":  # the rest of the pass before
         left = max(rates.pass_rest - elapsed, 0.0)
@@ -174,7 +188,7 @@ def recent_rates(session: Session, megapixels: float, *, library_id: str | None 
     return Rates.of_record(median, megapixels)
 
 
-_FIELDS = ("matching_per_tile", "compositing_per_tile", "pass_rest_per_megapixel",
+_FIELDS = ("matching_per_work", "compositing_per_work", "pass_rest_per_megapixel",
            "finish_per_megapixel")
 
 

@@ -141,7 +141,7 @@ def test_a_job_runs_to_the_end_publishing_every_pass(stack, finished_job):
     assert 2 <= len(passes) <= PARAMS["levels"]
     # the time left, from the first pass measured on (the first job: no history)
     assert all(p["eta_seconds"] is not None and p["eta_seconds"] >= 0 for p in passes)
-    assert set(job["timings"]["rates"]) == {"matching_per_tile", "compositing_per_tile",
+    assert set(job["timings"]["rates"]) == {"matching_per_work", "compositing_per_work",
                                             "pass_rest_per_megapixel", "finish_per_megapixel"}
     for published in passes:
         for kind, url in published["urls"].items():

@@ -14,24 +14,32 @@ from backend.services.eta import (
     Rates,
     estimate,
     planned_active,
+    planned_work,
     rates_from,
     recent_rates,
 )
 from tests.unit.backend.services.people import person
 
-# 0.1 s per tile matched, 0.02 s per tile laid, 1 s of rest a pass, 3 s to finish
+# 0.1 s per unit of work matched, 0.02 s laid, 1 s of rest a pass, 3 s to finish
 RATES = Rates(matching=0.1, compositing=0.02, pass_rest=1.0, finish=3.0)
-# three passes: 10 tiles, then 12 of 50, then 62 of 250 (refine_fraction 0.25)
+# the work of three passes (a unit: one tile of side 1 px)
 ACTIVE = [10, 12, 62]
 
 
 def test_the_planned_tiles_are_all_of_the_first_level_then_a_fraction() -> None:
-    assert planned_active([10, 50, 250], 0.25) == ACTIVE
+    assert planned_active([10, 50, 250], 0.25) == [10, 12, 62]
     assert planned_active([13, 65, 325], 0.15) == [13, 9, 48]
 
 
+def test_a_tiles_work_is_its_side() -> None:
+    # a 1000 x 640 px collage: level 0's 10 tiles are 64,000 px (253 px a side), level 1's
+    # 50 are 12,800 px (113 px), level 2's 250 are 2,560 px (50.6 px)
+    work = planned_work([10, 12, 62], [10, 50, 250], 640_000)
+    assert work == pytest.approx([10 * 252.98, 12 * 113.14, 62 * 50.596], rel=1e-4)
+
+
 def test_before_the_first_pass_every_pass_and_the_finish_are_left() -> None:
-    # (10 + 12 + 62) tiles x 0.12 s + 3 passes x 1 s + 3 s
+    # (10 + 12 + 62) units x 0.12 s + 3 passes x 1 s + 3 s
     assert estimate(ACTIVE, Now("features"), RATES) == pytest.approx(84 * 0.12 + 3 + 3)
     assert estimate(ACTIVE, Now("tiling", 0, elapsed=5.0), RATES) == pytest.approx(16.08)
 
@@ -42,7 +50,7 @@ def test_nothing_known_is_none() -> None:
 
 
 def test_matching_trusts_its_own_pace_as_it_goes() -> None:
-    # pass 2 (12 tiles) has matched 6 in 3 s: 0.5 s a tile, 5x the rate
+    # pass 2 (12 tiles of 1 unit) has matched 6 in 3 s: 0.5 s a tile, 5x the rate
     now = Now("matching", 1, elapsed=3.0, done=6, total=12)
     planned = max(0.1 * 12 - 3.0, 0.0)  # 0: the rate says it should be done
     paced = 3.0 / 6 * 6  # 3 s more at its own pace
@@ -73,12 +81,12 @@ def test_a_pass_with_no_tiles_to_refine_ends_the_passes() -> None:
 
 
 def test_measured_passes_replace_the_prior_but_for_the_finish() -> None:
-    passes = [PassTime(active=10, matching=2.0, compositing=0.5, rest=1.5),
-              PassTime(active=12, matching=2.4, compositing=0.6, rest=2.5)]
+    passes = [PassTime(work=10, matching=2.0, compositing=0.5, rest=1.5),
+              PassTime(work=12, matching=2.4, compositing=0.6, rest=2.5)]
     rates = rates_from(passes, RATES)
     assert rates == Rates(matching=pytest.approx(0.2), compositing=pytest.approx(0.05),
                           pass_rest=2.0, finish=3.0)
-    # pass 3 left: 62 tiles x 0.25 s + 2 s, then 3 s
+    # pass 3 left: 62 units x 0.25 s + 2 s, then 3 s
     assert estimate(ACTIVE, Now("passed", 1), rates) == pytest.approx(15.5 + 2.0 + 3.0)
     # without a prior the finish is guessed as long as a pass's rest
     assert rates_from(passes, None).finish == 2.0
@@ -93,7 +101,7 @@ def _finished_job(session: Session, library: Library, minutes_ago: int,
 
 
 def _record(per_tile: float) -> dict[str, float]:
-    return {"matching_per_tile": per_tile, "compositing_per_tile": per_tile / 10,
+    return {"matching_per_work": per_tile, "compositing_per_work": per_tile / 10,
             "pass_rest_per_megapixel": 2.0, "finish_per_megapixel": 4.0}
 
 
