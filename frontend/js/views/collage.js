@@ -5,6 +5,9 @@
 import { api, paramSchema } from "../api.js";
 import { changedSettings, changesText, settingsSummary } from "../settings.js";
 import { formatDate, formatSeconds, h, mount, progressBar, stateBadge, toast } from "../ui.js";
+import { openLightbox } from "../components/pass-lightbox.js";
+import "../components/pc-error-legend.js";
+import "../components/pc-eta.js";
 
 const STAGES = {
   starting: "Starting", indexing: "Waiting for the library to be indexed", features: "Reading the target",
@@ -26,6 +29,7 @@ export async function render(view, [collageId]) {
   const badge = h("span", null, stateBadge(job.state));
   const bar = progressBar("Collage progress");
   const status = h("p", { class: "status-line", id: "job-status" });
+  const eta = h("pc-eta", { id: "job-eta", hidden: finished() });
   const connection = h("p", { class: "muted small", hidden: true });
   const cancel = h("button", { type: "button", class: "ghost danger", onclick: async () => {
     cancel.disabled = true;
@@ -43,6 +47,7 @@ export async function render(view, [collageId]) {
     bar.set(job.state === "succeeded" ? 100 : pct, `${Math.round(pct)}% · ${line}`);
     status.textContent = `${line} · ${Math.round(job.state === "succeeded" ? 100 : pct)}%`;
     cancel.hidden = finished();
+    if (finished()) eta.stop();
     if (job.state === "failed") {
       errorBox.hidden = false;
       errorBox.replaceChildren(h("strong", null, "The collage failed: "), job.error || "no reason given",
@@ -58,19 +63,30 @@ export async function render(view, [collageId]) {
     if (seenPasses.has(level)) return;
     seenPasses.add(level);
     const img = h("img", { src: urls.collage, alt: `Pass ${level + 1}: collage`, loading: "lazy" });
+    const legend = h("pc-error-legend", { view: "collage" });
+    const enlarge = h("button", { type: "button", class: "enlarge", "aria-label": `Enlarge pass ${level + 1}`,
+      onclick: () => {
+        const shown = [...passes.querySelectorAll(".pass img")];
+        openLightbox(shown.map((i) => ({ src: i.src, alt: i.alt, view: i.dataset.view || "collage" })), shown.indexOf(img), enlarge);
+      } }, img);
     const name = `pass-${level}-view`;
     const choices = [["collage", "Collage"], ["error", "Error map"], ["tiles", "Tiles to refine"]].filter(([k]) => urls[k]);
     const toggles = h("fieldset", { class: "toggle" }, h("legend", { class: "visually-hidden" }, `Pass ${level + 1} view`),
       ...choices.map(([key, label], i) => {
         const id = `${name}-${key}`;
         const radio = h("input", { type: "radio", name, id, value: key, checked: i === 0 });
-        radio.addEventListener("change", () => { img.src = urls[key]; img.alt = `Pass ${level + 1}: ${label.toLowerCase()}`; });
+        radio.addEventListener("change", () => {
+          img.src = urls[key];
+          img.alt = `Pass ${level + 1}: ${label.toLowerCase()}`;
+          img.dataset.view = key;
+          legend.show(key);
+        });
         return h("span", null, radio, h("label", { for: id }, label));
       }));
     const psnr = metrics && metrics.psnr_y
       ? h("span", { class: "muted", title: LIKENESS_TECH }, ` · likeness ${dB(metrics.psnr_y)} before colour correction`) : "";
     const item = h("li", { class: "pass", dataset: { level: String(level) } },
-      h("h3", null, `Pass ${level + 1}`, psnr), img, toggles);
+      h("h3", null, `Pass ${level + 1}`, psnr), enlarge, toggles, legend);
     const after = [...passes.children].find((li) => Number(li.dataset.level) > level);
     passes.insertBefore(item, after || null);
   }
@@ -86,9 +102,9 @@ export async function render(view, [collageId]) {
     };
     const on = (type, fn) => source.addEventListener(type, (e) => fn(JSON.parse(e.data)));
     on("state", (d) => { job.state = d.state; update(); });
-    on("stage", (d) => { job.state = "running"; job.stage = d.stage; update(d.percent, stageText(job, d.stage, d.level)); });
-    on("progress", (d) => update(d.percent, `${stageText(job, d.stage, d.level)} (${d.done}/${d.total})`));
-    on("pass", (d) => { addPass(d.level, d.urls, d.metrics); update(d.percent); });
+    on("stage", (d) => { job.state = "running"; job.stage = d.stage; update(d.percent, stageText(job, d.stage, d.level)); eta.update(d.eta_seconds); });
+    on("progress", (d) => { update(d.percent, `${stageText(job, d.stage, d.level)} (${d.done}/${d.total})`); eta.update(d.eta_seconds); });
+    on("pass", (d) => { addPass(d.level, d.urls, d.metrics); update(d.percent); eta.update(d.eta_seconds); });
     const end = async () => {
       source.close();
       job = await api(`/collages/${collageId}`);
@@ -117,7 +133,7 @@ export async function render(view, [collageId]) {
     header,
     h("p", { class: "muted" }, `Started ${formatDate(job.created_at)} · seed ${job.seed}`),
     settingsLine(job, schema),
-    bar, status, connection, errorBox, resultSection,
+    bar, status, eta, connection, errorBox, resultSection,
     h("h2", null, "Passes"), h("p", { class: "muted" }, "Each pass redoes the tiles where the match was poorest. "
       + "A pass's likeness is measured on the photos as laid, before the colour correction the result gets."), passes);
   for (const p of job.passes) addPass(p.level, p.urls, p.metrics);
@@ -243,6 +259,7 @@ function resultParts(job, plan) {
       h("a", { class: "button primary", href: job.urls.result, download: `collage-${job.id}.png` }, "Download PNG"),
       h("a", { class: "button ghost", href: job.urls.plan, download: `collage-${job.id}.json` }, "Download plan"),
       h("a", { class: "button ghost", href: job.urls.animation, download: `collage-${job.id}.gif` }, "Passes animation (GIF)"),
+      h("a", { class: "button ghost", href: job.urls.passes_zip, download: `collage-${job.id}-passes.zip` }, "Download all passes (zip)"),
       h("pc-prints", { prints: job.urls.prints, collage: job.id })),
     h("figure", { class: "animation" }, h("img", { src: job.urls.animation, alt: "The passes, one after another", loading: "lazy" }),
       h("figcaption", { class: "muted small" }, "The passes, then the result")),
