@@ -17,6 +17,7 @@ import zipfile
 import pytest
 from PIL import Image
 
+from tests.browser.conftest import ARTIFACTS
 from tests.conftest import synthetic_photo
 from tests.integration.workers import wait_for
 
@@ -106,6 +107,10 @@ def test_the_error_map_has_a_legend(page, screenshot, state) -> None:
     assert "tiles the next pass redoes" in legend.inner_text()
     first.get_by_text("Error map").click()
     legend.get_by_text("Low error").wait_for()
+    # after the last pass nothing is redone
+    last = page.locator(".pass").last
+    last.get_by_text("Error map").click()
+    last.locator("pc-error-legend").get_by_text("This was the last pass").wait_for()
     screenshot("waiting-error-legend")
     assert page.console_errors == []
 
@@ -164,3 +169,23 @@ def test_every_pass_downloads_in_one_zip(page, screenshot, state) -> None:
     assert result.size == (plan["size"][1], plan["size"][0])
     screenshot("waiting-result")
     assert page.console_errors == []
+
+
+def test_the_legend_and_the_lightbox_in_the_dark_theme(admin, new_page, screenshot,
+                                                        state) -> None:
+    dark = new_page(storage_state=admin.storage_state, color_scheme="dark")
+    dark.goto(state["collage_url"])
+    first = dark.locator(".pass").first
+    first.wait_for(timeout=TIMEOUT)
+    first.get_by_text("Error map").click()
+    first.locator("pc-error-legend").get_by_text("High error").wait_for()
+    screenshot("waiting-error-legend-dark", dark)
+    dark.get_by_role("button", name="Enlarge pass 1").click()
+    dark.get_by_role("dialog", name="Enlarged pass").locator("pc-error-legend").get_by_text(
+        "High error").wait_for()
+    dark.wait_for_function("() => document.querySelector('dialog img.lightbox-image')"
+                           "?.complete && document.querySelector('dialog img.lightbox-image')"
+                           ".naturalWidth > 0")
+    ARTIFACTS.mkdir(parents=True, exist_ok=True)  # the viewport: where the modal is
+    dark.screenshot(path=str(ARTIFACTS / "waiting-pass-enlarged-dark.png"))
+    assert dark.console_errors == []

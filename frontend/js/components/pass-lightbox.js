@@ -7,7 +7,8 @@ import "./pc-error-legend.js";
 import { useWaitingStyle } from "./waiting-style.js";
 
 /**
- * @param {{src: string, alt: string, view: string}[]} items every pass as shown now
+ * @param {{src: string, alt: string, view: string, last: boolean}[]} items every pass as
+ *   shown now (`last`: the pass had no next one)
  * @param {number} index the one to show first
  * @param {HTMLElement} opener the element to give the focus back to
  */
@@ -16,7 +17,7 @@ export function openLightbox(items, index, opener) {
   let at = index;
   const img = h("img", { class: "lightbox-image" });
   const caption = h("figcaption", { class: "lightbox-caption" });
-  const legend = h("pc-error-legend");
+  let legend = h("pc-error-legend");
   const prev = h("button", { type: "button", class: "ghost", "aria-label": "Previous pass", onclick: () => go(-1) }, "‹ Previous");
   const next = h("button", { type: "button", class: "ghost", "aria-label": "Next pass", onclick: () => go(1) }, "Next ›");
   const close = h("button", { type: "button", class: "icon dialog-close", "aria-label": "Close" }, "×");
@@ -38,7 +39,9 @@ export function openLightbox(items, index, opener) {
     img.src = item.src;
     img.alt = item.alt;
     caption.textContent = item.alt;
-    legend.show(item.view);
+    const fresh = h("pc-error-legend", { view: item.view, last: item.last });
+    legend.replaceWith(fresh);
+    legend = fresh;
     prev.disabled = at === 0;
     next.disabled = at === items.length - 1;
   }

@@ -1,7 +1,8 @@
 // <pc-error-legend>: what the colours of a pass's error map and its "tiles to refine" view
 // mean. The error map (worker/engine/visualise.error_heatmap) is the inferno colour scale,
 // black for no error up to pale yellow for this pass's largest (its brightest 0.5% saturate);
-// the tiles to refine are outlined in orange over the collage, the rest dimmed.
+// the tiles to refine are outlined in orange over the collage, the rest dimmed. `last`: the
+// pass had no next one (nothing is redone after it).
 import { h } from "../ui.js";
 import { useWaitingStyle } from "./waiting-style.js";
 
@@ -18,7 +19,8 @@ class PcErrorLegend extends HTMLElement {
         h("span", { class: "legend-end" }, "High error")),
       h("p", { class: "legend-note muted small", dataset: { for: "error" } },
         "Bright is where this pass differs most from the target (its own scale: its worst spots are the brightest). ",
-        "The next pass redoes the tiles with the most error."),
+        this.hasAttribute("last") ? "This was the last pass: the colour correction follows."
+          : "The next pass redoes the tiles with the most error."),
       h("p", { class: "legend-note muted small", dataset: { for: "tiles" } },
         h("span", { class: "legend-swatch legend-outline", "aria-hidden": "true" }),
         " Outlined in orange: the tiles the next pass redoes. ",

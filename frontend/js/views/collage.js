@@ -63,11 +63,12 @@ export async function render(view, [collageId]) {
     if (seenPasses.has(level)) return;
     seenPasses.add(level);
     const img = h("img", { src: urls.collage, alt: `Pass ${level + 1}: collage`, loading: "lazy" });
-    const legend = h("pc-error-legend", { view: "collage" });
+    const legend = h("pc-error-legend", { view: "collage", last: !urls.tiles });
     const enlarge = h("button", { type: "button", class: "enlarge", "aria-label": `Enlarge pass ${level + 1}`,
       onclick: () => {
         const shown = [...passes.querySelectorAll(".pass img")];
-        openLightbox(shown.map((i) => ({ src: i.src, alt: i.alt, view: i.dataset.view || "collage" })), shown.indexOf(img), enlarge);
+        openLightbox(shown.map((i) => ({ src: i.src, alt: i.alt, view: i.dataset.view || "collage",
+          last: i.closest(".pass").querySelector("pc-error-legend").hasAttribute("last") })), shown.indexOf(img), enlarge);
       } }, img);
     const name = `pass-${level}-view`;
     const choices = [["collage", "Collage"], ["error", "Error map"], ["tiles", "Tiles to refine"]].filter(([k]) => urls[k]);
