@@ -39,6 +39,9 @@ class StageEvent(_Event):
                        "``postprocess`` or ``metrics``.")
     level: int | None = Field(None, description="The pass it belongs to (0-based), if any.")
     percent: float = Field(description="Overall progress of the job, 0-100.")
+    eta_seconds: float | None = Field(None, description="About how many seconds the job "
+                                      "still needs, from the stage times measured so far "
+                                      "(and recent collages'); null until it can tell.")
 
 
 class ProgressEvent(_Event):
@@ -50,6 +53,9 @@ class ProgressEvent(_Event):
     done: int = Field(description="Items done so far.")
     total: int = Field(description="Items in the stage.")
     percent: float = Field(description="Overall progress of the job, 0-100.")
+    eta_seconds: float | None = Field(None, description="About how many seconds the job "
+                                      "still needs, from the stage times measured so far "
+                                      "(and recent collages'); null until it can tell.")
 
 
 class PassEvent(_Event):
@@ -68,6 +74,9 @@ class PassEvent(_Event):
                                  "map) and, but after the last pass, ``tiles`` (the tiles the "
                                  "next pass refines, outlined).")
     percent: float = Field(description="Overall progress of the job, 0-100.")
+    eta_seconds: float | None = Field(None, description="About how many seconds the job "
+                                      "still needs, from the stage times measured so far "
+                                      "(and recent collages'); null until it can tell.")
 
 
 class DoneEvent(_Event):
@@ -75,7 +84,8 @@ class DoneEvent(_Event):
 
     type: Literal["done"] = "done"
     urls: dict[str, str] = Field(description="``result`` (PNG), ``plan`` (JSON), ``job``, "
-                                 "``animation`` (GIF of the passes).")
+                                 "``animation`` (GIF of the passes), ``passes_zip`` (every "
+                                 "pass and its error map, then the result, in a zip).")
     metrics: dict[str, Any] = Field(description="The collage's measures: ``accuracy`` (as "
                                     "in a pass) and ``accuracy_uncorrected``, ``tiles`` "
                                     "(counts, sizes, photos used), ``detail_retention``.")
@@ -109,7 +119,7 @@ TERMINAL = frozenset({"done", "failed", "cancelled"})
 def collage_urls(collage_id: str) -> dict[str, str]:
     base = f"/collages/{collage_id}"
     return {"result": f"{base}/result.png", "plan": f"{base}/plan", "job": base,
-            "animation": f"{base}/animation.gif"}
+            "animation": f"{base}/animation.gif", "passes_zip": f"{base}/passes.zip"}
 
 
 def pass_urls(collage_id: str, level: int, *, active: bool) -> dict[str, str]:

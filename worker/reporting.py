@@ -22,7 +22,7 @@ import sqlalchemy as sa
 
 from backend import events
 from backend.db.models import Collage, CollagePass, CollageState, Photo
-from backend.services import job_lease
+from backend.services import eta, job_lease
 from worker.context import WorkerContext
 from worker.engine.io import encode_png
 from worker.engine.pipeline import Event, Finished, PassDone, Progress, StageStarted
@@ -106,16 +106,10 @@ def percent(stage: str, level: int | None, fraction: float, levels: int) -> floa
     return round(5.0 + share * (level + within), 2)
 
 
-def _small(image: np.ndarray, side: int = 640) -> np.ndarray:
-    """A uint8 copy with the long side at most ``side`` (animation frames)."""
-    import cv2
-
-    scale = min(1.0, side / max(image.shape[:2]))
-    pixels = (np.clip(image, 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
-    if scale >= 1.0:
-        return pixels
-    size = (max(1, round(image.shape[1] * scale)), max(1, round(image.shape[0] * scale)))
-    return cv2.resize(pixels, size, interpolation=cv2.INTER_AREA)
+def _frame(image: np.ndarray) -> np.ndarray:
+    """A uint8 copy of a pass's collage at its own size (an animation frame; a quarter of
+    the float image's memory)."""
+    return (np.clip(image, 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
 
 
 class Reporter:
@@ -140,9 +134,19 @@ class Reporter:
         self.stage, self.level = "starting", None
         self.passes: list[dict[str, Any]] = []
         self.finished: tuple[Finished, dict[str, Any]] | None = None  # the event, its plan
-        self.frames: list[np.ndarray] = []  # small copies of the pass collages
+        self.frames: list[np.ndarray] = []  # uint8 copies of the pass collages
         self._last_progress = 0.0
         self.runner = runner
+        # the time left (backend.services.eta): each pass's tiles, the rates known before
+        # (recent collages'), the passes measured, the stage running and since when
+        self.active: list[int] = []
+        self.tile_counts: list[int] = []
+        self.prior: eta.Rates | None = None
+        self.megapixels = 0.0
+        self.pass_times: list[eta.PassTime] = []
+        self._clock: tuple[str, int | None, float] = ("starting", None, time.monotonic())
+        self._parts: dict[str, float] = {}
+        self.finish_seconds: float | None = None
 
     # -- plumbing --------------------------------------------------------------
 
@@ -166,18 +170,81 @@ class Reporter:
     def _put_png(self, image: np.ndarray) -> str:
         return self.context.storage.put_bytes(encode_png(image), suffix=".png")
 
+    # -- the time left -----------------------------------------------------------
+
+    def expect(self, tile_counts: list[int], refine_fraction: float,
+               shape: tuple[int, int]) -> None:
+        """What the job will do (its levels' tile counts at its working ``shape``), and
+        the rates of recent collages, for the time left before this one measured any."""
+        self.tile_counts = list(tile_counts)
+        self.active = eta.planned_active(tile_counts, refine_fraction)
+        self.megapixels = shape[0] * shape[1] / 1e6
+        with self.context.sessions() as session:
+            self.prior = eta.recent_rates(session, self.megapixels,
+                                          library_id=self.library_id)
+
+    def _enter(self, stage: str, level: int | None) -> None:
+        """A new stage starts now: the one before is added to its pass's parts (the rest
+        of a pass runs from its compositing's end to the next pass's start)."""
+        now = time.monotonic()
+        before, before_level, since = self._clock
+        seconds = now - since
+        if before in ("matching", "compositing"):
+            self._parts[before] = self._parts.get(before, 0.0) + seconds
+        elif (before == "tiling" and before_level) or before == "passed":
+            self._parts["rest"] = self._parts.get("rest", 0.0) + seconds
+        elif before in ("postprocess", "metrics"):
+            self._parts["finish"] = self._parts.get("finish", 0.0) + seconds
+        if before == "passed":  # the pass before is measured
+            self.pass_times.append(self._pass_time())
+            self._parts = {}
+        self._clock = (stage, level, now)
+
+    def _pass_time(self, more_rest: float = 0.0) -> eta.PassTime:
+        return eta.PassTime(work=self._parts.get("work", 0.0),
+                            matching=self._parts.get("matching", 0.0),
+                            compositing=self._parts.get("compositing", 0.0),
+                            rest=self._parts.get("rest", 0.0) + more_rest)
+
+    def eta_seconds(self, done: int = 0, total: int = 0) -> float | None:
+        """About how long the job still needs, as it stands (None: not known yet)."""
+        if not self.active:
+            return None
+        stage, level, since = self._clock
+        elapsed = time.monotonic() - since
+        if stage == "metrics":  # the finish began with the post-processing
+            elapsed += self._parts.get("finish", 0.0)
+        now = eta.Now(stage, level, elapsed, done, total)
+        # a pass just published counts as measured (its rest so far)
+        passes = [*self.pass_times, self._pass_time(elapsed)] if stage == "passed" else \
+            self.pass_times
+        work = eta.planned_work(self.active, self.tile_counts, self.megapixels * 1e6)
+        left = eta.estimate(work, now, eta.rates_from(passes, self.prior))
+        return None if left is None else round(left, 1)
+
+    def rates_record(self) -> dict[str, float] | None:
+        """This job's rates (its passes and finish), kept in its timings for the next."""
+        rates = eta.rates_from(self.pass_times, None)
+        if rates is None or self.finish_seconds is None:
+            return None
+        measured = eta.Rates(rates.matching, rates.compositing, rates.pass_rest,
+                             self.finish_seconds)
+        return measured.record(self.megapixels)
+
     # -- events ----------------------------------------------------------------
 
     def handle(self, event: Event) -> None:
         self.check()
         if isinstance(event, StageStarted):
             self.stage, self.level = event.stage, event.level
+            self._enter(event.stage, event.level)
             pct = percent(event.stage, event.level, 0.0, self.levels)
             values = {"stage": event.stage, "progress": pct / 100}
             if event.level is not None:  # post-processing keeps the last pass's number
                 values["level"] = event.level
             self._write(
-                events.StageEvent(stage=event.stage, level=event.level, percent=pct), **values
+                events.StageEvent(stage=event.stage, level=event.level, percent=pct,
+                                  eta_seconds=self.eta_seconds()), **values
             )
         elif isinstance(event, Progress):
             now = time.monotonic()
@@ -192,6 +259,7 @@ class Reporter:
                     done=event.done,
                     total=event.total,
                     percent=pct,
+                    eta_seconds=self.eta_seconds(event.done, event.total),
                 ),
                 progress=pct / 100,
             )
@@ -201,6 +269,14 @@ class Reporter:
             self._finished(event)
 
     def _pass(self, event: PassDone) -> None:
+        self._enter("passed", event.level)
+        if event.level < len(self.active):  # what the pass did, not what was planned
+            self.active[event.level] = event.n_active
+            self.tile_counts[event.level] = event.n_tiles
+            self._parts["work"] = eta.planned_work(
+                [event.n_active], [event.n_tiles], self.megapixels * 1e6)[0]
+        if event.level + 1 < len(self.active):
+            self.active[event.level + 1] = event.next_active
         keys = {
             "image_key": self._put_png(event.collage),
             "error_map_key": self._put_png(error_heatmap(event.error_map)),
@@ -217,7 +293,7 @@ class Reporter:
             "metrics": event.metrics,
         }
         self.passes.append(record)
-        self.frames.append(_small(event.collage))
+        self.frames.append(_frame(event.collage))
         with self.context.sessions() as session:
             row = session.scalar(
                 sa.select(CollagePass).where(
@@ -254,11 +330,15 @@ class Reporter:
                         metrics=event.metrics,
                         urls=urls,
                         percent=pct,
+                        eta_seconds=self.eta_seconds(),
                     ),
                 )
             session.commit()
 
     def _finished(self, event: Finished) -> None:
+        stage, _level, since = self._clock
+        if stage in ("postprocess", "metrics"):
+            self.finish_seconds = time.monotonic() - since + self._parts.get("finish", 0.0)
         storage = self.context.storage
         result_key = self._put_png(event.result)
         layers = io.BytesIO()
@@ -270,7 +350,7 @@ class Reporter:
         )
         layers_key = storage.put_bytes(layers.getvalue(), suffix=".npz")
         animation_key = storage.put_bytes(
-            passes_animation([*self.frames, _small(event.result)]), suffix=".gif")
+            passes_animation([*self.frames, _frame(event.result)]), suffix=".gif")
         with self.context.sessions() as session:
             plan = self._plan(session, event.plan)
             plan_key = storage.put_bytes(json.dumps(plan, default=float).encode(), suffix=".json")
@@ -284,7 +364,7 @@ class Reporter:
                 layers_key=layers_key,
                 animation_key=animation_key,
                 metrics=plan["metrics"],
-                timings=plan["timings"],
+                timings=self._timings(plan["timings"]),
                 progress=1.0,
                 stage="done",
             ):
@@ -297,6 +377,10 @@ class Reporter:
             )
             session.commit()
         self.finished = (event, plan)
+
+    def _timings(self, timings: dict[str, Any]) -> dict[str, Any]:
+        record = self.rates_record()
+        return {**timings, eta.RATES_KEY: record} if record is not None else timings
 
     def measure(self, library: Any) -> dict[str, Any] | None:
         """Take the discernibility measure of the published collage (seconds of work, so

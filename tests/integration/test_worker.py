@@ -139,12 +139,20 @@ def test_a_job_runs_to_the_end_publishing_every_pass(stack, finished_job):
     passes = pass_events(api, job["id"])
     assert [p["level"] for p in passes] == [p["level"] for p in job["passes"]]
     assert 2 <= len(passes) <= PARAMS["levels"]
+    # the time left, from the first pass measured on (the first job: no history)
+    assert all(p["eta_seconds"] is not None and p["eta_seconds"] >= 0 for p in passes)
+    assert set(job["timings"]["rates"]) == {"matching_per_work", "compositing_per_work",
+                                            "pass_rest_per_megapixel", "finish_per_megapixel"}
     for published in passes:
         for kind, url in published["urls"].items():
             image = png(api, url)
             assert image.shape[:2] == (height, width), kind
     gif = api.get(job["urls"]["animation"])
     assert gif.status_code == 200 and gif.content[:6] == b"GIF89a"
+    animation = Image.open(io.BytesIO(gif.content))
+    # every pass, then the result, at the collage's own size
+    assert animation.n_frames == len(passes) + 1
+    assert animation.size == (width, height)
     # every tile names its library photo, with a thumbnail the API serves
     tile = plan["tiles"][0]["photo"]
     assert api.get(tile["thumbnail"]).status_code == 200
