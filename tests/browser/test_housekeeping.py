@@ -315,10 +315,10 @@ def test_a_viewer_of_the_team_is_not_offered_delete(page, new_page, world) -> No
     api = Api(page)
     viewer = new_page()
     answer = viewer.request.post("/auth/signup", data={
-        "email": "vic.housekeeping@example.com", "password": "correct horse battery", "name": "Vic"})
+        "email": "vic.house@example.com", "password": "correct horse battery", "name": "Vic"})
     assert answer.status == 201, answer.text()
     api.call("POST", f"/teams/{world['team']}/invites",
-             data={"email": "vic.housekeeping@example.com", "role": "viewer"})
+             data={"email": "vic.house@example.com", "role": "viewer"})
     vera = Api(viewer)
     invite = next(i for i in vera.call("GET", "/invites")["items"]
                   if i["team"]["id"] == world["team"])

@@ -38,6 +38,8 @@ from scipy import fft
 from .content import structure_map
 from .descriptors import HIST_BINS, HIST_RANGES
 from .params import Params
+from .recognisable import recognition_factor, shown_keypoints
+from .recognition import MissingFeaturesError, read_features
 from .store import QUANT_OFFSET, QUANT_STEP
 
 __all__ = [
@@ -189,6 +191,19 @@ class FeatureCache:
         self.bytes = 0
         self.items: dict[tuple[int, int, int], np.ndarray] = {}
         self.with_content = callable(getattr(library, "content", None))
+        self.with_keypoints = callable(getattr(library, "map_path", None))
+        self._keypoints: dict[int, np.ndarray | None] = {}
+
+    def keypoints(self, photo: int) -> np.ndarray | None:
+        """(n, 4) SIFT keypoints of ``photo`` stored at index time
+        (:class:`~worker.engine.recognition.PhotoFeatures` ``points``), None without."""
+        if photo not in self._keypoints:
+            try:
+                found = read_features(self.library, photo).points if self.with_keypoints else None
+            except MissingFeaturesError:
+                found = None
+            self._keypoints[photo] = found
+        return self._keypoints[photo]
 
     def quantised(self, photo: int, size: tuple[int, int]) -> np.ndarray:
         """(h, w, 4) uint8 features of ``photo`` resized to ``size`` from the smallest
@@ -458,6 +473,8 @@ def match_tile(
         row = (fine_box[0] - int(offsets[i][0])) * FINE_FACTOR
         col = (fine_box[1] - int(offsets[i][1])) * FINE_FACTOR
         result.append(Candidate(int(photos[i]), (h, w), (row, col), float(energy[i])))
+    if gain > 0:  # the content term's weight also turns the keypoint check on and off
+        result = [_recognisable(c, job, cache.keypoints(c.photo)) for c in result]
     if callable(getattr(library, "faces", None)) and params.face_penalty > 0:
         result = [_face_cut(c, job, library.faces(c.photo), params.face_penalty, gain)
                   for c in result]
@@ -529,6 +546,19 @@ def face_fractions(candidate: Candidate, bbox: tuple[int, int, int, int], mask: 
         if a1 > a0 and b1 > b0:
             shares[k] = float(inside[a0:a1, b0:b1].sum()) / area
     return shares
+
+
+def _recognisable(candidate: Candidate, job: TileJob, points: np.ndarray | None) -> Candidate:
+    """The candidate with its energy multiplied by
+    :func:`~worker.engine.recognisable.recognition_factor` of the stored keypoints of its
+    photo that the tile shows (unchanged for a photo without stored keypoints)."""
+    if points is None:
+        return candidate
+    shown = shown_keypoints(points, candidate.size, candidate.offset, job.bbox, job.mask)
+    factor = recognition_factor(shown)
+    if factor == 1.0:
+        return candidate
+    return Candidate(candidate.photo, candidate.size, candidate.offset, candidate.energy * factor)
 
 
 def _face_cut(candidate: Candidate, job: TileJob, faces: np.ndarray, penalty: float,

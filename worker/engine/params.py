@@ -243,7 +243,7 @@ PRESETS: dict[str, dict[str, Any]] = {
                     "keep_contrast": 0.3},
     # the refinement's structure error wins accuracy back: fewer, larger refinement tiles
     # and the content term spend it on photos people recognise (README, issue 14)
-    "balanced": {"w_content": 6.0, "refine_fraction": 0.15, "keep_contrast": 0.5},
+    "balanced": {"w_content": 6.0, "refine_fraction": 0.16, "keep_contrast": 0.5},
     # more tiles, more positions to choose from, more refinement
     "accurate": {"initial_tiles": 14.0, "s_roi": 2.0, "levels": 3, "refine_fraction": 0.25,
                  "tile_growth": 5.0, "detail_amount": 0.7, "w_content": 4.0,

@@ -47,6 +47,7 @@ __all__ = [
     "encode_features",
     "features_of_jpeg",
     "photo_features",
+    "read_features",
     "recognise_tiles",
 ]
 
@@ -178,7 +179,8 @@ def decode_features(source: str | os.PathLike[str] | bytes) -> PhotoFeatures:
 # --------------------------------------------------------------------------- the index
 
 
-def _read_features(library, i: int) -> PhotoFeatures:
+def read_features(library, i: int) -> PhotoFeatures:
+    """Photo ``i``'s stored SIFT features (:class:`MissingFeaturesError` when unreadable)."""
     path = library.map_path(i, MAP_NAME)
     try:
         return decode_features(path)
@@ -227,7 +229,7 @@ class FeatureIndex:
                    f"of its {len(library)} photos (indexed by an older version): run "
                    "`photocollage index` on it again, which computes only the missing ones")
             raise MissingFeaturesError(msg)
-        index = cls([_read_features(library, i) for i in range(len(library))])
+        index = cls([read_features(library, i) for i in range(len(library))])
         cls._cached = (key, index)
         return index
 

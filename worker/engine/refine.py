@@ -5,11 +5,17 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-__all__ = ["STRUCTURE_SHARE", "error_density", "error_map", "select_active", "structure_sigma"]
+__all__ = ["PIXEL_SHARE", "STRUCTURE_SHARE", "error_density", "error_map", "select_active",
+           "structure_sigma"]
 
 #: Blur of the structure error (:func:`error_map`) in shares of the next level's mean
 #: tile radius: shapes about a tile wide stay, texture within a tile cancels.
 STRUCTURE_SHARE = 0.25
+#: Weight of the thesis's pixel error against the structure error when both are on
+#: (:func:`error_map`): pixel errors of texture draw refinement tiles to the speckles of a
+#: meadow, the structure error to the shapes a person misses (balanced, dev set, with the
+#: keypoint check: 1 -> 0.3 gave +0.07 dB and +0.1% discernible area).
+PIXEL_SHARE = 0.3
 
 
 def structure_sigma(shape: tuple[int, int], n_tiles: int) -> float:
@@ -32,7 +38,7 @@ def error_map(
     w_chroma: float = 0.5,
     structure_sigma: float = 0.0,
 ) -> np.ndarray:
-    """``E_final = |C - T| * S * F + |G_sigma * (C - T)|`` per pixel, shape (M, N).
+    """``E_final = p |C - T| * S * F + |G_sigma * (C - T)|`` per pixel, shape (M, N).
 
     The first term is the thesis's (eq 4.8): ``|C - T|`` is the weighted absolute
     YIQ difference ``w_l |dY| + w_c (|dI| + |dQ|)``; ``S`` is the salience map and
@@ -46,7 +52,8 @@ def error_map(
     fine texture (a meadow's speckles against another meadow) cancel under the
     blur and no longer draw every refinement tile, while a shape of the target
     that no tile draws, discounted twice by ``F`` in the thesis's term (its
-    outline is a strong edge), now draws them.
+    outline is a strong edge), now draws them. With the second term on, the first is
+    weighted by ``p`` = :data:`PIXEL_SHARE` (1 without it, the thesis's error).
     """
     if collage_yiq.shape != target_yiq.shape or collage_yiq.ndim != 3:
         msg = f"collage {collage_yiq.shape} and target {target_yiq.shape} must be equal (M, N, 3)"
@@ -59,6 +66,8 @@ def error_map(
         raise ValueError(msg)
     signed = (collage_yiq - target_yiq).astype(np.float32)
     error = _weighted(np.abs(signed), w_luminance, w_chroma) * salience * edge
+    if structure_sigma > 0:
+        error *= np.float32(PIXEL_SHARE)
     if structure_sigma > 0:
         seen = cv2.GaussianBlur(signed, (0, 0), structure_sigma)
         error = error + _weighted(np.abs(seen), w_luminance, w_chroma)
