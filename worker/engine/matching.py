@@ -473,8 +473,9 @@ def match_tile(
         row = (fine_box[0] - int(offsets[i][0])) * FINE_FACTOR
         col = (fine_box[1] - int(offsets[i][1])) * FINE_FACTOR
         result.append(Candidate(int(photos[i]), (h, w), (row, col), float(energy[i])))
-    if gain > 0:  # the content term's weight also turns the keypoint check on and off
-        result = [_recognisable(c, job, cache.keypoints(c.photo)) for c in result]
+    if params.w_recognisable > 0:
+        result = [_recognisable(c, job, cache.keypoints(c.photo), params.w_recognisable)
+                  for c in result]
     if callable(getattr(library, "faces", None)) and params.face_penalty > 0:
         result = [_face_cut(c, job, library.faces(c.photo), params.face_penalty, gain)
                   for c in result]
@@ -548,14 +549,15 @@ def face_fractions(candidate: Candidate, bbox: tuple[int, int, int, int], mask: 
     return shares
 
 
-def _recognisable(candidate: Candidate, job: TileJob, points: np.ndarray | None) -> Candidate:
+def _recognisable(candidate: Candidate, job: TileJob, points: np.ndarray | None,
+                  weight: float) -> Candidate:
     """The candidate with its energy multiplied by
     :func:`~worker.engine.recognisable.recognition_factor` of the stored keypoints of its
     photo that the tile shows (unchanged for a photo without stored keypoints)."""
     if points is None:
         return candidate
     shown = shown_keypoints(points, candidate.size, candidate.offset, job.bbox, job.mask)
-    factor = recognition_factor(shown)
+    factor = recognition_factor(shown, weight)
     if factor == 1.0:
         return candidate
     return Candidate(candidate.photo, candidate.size, candidate.offset, candidate.energy * factor)

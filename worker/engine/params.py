@@ -131,6 +131,13 @@ class Params:
                           "matching", label="Keep each photo's subject",
                           help="How strongly crops showing what a photo is of (faces, its "
                                "striking parts) are preferred over its empty corners.")
+    w_recognisable: float = _p(6.0, 0.0, 16.0,
+                               "Energy factor 1 + w (1 - n / 40) on a placement whose tile shows "
+                               "only n < 40 of its photo's stored SIFT keypoints; 0 turns the "
+                               "check off.", "matching", label="Keep each photo findable",
+                               help="How strongly a tile that shows too little of its photo to "
+                                    "be recognised (a flat corner, a patch of fog) is avoided; "
+                                    "0 ignores it.")
     face_penalty: float = _p(4.0, 0.0, 16.0,
                              "Penalty for a tile that cuts a face in its photo (faces are kept "
                              "whole or left out); 0 ignores faces.", "matching",

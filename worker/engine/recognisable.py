@@ -7,10 +7,11 @@ level-0 tile whose visible region holds fewer than about 20 of its photo's store
 keypoints (the :data:`~worker.engine.recognition.MAX_KEYPOINTS` strongest, kept at index
 time) is almost never recognised, one holding 40 or more almost always is: a crop of fog,
 of a plain table top or of a slate shows none. So a candidate placement's energy is
-multiplied by ``1 + RECOGNITION_WEIGHT * max(0, 1 - n / SHOWN_KEYPOINTS)``, ``n`` the
-keypoints its tile shows (:func:`recognition_factor`): among placements that match about
-as well the one a person can recognise wins, and a far better match still beats it (a
-flat sky of the target keeps a flat photo when no photo with content comes close).
+multiplied by ``1 + w * max(0, 1 - n / SHOWN_KEYPOINTS)``, ``n`` the keypoints its tile
+shows and ``w`` the parameter ``w_recognisable`` (:func:`recognition_factor`): among
+placements that match about as well the one a person can recognise wins, and a far better
+match still beats it (a flat sky of the target keeps a flat photo when no photo with
+content comes close).
 Not in the thesis.
 """
 
@@ -18,16 +19,10 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["RECOGNITION_WEIGHT", "SHOWN_KEYPOINTS", "recognition_factor", "shown_keypoints"]
+__all__ = ["SHOWN_KEYPOINTS", "recognition_factor", "shown_keypoints"]
 
 #: Keypoints a tile should show for its photo to be found again (fewer: penalised).
 SHOWN_KEYPOINTS = 40
-#: The energy of a placement showing no keypoint is ``1 + RECOGNITION_WEIGHT`` times its
-#: own (balanced, dev set: discernible area 84% -> 90%, level-0 tiles 87% -> 94%, with
-#: the refinement's pixel share of :data:`worker.engine.refine.PIXEL_SHARE`; 3 gave 89.8%
-#: without it, and adding ``gain (1 - n / 40)`` to the energy instead 86.5-89.6% for as
-#: much accuracy lost).
-RECOGNITION_WEIGHT = 6.0
 
 
 def shown_keypoints(points: np.ndarray, size: tuple[int, int], offset: tuple[int, int],
@@ -47,8 +42,12 @@ def shown_keypoints(points: np.ndarray, size: tuple[int, int], offset: tuple[int
     return int(np.count_nonzero(mask[rows[inside], cols[inside]] > 0.5))
 
 
-def recognition_factor(shown: int) -> float:
+def recognition_factor(shown: int, weight: float) -> float:
     """Factor on the energy of a placement showing ``shown`` keypoints: 1 from
-    :data:`SHOWN_KEYPOINTS` on, ``1 + RECOGNITION_WEIGHT`` for none."""
+    :data:`SHOWN_KEYPOINTS` on, ``1 + weight`` for none (``weight`` =
+    ``Params.w_recognisable``; 6 at the presets: on the dev set at balanced the
+    discernible area went 84% -> 90% and level-0 tiles' 87% -> 94%, with the refinement's
+    :data:`worker.engine.refine.PIXEL_SHARE`; 3 gave 89.8% without it, and adding
+    ``gain (1 - n / 40)`` to the energy instead 86.5-89.6% for as much accuracy lost)."""
     missing = max(0.0, 1.0 - shown / SHOWN_KEYPOINTS)
-    return 1.0 + RECOGNITION_WEIGHT * missing
+    return 1.0 + float(weight) * missing

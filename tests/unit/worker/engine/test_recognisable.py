@@ -7,18 +7,14 @@ import pytest
 import skimage.data
 
 from tests.conftest import save_image
-from worker.engine import recognisable
 from worker.engine.index import update_index
 from worker.engine.matching import Candidate, TileJob, _recognisable, match_tile
 from worker.engine.params import make_params
 from worker.engine.pipeline import target_features
-from worker.engine.recognisable import (
-    RECOGNITION_WEIGHT,
-    SHOWN_KEYPOINTS,
-    recognition_factor,
-    shown_keypoints,
-)
+from worker.engine.recognisable import SHOWN_KEYPOINTS, recognition_factor, shown_keypoints
 from worker.engine.store import Library
+
+WEIGHT = 6.0
 
 
 def _grid_points(n: int) -> np.ndarray:
@@ -45,11 +41,12 @@ def test_shown_keypoints_counts_the_photo_keypoints_inside_the_tile_mask() -> No
 
 
 def test_the_factor_falls_from_its_full_weight_to_one_as_keypoints_show() -> None:
-    values = [recognition_factor(n) for n in range(0, 2 * SHOWN_KEYPOINTS, 5)]
-    assert values[0] == pytest.approx(1.0 + RECOGNITION_WEIGHT)
+    values = [recognition_factor(n, WEIGHT) for n in range(0, 2 * SHOWN_KEYPOINTS, 5)]
+    assert values[0] == pytest.approx(1.0 + WEIGHT)
     assert all(a >= b for a, b in zip(values, values[1:], strict=False))
-    assert recognition_factor(SHOWN_KEYPOINTS) == 1.0
-    assert recognition_factor(10 * SHOWN_KEYPOINTS) == 1.0
+    assert recognition_factor(SHOWN_KEYPOINTS, WEIGHT) == 1.0
+    assert recognition_factor(10 * SHOWN_KEYPOINTS, WEIGHT) == 1.0
+    assert recognition_factor(0, 0.0) == 1.0
 
 
 def test_a_placement_showing_no_keypoints_loses_to_one_showing_many_that_matches_about_as_well(
@@ -58,20 +55,19 @@ def test_a_placement_showing_no_keypoints_loses_to_one_showing_many_that_matches
     job = TileJob(0, 0, bbox, mask)
     flat = Candidate(0, (128, 128), (0, 0), 0.030)  # matches better, shows no keypoint
     busy = Candidate(1, (128, 128), (0, 0), 0.040)
-    kept_flat = _recognisable(flat, job, np.zeros((0, 4), np.float32))
-    kept_busy = _recognisable(busy, job, _grid_points(20))  # 100 in the box
+    kept_flat = _recognisable(flat, job, np.zeros((0, 4), np.float32), WEIGHT)
+    kept_busy = _recognisable(busy, job, _grid_points(20), WEIGHT)  # 100 in the box
     assert kept_busy.energy == pytest.approx(busy.energy)
-    assert kept_flat.energy == pytest.approx(flat.energy * (1.0 + RECOGNITION_WEIGHT))
+    assert kept_flat.energy == pytest.approx(flat.energy * (1.0 + WEIGHT))
     assert kept_busy.energy < kept_flat.energy
     # a far better match still wins: a flat sky keeps a flat photo when nothing comes close
-    sky = Candidate(0, (128, 128), (0, 0), 0.040 / (2.0 + RECOGNITION_WEIGHT))
-    assert _recognisable(sky, job, np.zeros((0, 4), np.float32)).energy < kept_busy.energy
+    sky = Candidate(0, (128, 128), (0, 0), 0.040 / (2.0 + WEIGHT))
+    assert _recognisable(sky, job, np.zeros((0, 4), np.float32), WEIGHT).energy < kept_busy.energy
     # a photo without stored features is left as it is
-    assert _recognisable(flat, job, None) == flat
+    assert _recognisable(flat, job, None, WEIGHT) == flat
 
 
-def test_match_tile_weighs_each_candidate_by_the_keypoints_its_tile_shows(
-        tmp_path, monkeypatch) -> None:
+def test_match_tile_weighs_each_candidate_by_the_keypoints_its_tile_shows(tmp_path) -> None:
     folder = tmp_path / "photos"
     flat = np.full((240, 320, 3), 128, np.uint8)  # no SIFT keypoint anywhere
     sources = {"flat.png": save_image(folder / "flat.png", flat),
@@ -81,17 +77,16 @@ def test_match_tile_weighs_each_candidate_by_the_keypoints_its_tile_shows(
     library = Library.open(tmp_path / "store")
     target = np.full((256, 256, 3), 0.5, np.float32)
     job = TileJob(0, 0, (64, 64, 192, 192), np.ones((128, 128), np.float32))
-    params = make_params({"size": 256, "levels": 1, "w_content": 6.0, "reduction_coarse": 1.0,
-                          "reduction_fine": 1.0, "centre_bias": 0.0})
-    features = target_features(target, [4], params)
 
-    def energies() -> dict[str, float]:
+    def energies(weight: float) -> dict[str, float]:
+        params = make_params({"size": 256, "levels": 1, "w_content": 6.0,
+                              "w_recognisable": weight, "reduction_coarse": 1.0,
+                              "reduction_fine": 1.0, "centre_bias": 0.0})
+        features = target_features(target, [4], params)
         found = match_tile(job, features.match, library, params, keep=8)
         return {library.names[c.photo]: c.energy for c in found}
 
-    weighed = energies()
-    monkeypatch.setattr(recognisable, "RECOGNITION_WEIGHT", 0.0)
-    plain = energies()
-    assert weighed["flat.png"] == pytest.approx(plain["flat.png"] * (1.0 + RECOGNITION_WEIGHT),
+    weighed, plain = energies(WEIGHT), energies(0.0)
+    assert weighed["flat.png"] == pytest.approx(plain["flat.png"] * (1.0 + WEIGHT),
                                                 rel=1e-6)
-    assert weighed["coffee.png"] < plain["coffee.png"] * (1.0 + RECOGNITION_WEIGHT)
+    assert weighed["coffee.png"] < plain["coffee.png"] * (1.0 + WEIGHT)
