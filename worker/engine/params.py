@@ -245,8 +245,8 @@ class Params:
 
 PRESETS: dict[str, dict[str, Any]] = {
     # few, large tiles; most of each photo kept; gentle correction
-    # (its few large tiles are recognised without the keypoint check: 98.6% of the dev
-    # set's area without it, 98.3% with it for 0.1 dB; README, issue 14)
+    # (its few large tiles are recognised without the keypoint check: 95% of the dev set's
+    # area without it; with it 98% but 0.2 dB past the accuracy budget; README, issue 14)
     "discernible": {"initial_tiles": 7.0, "s_roi": 1.3, "levels": 2, "refine_fraction": 0.12,
                     "post_strength": 0.8, "detail_amount": 0.3, "w_content": 6.0,
                     "keep_contrast": 0.3, "w_recognisable": 0.0},
