@@ -37,6 +37,7 @@ class Live:
     def __init__(self, base: str, token: str, db: str) -> None:
         self.base, self.token, self.db = base, token, db
         self.http = self.client(token)
+        self._target_id: str | None = None
 
     def client(self, token: str | None) -> httpx.Client:
         headers = {"Authorization": f"Bearer {token}"} if token else {}
@@ -65,10 +66,15 @@ class Live:
         return team, library["id"]
 
     def target(self) -> str:
+        """The one target of these tests: 201 the first time, then 200 with the same id (the
+        same bytes uploaded again answer the earlier target)."""
         answer = self.http.post("/targets", files={"file": ("t.jpg", jpeg_bytes(99, (240, 320)),
                                                             "image/jpeg")})
-        assert answer.status_code == 201, answer.text
-        return answer.json()["id"]
+        assert answer.status_code in (200, 201), answer.text
+        if answer.status_code == 200 and self._target_id is not None:
+            assert answer.json()["id"] == self._target_id, answer.text
+        self._target_id = answer.json()["id"]
+        return self._target_id
 
     def wait_indexed(self, library: str, count: int) -> None:
         def indexed() -> bool:
