@@ -57,7 +57,7 @@ export async function deleteCollage(job, opener, { stop = () => {}, restore = ()
 function settingsMeta(job, schema) {
   const changes = changedSettings(job.params, job.preset, schema);
   return h("span", { class: "muted small settings-line", title: changesText(changes) || null, dataset: { changed: String(changes.length) } },
-    `${settingsSummary(job.params, job.preset, schema)} · ${job.params.size} px · ${job.params.levels} passes`);
+    `${settingsSummary(job.params, job.preset, schema)} · ${job.params.size} px · ${job.params.levels} ${job.params.levels === 1 ? "pass" : "passes"}`);
 }
 
 function card(job, schema, onDeleted) {
