@@ -53,7 +53,6 @@ __all__ = [
     "library_reduction",
     "match_tile",
     "match_tiles",
-    "photo_size",
     "select_placements",
 ]
 
@@ -105,17 +104,6 @@ class Candidate:
     size: tuple[int, int]
     offset: tuple[int, int]
     energy: float
-
-
-def photo_size(
-    photo_shape: tuple[int, int], bbox_shape: tuple[int, int], s_roi: float
-) -> tuple[int, int]:
-    """Size of a photo scaled for a tile (eq 4.6): long side ``s_roi * D_T``, and
-    large enough to cover the tile's bounding box in both dimensions."""
-    ph, pw = photo_shape
-    th, tw = bbox_shape
-    scale = max(s_roi * max(th, tw) / max(ph, pw), th / ph, tw / pw)
-    return max(th, math.ceil(ph * scale - 1e-6)), max(tw, math.ceil(pw * scale - 1e-6))
 
 
 #: Tile sizes are snapped to this geometric step so that tiles of a level share

@@ -16,7 +16,6 @@ from worker.engine.matching import (
     _score_pass,
     library_reduction,
     match_tile,
-    photo_size,
     select_placements,
 )
 from worker.engine.params import make_params
@@ -26,15 +25,6 @@ from worker.engine.store import Library
 
 def _photo_index(library: Library, name: str) -> int:
     return library.names.index(name)
-
-
-def test_photo_size_follows_eq_4_6_and_covers_the_tile() -> None:
-    # landscape photo, square tile: long side is s_roi * D_T
-    assert photo_size((192, 256), (100, 100), 1.5) == (113, 150)
-    # a very wide photo must still cover the tile's height
-    h, w = photo_size((64, 256), (100, 100), 1.5)
-    assert h >= 100 and w >= 100
-    assert abs(w / h - 4.0) < 0.05
 
 
 def test_score_pass_equals_brute_force_weighted_squared_error(sample_store) -> None:
