@@ -9,6 +9,8 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
+from worker.engine._checks import check_rgb
+
 # NTSC 1953 RGB -> YIQ, rows Y, I, Q.
 RGB_TO_YIQ = np.array(
     [
@@ -24,24 +26,21 @@ YIQ_TO_RGB = np.linalg.inv(RGB_TO_YIQ).astype(np.float32)
 IQ_BOUND = 0.6
 
 
-def _check_rgb(image: np.ndarray) -> np.ndarray:
-    if image.ndim != 3 or image.shape[2] != 3:
-        msg = f"expected an (M, N, 3) colour image, got shape {image.shape}"
-        raise ValueError(msg)
-    return np.ascontiguousarray(image, dtype=np.float32)
+def _as_rgb(image: np.ndarray) -> np.ndarray:
+    return np.ascontiguousarray(check_rgb(image, allow_empty=True), dtype=np.float32)
 
 
 def rgb_to_yiq(image: np.ndarray) -> np.ndarray:
     """Convert an ``(M, N, 3)`` RGB float image in [0, 1] to YIQ (float32)."""
-    return cv2.transform(_check_rgb(image), RGB_TO_YIQ)
+    return cv2.transform(_as_rgb(image), RGB_TO_YIQ)
 
 
 def yiq_to_rgb(image: np.ndarray) -> np.ndarray:
     """Convert an ``(M, N, 3)`` YIQ float image back to RGB (float32, not clipped)."""
-    return cv2.transform(_check_rgb(image), YIQ_TO_RGB)
+    return cv2.transform(_as_rgb(image), YIQ_TO_RGB)
 
 
 def luminance(image: np.ndarray) -> np.ndarray:
     """The Y channel of an ``(M, N, 3)`` RGB float image, shape ``(M, N)``."""
-    rgb = _check_rgb(image)
+    rgb = _as_rgb(image)
     return (rgb @ RGB_TO_YIQ[0]).astype(np.float32)

@@ -27,6 +27,7 @@ from worker.engine._checks import (
     check_image_2d,
     check_labels,
     check_placements,
+    check_radii,
     clip_box,
 )
 from worker.engine.features import gaussian_blur
@@ -63,15 +64,6 @@ class TileWeight(NamedTuple):
 
 
 # --------------------------------------------------------------------------- validation
-
-
-def _check_radii(radii: Sequence[float]) -> np.ndarray:
-    """Feather radii as a sorted array of distinct finite values > 0."""
-    radii_array = np.asarray(radii, dtype=np.float64).ravel()
-    if radii_array.size == 0 or not np.all(np.isfinite(radii_array)) or np.any(radii_array <= 0):
-        msg = f"radii must be one or more finite values > 0, got {list(np.ravel(radii))}"
-        raise ValueError(msg)
-    return np.unique(radii_array)
 
 
 # --------------------------------------------------------------------------- feathering
@@ -144,7 +136,7 @@ def feather_weights(
     if strength.shape != labels.shape:
         msg = f"strength must have shape {labels.shape} (labels), got {strength.shape}"
         raise ValueError(msg)
-    radii_array = _check_radii(radii)
+    radii_array = check_radii(radii)
     largest = float(radii_array[-1])
     spread = largest / 2.0 if spread is None else spread
     if not spread >= 0:
@@ -285,7 +277,7 @@ def composite(
     if strength.shape != shape:
         msg = f"strength must have shape {shape} (canvas), got {strength.shape}"
         raise ValueError(msg)
-    _check_radii(radii)
+    check_radii(radii)
     if spread is not None and not spread >= 0:
         msg = f"spread must be >= 0, got {spread}"
         raise ValueError(msg)

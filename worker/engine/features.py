@@ -20,6 +20,8 @@ from collections.abc import Sequence
 import cv2
 import numpy as np
 
+from worker.engine._checks import check_image_2d, check_non_negative
+
 __all__ = [
     "corner_map",
     "edge_maps",
@@ -30,22 +32,6 @@ __all__ = [
     "texture_contrast",
     "texture_contrast_multiscale",
 ]
-
-
-def _check_2d(image: np.ndarray, name: str = "image") -> np.ndarray:
-    if image.ndim != 2:
-        msg = f"{name} must be a 2-D (M, N) array, got shape {image.shape}"
-        raise ValueError(msg)
-    if image.size == 0:
-        msg = f"{name} is empty"
-        raise ValueError(msg)
-    return np.asarray(image, dtype=np.float32)
-
-
-def _check_radius(radius: float, name: str = "radius") -> None:
-    if not radius >= 0:
-        msg = f"{name} must be >= 0, got {radius}"
-        raise ValueError(msg)
 
 
 def median_filter(image: np.ndarray, radius: int) -> np.ndarray:
@@ -62,8 +48,8 @@ def median_filter(image: np.ndarray, radius: int) -> np.ndarray:
     -------
     (M, N) float32 ndarray
     """
-    image = _check_2d(image)
-    _check_radius(radius)
+    image = check_image_2d(image, "image", np.float32)
+    check_non_negative(radius, "radius")
     radius = int(radius)
     if radius == 0:
         return image.copy()
@@ -83,8 +69,8 @@ def median_filter(image: np.ndarray, radius: int) -> np.ndarray:
 
 def gaussian_blur(image: np.ndarray, radius: float) -> np.ndarray:
     """Normalised Gaussian blur ``G_r * image`` with ``sigma = radius / 2``."""
-    image = _check_2d(image)
-    _check_radius(radius)
+    image = check_image_2d(image, "image", np.float32)
+    check_non_negative(radius, "radius")
     if radius == 0:
         return image.copy()
     sigma = radius / 2.0
@@ -101,8 +87,8 @@ def texture_contrast(image: np.ndarray, radius: int, *, iterations: int = 1) -> 
     histogram of ``I`` is folded ``n`` times about its local median (eq 3.4)
     before the final median, which lowers the magnitude of the term.
     """
-    image = _check_2d(image)
-    _check_radius(radius)
+    image = check_image_2d(image, "image", np.float32)
+    check_non_negative(radius, "radius")
     if iterations < 1:
         msg = f"iterations must be >= 1, got {iterations}"
         raise ValueError(msg)
@@ -119,7 +105,7 @@ def texture_contrast_multiscale(image: np.ndarray, radius: int, *, terms: int = 
     folds the image ``n + 1`` times at radius ``r / 2^n`` (at least 1). Finer
     terms are smaller but sharper, so corners of textured regions fill in.
     """
-    image = _check_2d(image)
+    image = check_image_2d(image, "image", np.float32)
     if radius < 1:
         msg = f"radius must be >= 1, got {radius}"
         raise ValueError(msg)
@@ -150,8 +136,8 @@ def corner_map(
     Iteration stops once the local median is below ``tolerance`` (relative to
     the input's range) on 99% of the pixels, or after ``max_iterations``.
     """
-    image = _check_2d(image)
-    _check_radius(radius)
+    image = check_image_2d(image, "image", np.float32)
+    check_non_negative(radius, "radius")
     if max_iterations < 1:
         msg = f"max_iterations must be >= 1, got {max_iterations}"
         raise ValueError(msg)
@@ -174,7 +160,7 @@ def gradient_magnitude(image: np.ndarray, radius: float) -> np.ndarray:
     Normalised by ``sigma * sqrt(2 pi)`` so that an ideal step of height ``h``
     gives a peak of ``h`` at every scale; clipped to [0, 1].
     """
-    image = _check_2d(image)
+    image = check_image_2d(image, "image", np.float32)
     if radius <= 0:
         msg = f"radius must be > 0, got {radius}"
         raise ValueError(msg)
@@ -220,7 +206,7 @@ def edge_maps(
     (S, M, N) float32 ndarray
         ``F`` per scale, in ``[c, 1]``: low on strong step edges, ~1 elsewhere.
     """
-    image = _check_2d(image)
+    image = check_image_2d(image, "image", np.float32)
     if len(radii) == 0:
         msg = "radii must name at least one scale"
         raise ValueError(msg)
@@ -255,7 +241,7 @@ def salience_map(
     pixels do not flatten the map), clipped to [0, 1], optionally smoothed
     with ``G_smooth`` (default ``radius``), and mapped to ``floor + (1 - floor) S``.
     """
-    image = _check_2d(image)
+    image = check_image_2d(image, "image", np.float32)
     if not 0.0 <= floor <= 1.0:
         msg = f"floor must be in [0, 1], got {floor}"
         raise ValueError(msg)

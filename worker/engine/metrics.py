@@ -28,6 +28,7 @@ from scipy.spatial.distance import pdist
 from skimage.color import deltaE_ciede2000, rgb2lab
 from skimage.metrics import structural_similarity
 
+from worker.engine._checks import check_labels, check_non_negative, check_rgb_pair
 from worker.engine.color import luminance
 
 __all__ = [
@@ -59,47 +60,6 @@ _SSIM_C2 = 0.03**2
 _SSIM_CROP = 3
 # Viewing fraction of the colour difference reported by accuracy_at_distance.
 _CIEDE_FRACTION = 0.02
-
-
-def _check_rgb(image: np.ndarray, name: str) -> None:
-    if image.ndim != 3 or image.shape[2] != 3:
-        msg = f"{name} must be an (M, N, 3) RGB image, got shape {image.shape}"
-        raise ValueError(msg)
-    if image.shape[0] == 0 or image.shape[1] == 0:
-        msg = f"{name} is empty"
-        raise ValueError(msg)
-
-
-def _check_pair(first: np.ndarray, second: np.ndarray, names: tuple[str, str]) -> None:
-    _check_rgb(first, names[0])
-    _check_rgb(second, names[1])
-    if first.shape != second.shape:
-        msg = (
-            f"{names[0]} and {names[1]} must have the same shape, "
-            f"got {first.shape} and {second.shape}"
-        )
-        raise ValueError(msg)
-
-
-def _check_labels(labels: np.ndarray, shape: tuple[int, ...] | None = None) -> None:
-    if labels.ndim != 2 or labels.size == 0:
-        msg = f"labels must be a non-empty (H, W) array, got shape {labels.shape}"
-        raise ValueError(msg)
-    if not np.issubdtype(labels.dtype, np.integer):
-        msg = f"labels must be integers, got dtype {labels.dtype}"
-        raise ValueError(msg)
-    if labels.min() < 0:
-        msg = f"labels must be >= 0, got minimum {labels.min()}"
-        raise ValueError(msg)
-    if shape is not None and labels.shape != shape:
-        msg = f"labels must have shape {shape}, got {labels.shape}"
-        raise ValueError(msg)
-
-
-def _check_fraction(fraction: float) -> None:
-    if not (np.isfinite(fraction) and fraction >= 0):
-        msg = f"fraction must be a finite number >= 0, got {fraction}"
-        raise ValueError(msg)
 
 
 def _sigma(shape: tuple[int, ...], fraction: float) -> float:
@@ -303,7 +263,7 @@ def viewing_blur(image: np.ndarray, fraction: float) -> np.ndarray:
     if image.ndim not in (2, 3) or image.shape[0] == 0 or image.shape[1] == 0:
         msg = f"image must be a non-empty (M, N) or (M, N, C) array, got shape {image.shape}"
         raise ValueError(msg)
-    _check_fraction(fraction)
+    check_non_negative(fraction, "fraction")
     return _blur(image, fraction)
 
 
@@ -382,12 +342,12 @@ def accuracy_at_distance(
         capped at 100 dB (MSE floored at 1e-10), so identical images give
         100.0 rather than inf and the dictionary stays strict JSON.
     """
-    _check_pair(collage, target, ("collage", "target"))
+    check_rgb_pair(collage, target, ("collage", "target"))
     if len(fractions) == 0:
         msg = "fractions must name at least one viewing fraction"
         raise ValueError(msg)
     for fraction in fractions:
-        _check_fraction(fraction)
+        check_non_negative(fraction, "fraction")
 
     # The blur is linear, so the luminance of the blurred colour image (needed anyway for
     # the colour difference) is the blurred luminance; other fractions blur Y only.
@@ -436,7 +396,7 @@ def tile_statistics(labels: np.ndarray, photo_ids: np.ndarray) -> dict[str, Any]
         distance between the centroids (row, col) of two non-empty tiles
         sharing a photo, or ``None`` if no photo repeats.
     """
-    _check_labels(labels)
+    check_labels(labels, non_negative=True)
     photo_ids = np.asarray(photo_ids)
     if photo_ids.ndim != 1 or photo_ids.size == 0:
         msg = f"photo_ids must be a non-empty (K,) array, got shape {photo_ids.shape}"
@@ -538,8 +498,8 @@ def detail_correlation(
 def _detail_moments(result: np.ndarray, source_rendering: np.ndarray, labels: np.ndarray,
                     sigma: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """:func:`_tile_moments` of the two renderings' high-pass luminance (validated)."""
-    _check_pair(result, source_rendering, ("result", "source_rendering"))
-    _check_labels(labels, result.shape[:2])
+    check_rgb_pair(result, source_rendering, ("result", "source_rendering"))
+    check_labels(labels, shape=result.shape[:2], non_negative=True)
     if not (np.isfinite(sigma) and sigma > 0):
         msg = f"sigma must be a finite number > 0, got {sigma}"
         raise ValueError(msg)
@@ -639,10 +599,10 @@ def collage_metrics(
         ``area_mean`` (area-weighted, each tile's share capped at 1) and
         ``area_share_half_kept`` (share of the area in tiles keeping at least half).
     """
-    _check_pair(result, target, ("result", "target"))
-    _check_labels(labels, result.shape[:2])
+    check_rgb_pair(result, target, ("result", "target"))
+    check_labels(labels, shape=result.shape[:2], non_negative=True)
     if uncorrected is not None:
-        _check_pair(result, uncorrected, ("result", "uncorrected"))
+        check_rgb_pair(result, uncorrected, ("result", "uncorrected"))
 
     metrics: dict[str, Any] = {
         "accuracy": accuracy_at_distance(result, target),
@@ -698,7 +658,7 @@ def discernibility_shares(
         share of the collage's area in that level's tiles), so that the sum over the
         levels of ``area_share * collage_share`` is the collage's ``area_share``.
     """
-    _check_labels(labels)
+    check_labels(labels, non_negative=True)
     recognised = np.asarray(recognised, dtype=bool)
     levels = np.asarray(levels)
     count = recognised.size

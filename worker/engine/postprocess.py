@@ -60,6 +60,14 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
+from worker.engine._checks import (
+    check_float_rgb,
+    check_float_rgb_pair,
+    check_non_negative,
+    check_positive,
+    check_texture_radius,
+    check_unit,
+)
 from worker.engine.color import luminance, rgb_to_yiq
 from worker.engine.features import median_filter, texture_contrast
 
@@ -78,57 +86,6 @@ _TAU_FLOOR = 0.02
 # Domain-transform iterations (3 is the authors' recommendation).
 _DT_ITERATIONS = 3
 _DEFAULT_RANGE_SIGMA = 0.1
-
-
-def _check_image(image: np.ndarray, name: str) -> np.ndarray:
-    if image.ndim != 3 or image.shape[2] != 3:
-        msg = f"{name} must be an (M, N, 3) RGB image, got shape {image.shape}"
-        raise ValueError(msg)
-    if image.shape[0] < 2 or image.shape[1] < 2:
-        msg = f"{name} must be at least 2 x 2 pixels, got shape {image.shape}"
-        raise ValueError(msg)
-    if not np.issubdtype(image.dtype, np.floating):
-        msg = f"{name} must be a float image in [0, 1], got dtype {image.dtype}"
-        raise ValueError(msg)
-    if not np.isfinite(image).all():
-        msg = f"{name} contains NaN or infinite values"
-        raise ValueError(msg)
-    return np.ascontiguousarray(image, dtype=np.float32)
-
-
-def _check_same_shape(first: np.ndarray, second: np.ndarray, names: tuple[str, str]) -> None:
-    if first.shape != second.shape:
-        msg = (
-            f"{names[0]} and {names[1]} must have the same shape, "
-            f"got {first.shape} and {second.shape}"
-        )
-        raise ValueError(msg)
-
-
-def _check_positive(value: float, name: str) -> None:
-    if not (np.isfinite(value) and value > 0):
-        msg = f"{name} must be a finite number > 0, got {value!r}"
-        raise ValueError(msg)
-
-
-def _check_non_negative(value: float, name: str) -> None:
-    if not (np.isfinite(value) and value >= 0):
-        msg = f"{name} must be a finite number >= 0, got {value!r}"
-        raise ValueError(msg)
-
-
-def _check_unit(value: float, name: str) -> None:
-    if not 0.0 <= value <= 1.0:
-        msg = f"{name} must be in [0, 1], got {value!r}"
-        raise ValueError(msg)
-
-
-def _check_texture_radius(texture_radius: int | None) -> None:
-    if texture_radius is not None and not (
-        isinstance(texture_radius, int | np.integer) and texture_radius >= 1
-    ):
-        msg = f"texture_radius must be an integer >= 1 or None, got {texture_radius!r}"
-        raise ValueError(msg)
 
 
 def _texture_weight(y: np.ndarray, radius: int) -> np.ndarray:
@@ -213,10 +170,10 @@ def texture_simplify(
     (M, N, 3) float32 ndarray
         ``C_B``; the detail layer is ``C_D = image - C_B``.
     """
-    collage = _check_image(image, "image")
-    _check_positive(radius, "radius")
-    _check_positive(range_sigma, "range_sigma")
-    _check_texture_radius(texture_radius)
+    collage = check_float_rgb(image, "image")
+    check_positive(radius, "radius")
+    check_positive(range_sigma, "range_sigma")
+    check_texture_radius(texture_radius)
     if texture_radius is None:
         texture_radius = max(2, round(radius / 8))
 
@@ -264,11 +221,9 @@ def new_base(
     -------
     (M, N, 3) float32 ndarray
     """
-    target_rgb = _check_image(target, "target")
-    base = _check_image(collage_base, "collage_base")
-    _check_same_shape(target_rgb, base, ("target", "collage_base"))
-    _check_positive(radius, "radius")
-    _check_positive(range_sigma, "range_sigma")
+    target_rgb, base = check_float_rgb_pair(target, collage_base, ("target", "collage_base"))
+    check_positive(radius, "radius")
+    check_positive(range_sigma, "range_sigma")
     box_radius = max(1, round(radius / 2.0))
     return cv2.ximgproc.guidedFilter(rgb_to_yiq(base), target_rgb, box_radius, range_sigma**2)
 
@@ -331,13 +286,11 @@ def detail_enhancement(
         A luminance-only detail: the three channels are equal, so adding it
         changes Y and leaves I and Q unchanged.
     """
-    target_rgb = _check_image(target, "target")
-    collage_rgb = _check_image(collage, "collage")
-    _check_same_shape(target_rgb, collage_rgb, ("target", "collage"))
-    _check_positive(radius_small, "radius_small")
-    _check_non_negative(amount, "amount")
-    _check_positive(range_sigma, "range_sigma")
-    _check_texture_radius(texture_radius)
+    target_rgb, collage_rgb = check_float_rgb_pair(target, collage, ("target", "collage"))
+    check_positive(radius_small, "radius_small")
+    check_non_negative(amount, "amount")
+    check_positive(range_sigma, "range_sigma")
+    check_texture_radius(texture_radius)
     if texture_radius is None:
         texture_radius = max(2, round(radius_small))
 
@@ -406,17 +359,15 @@ def postprocess(
     (M, N, 3) ndarray
         Of the collage's float dtype, in [0, 1]. Computed in float32.
     """
-    collage_rgb = _check_image(collage, "collage")
-    target_rgb = _check_image(target, "target")
-    _check_same_shape(collage, target, ("collage", "target"))
-    _check_positive(scale, "scale")
-    _check_unit(strength, "strength")
-    _check_unit(base_blend, "base_blend")
-    _check_non_negative(detail_amount, "detail_amount")
+    collage_rgb, target_rgb = check_float_rgb_pair(collage, target, ("collage", "target"))
+    check_positive(scale, "scale")
+    check_unit(strength, "strength")
+    check_unit(base_blend, "base_blend")
+    check_non_negative(detail_amount, "detail_amount")
     if detail_radius is not None:
-        _check_positive(detail_radius, "detail_radius")
-    _check_positive(range_sigma, "range_sigma")
-    _check_unit(keep_contrast, "keep_contrast")
+        check_positive(detail_radius, "detail_radius")
+    check_positive(range_sigma, "range_sigma")
+    check_unit(keep_contrast, "keep_contrast")
     if strength == 0:
         return collage.copy()
     if detail_radius is None:

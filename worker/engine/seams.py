@@ -26,10 +26,13 @@ from scipy.sparse import csr_array
 from scipy.sparse.csgraph import dijkstra
 
 from worker.engine._checks import (
+    check_count,
     check_finite_real,
     check_image_2d,
     check_labels,
+    check_non_negative,
     check_placements,
+    check_regions,
     clip_box,
 )
 from worker.engine.color import luminance
@@ -65,13 +68,6 @@ def photo_bboxes(photos: Sequence[np.ndarray], offsets: np.ndarray) -> np.ndarra
 
 
 # --------------------------------------------------------------------------- edge weights
-
-
-def _check_count(value: int, name: str) -> int:
-    if isinstance(value, bool) or int(value) != value or value < 1:
-        msg = f"{name} must be an integer >= 1, got {value!r}"
-        raise ValueError(msg)
-    return int(value)
 
 
 def _scale_context(level: int, corner_radius: int) -> int:
@@ -209,9 +205,9 @@ def edge_weight(
     """
     luma = check_image_2d(luma, "luma")
     check_finite_real(luma, "luma")
-    scales = _check_count(scales, "scales")
-    corner_radius = _check_count(corner_radius, "corner_radius")
-    corner_iterations = _check_count(corner_iterations, "corner_iterations")
+    scales = check_count(scales, "scales")
+    corner_radius = check_count(corner_radius, "corner_radius")
+    corner_iterations = check_count(corner_iterations, "corner_iterations")
     image = np.ascontiguousarray(luma, dtype=np.float32)
     box = (0, 0, image.shape[0], image.shape[1])
     return _edge_weight_box(image, box, scales, corner_radius, corner_iterations)
@@ -250,9 +246,7 @@ def boundary_proximity(labels: np.ndarray, *, radius: float) -> np.ndarray:
         ``v`` in [0, 1], 1 on tile boundaries (all zeros for a single tile).
     """
     labels = check_labels(labels)
-    if not radius >= 0:
-        msg = f"radius must be >= 0, got {radius}"
-        raise ValueError(msg)
+    check_non_negative(radius, "radius")
     boundary = np.zeros(labels.shape, dtype=bool)
     vertical = labels[1:, :] != labels[:-1, :]
     horizontal = labels[:, 1:] != labels[:, :-1]
@@ -265,21 +259,6 @@ def boundary_proximity(labels: np.ndarray, *, radius: float) -> np.ndarray:
         return marks
     blurred = gaussian_blur(marks, radius) * np.float32(1.0 / _line_peak(radius))
     return np.clip(blurred, 0.0, 1.0)
-
-
-def _check_regions(regions: Sequence[Sequence[int]] | np.ndarray, count: int) -> np.ndarray:
-    boxes = np.asarray(regions)
-    if count == 0 and boxes.size == 0:
-        return np.zeros((0, 4), dtype=np.int64)
-    if boxes.shape != (count, 4):
-        msg = f"regions must have shape ({count}, 4) (one box per photo), got {boxes.shape}"
-        raise ValueError(msg)
-    if boxes.dtype.kind not in "biuf" or (
-        boxes.size and not (np.all(np.isfinite(boxes)) and np.array_equal(boxes, np.round(boxes)))
-    ):
-        msg = "regions must be integer (r0, c0, r1, c1) boxes"
-        raise ValueError(msg)
-    return boxes.astype(np.int64)
 
 
 def combined_edge_weight(
@@ -351,10 +330,10 @@ def combined_edge_weight(
         if proximity.shape != shape:
             msg = f"proximity must have shape {shape} (labels_shape), got {proximity.shape}"
             raise ValueError(msg)
-    scales = _check_count(scales, "scales")
-    corner_radius = _check_count(corner_radius, "corner_radius")
-    corner_iterations = _check_count(corner_iterations, "corner_iterations")
-    boxes = None if regions is None else _check_regions(regions, len(photos))
+    scales = check_count(scales, "scales")
+    corner_radius = check_count(corner_radius, "corner_radius")
+    corner_iterations = check_count(corner_iterations, "corner_iterations")
+    boxes = None if regions is None else check_regions(regions, len(photos))
     # Context kept around the wanted part so that blurs and medians see real content.
     margin = _scale_context(scales - 1, corner_radius)
     coarsest = 2 ** (scales - 1)
