@@ -320,7 +320,7 @@ def dev_inputs(args: argparse.Namespace, script: str) -> tuple[dict[str, Path], 
     ``args.targets``; both empty, with a line on stderr, when they are missing or too few
     (the benchmark is then skipped, not failed)."""
     from worker.engine.index import find_images
-    from worker.engine.pipeline import MIN_LIBRARY_PHOTOS
+    from worker.engine.params import MIN_LIBRARY_PHOTOS
 
     missing = [str(p) for p in (args.photos, args.targets) if not p.is_dir()]
     if missing:

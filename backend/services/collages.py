@@ -23,9 +23,15 @@ from backend.services.access import Action, Principal
 from backend.services.errors import Conflict, InvalidInput, NotFound
 from backend.services.job_lease import mark_finished, now
 from backend.settings import Settings
-from worker.engine.params import PRESETS, Params, json_schema, library_size_problem, make_params
+from worker.engine.params import (
+    MIN_LIBRARY_PHOTOS,
+    Params,
+    UnknownPresetError,
+    json_schema,
+    library_size_problem,
+    make_params,
+)
 
-MIN_PHOTOS = 2
 _PARAMETER = re.compile(r"parameter '(\w+)'")
 
 
@@ -39,11 +45,11 @@ def parameter_schema() -> dict[str, Any]:
 
 def validate_params(values: Mapping[str, Any] | None, preset: str) -> dict[str, Any]:
     """Validated engine parameters as a dict; :class:`InvalidInput` names the parameter."""
-    if preset not in PRESETS:
-        msg = f"unknown preset {preset!r}; choose one of {', '.join(PRESETS)}"
-        raise InvalidInput(msg, code="invalid_preset", details={"parameter": "preset"})
     try:
         return make_params(dict(values or {}), preset=preset).to_dict()
+    except UnknownPresetError as exc:
+        raise InvalidInput(str(exc), code="invalid_preset",
+                           details={"parameter": "preset"}) from None
     except ValueError as exc:
         found = _PARAMETER.search(str(exc))
         details = {"parameter": found.group(1)} if found else {}
@@ -73,9 +79,9 @@ def create_collage(session: Session, principal: Principal, settings: Settings,
         Photo.library_id == library.id, Photo.state == PhotoState.INDEXED)) or 0
     pending = session.scalar(sa.select(sa.func.count()).where(
         Photo.library_id == library.id, Photo.state == PhotoState.PENDING)) or 0
-    if indexed + pending < MIN_PHOTOS:
+    if indexed + pending < MIN_LIBRARY_PHOTOS:
         msg = (f"library {library.name!r} has {indexed} indexed photo(s); a collage needs at "
-               f"least {MIN_PHOTOS}: upload more photos first")
+               f"least {MIN_LIBRARY_PHOTOS}: upload more photos first")
         raise Conflict(msg, code="library_too_small", details={"field": "library_id"})
     problem = library_size_problem(Params(**params), (target.height, target.width),
                                    indexed + pending)

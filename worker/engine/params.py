@@ -18,8 +18,16 @@ from typing import Any
 
 from .tiling import tile_counts
 
-__all__ = ["PRESETS", "Params", "json_schema", "library_size_problem", "make_params",
-           "planned_tiles", "use_limit", "working_shape"]
+__all__ = ["MIN_LIBRARY_PHOTOS", "PRESETS", "Params", "UnknownPresetError", "json_schema",
+           "library_size_problem", "make_params", "planned_tiles", "use_limit",
+           "working_shape"]
+
+#: A collage needs at least this many indexed photos.
+MIN_LIBRARY_PHOTOS = 2
+
+
+class UnknownPresetError(ValueError):
+    """The preset named is not one of :data:`PRESETS` (the message lists them)."""
 
 
 def _p(default: float | int, lo: float | int, hi: float | int, doc: str, group: str, *,
@@ -279,7 +287,7 @@ def make_params(values: Mapping[str, Any] | None = None, *, preset: str = "balan
     """
     if preset not in PRESETS:
         msg = f"unknown preset {preset!r}; choose one of {', '.join(PRESETS)}"
-        raise ValueError(msg)
+        raise UnknownPresetError(msg)
     fields = {f.name: f for f in dataclasses.fields(Params)}
     merged: dict[str, Any] = dict(PRESETS[preset])
     for name, value in (values or {}).items():

@@ -37,11 +37,10 @@ from .matching import (
     match_tiles,
     select_placements,
 )
-from .params import Params, library_size_problem, use_limit, working_shape
+from .params import MIN_LIBRARY_PHOTOS, Params, library_size_problem, use_limit, working_shape
 from .plan import PlacedTile, collage_plan
 
 __all__ = [
-    "MIN_LIBRARY_PHOTOS",
     "Event",
     "Finished",
     "PassDone",
@@ -56,8 +55,6 @@ __all__ = [
     "target_features",
 ]
 
-#: A collage needs at least this many indexed photos.
-MIN_LIBRARY_PHOTOS = 2
 #: Texture contrast radius at the matching resolutions (the index uses the same).
 TAU_RADIUS = 2
 #: Path-cost regions are solved at 1/2 per side: 4x fewer Dijkstra nodes, seams

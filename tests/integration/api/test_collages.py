@@ -69,7 +69,9 @@ def test_invalid_parameters_name_the_parameter(client: TestClient, photos_upload
     unknown = post_collage(client, photos_uploaded, params={"colour": 1})
     assert unknown.status_code == 422 and "colour" in error_of(unknown)["message"]
     preset = post_collage(client, photos_uploaded, preset="best")
+    assert preset.status_code == 422 and error_of(preset)["code"] == "invalid_preset"
     assert error_of(preset)["details"]["parameter"] == "preset"
+    assert error_of(preset)["message"].startswith("unknown preset 'best'; choose one of ")
     bad_json = client.post("/collages", data={"library_id": photos_uploaded, "params": "{"},
                            files={"target": ("t.jpg", jpeg_bytes(1), "image/jpeg")})
     assert bad_json.status_code == 422 and error_of(bad_json)["details"]["field"] == "params"
