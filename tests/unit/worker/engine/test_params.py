@@ -7,18 +7,33 @@ import json
 
 import pytest
 
-from worker.engine.params import PRESETS, Params, json_schema, make_params
+from worker.engine.params import PRESETS, Params, UnknownPresetError, json_schema, make_params
 
 
-def test_defaults_are_the_thesis_values_and_valid() -> None:
-    params = Params().validate()
-    assert params.levels == 3
-    assert params.initial_tiles == 10
-    assert params.lloyd_iterations == 7
-    assert params.s_roi == 1.5
-    assert (params.w_luminance, params.w_chroma, params.w_texture) == (1.0, 0.5, 0.0)
-    assert (params.reduction_coarse, params.reduction_fine) == (0.33, 0.06)
-    assert params.refine_fraction == 0.25
+def test_a_preset_overrides_the_defaults_it_names_and_no_others() -> None:
+    defaults = Params()
+    for name, overrides in PRESETS.items():
+        params = make_params(preset=name)
+        for f in dataclasses.fields(Params):
+            expected = overrides.get(f.name, getattr(defaults, f.name))
+            assert getattr(params, f.name) == expected, (name, f.name)
+        # the caller's values win over the preset's, the preset's others stay
+        changed = make_params({"s_roi": 2.5, "levels": 1}, preset=name)
+        assert (changed.s_roi, changed.levels) == (2.5, 1)
+        assert changed.refine_fraction == params.refine_fraction
+
+
+def test_presets_are_held_to_the_ranges(monkeypatch: pytest.MonkeyPatch) -> None:
+    for f in dataclasses.fields(Params):
+        lo, hi = f.metadata["min"], f.metadata["max"]
+        for name, overrides in PRESETS.items():
+            assert lo <= overrides.get(f.name, getattr(Params(), f.name)) <= hi, (name, f.name)
+    monkeypatch.setitem(PRESETS, "too_wide", {"s_roi": 9.0})
+    with pytest.raises(ValueError, match=r"'s_roi' = 9.0 is out of range \[1.0, 3.0\]"):
+        make_params(preset="too_wide")
+    monkeypatch.setitem(PRESETS, "inverted", {"reduction_coarse": 0.05, "reduction_fine": 0.06})
+    with pytest.raises(ValueError, match="'reduction_fine' = 0.06 must not exceed"):
+        make_params(preset="inverted")
 
 
 @pytest.mark.parametrize(
@@ -38,16 +53,30 @@ def test_invalid_values_name_the_parameter_and_range(name, value, fragment) -> N
 
 
 def test_unknown_parameter_and_preset_are_refused() -> None:
-    with pytest.raises(ValueError, match="unknown parameter 'tiles_per_level'"):
+    with pytest.raises(ValueError, match="unknown parameter 'tiles_per_level'") as info:
         make_params({"tiles_per_level": 3})
-    with pytest.raises(ValueError, match="unknown preset 'fast'"):
+    assert "initial_tiles" in str(info.value)  # the known names are listed
+    with pytest.raises(UnknownPresetError, match="unknown preset 'fast'") as preset:
         make_params(preset="fast")
+    assert isinstance(preset.value, ValueError)
+    assert str(preset.value).endswith("choose one of " + ", ".join(PRESETS))
 
 
 def test_strings_from_the_command_line_are_parsed() -> None:
-    params = make_params({"s_roi": "2", "levels": "2"})
+    params = make_params({"s_roi": "2", "levels": "2", "refine_fraction": "0.1",
+                          "w_texture": "1e-1"})
     assert params.s_roi == 2.0 and isinstance(params.s_roi, float)
-    assert params.levels == 2
+    assert params.levels == 2 and isinstance(params.levels, int)
+    assert params.refine_fraction == 0.1 and params.w_texture == 0.1
+    assert make_params({"levels": 3}).initial_tiles == 10.0  # ints become floats
+    assert isinstance(make_params({"initial_tiles": 12}).initial_tiles, float)
+    for value, fragment in [("2.5", "'levels' must be a whole number"),
+                            ("true", "'levels' must be a number"),
+                            ("two", "'levels' must be a number, got 'two'"),
+                            ("9", "'levels' = 9 is out of range [1, 5]")]:
+        with pytest.raises(ValueError, match="parameter") as info:
+            make_params({"levels": value})
+        assert fragment in str(info.value), value
 
 
 def test_presets_span_the_accuracy_discernibility_axis() -> None:
@@ -57,9 +86,15 @@ def test_presets_span_the_accuracy_discernibility_axis() -> None:
     assert discernible.initial_tiles < Params().initial_tiles < accurate.initial_tiles
 
 
-def test_params_are_frozen() -> None:
-    with pytest.raises(dataclasses.FrozenInstanceError):
-        Params().s_roi = 2.0  # type: ignore[misc]
+def test_replace_validates_the_copy_and_leaves_the_original() -> None:
+    params = make_params(preset="accurate")
+    wider = params.replace(s_roi=2.5)
+    assert wider.s_roi == 2.5 and params.s_roi == 2.0
+    assert wider.replace(s_roi=params.s_roi) == params
+    with pytest.raises(ValueError, match=r"'s_roi' = 9.0 is out of range \[1.0, 3.0\]"):
+        params.replace(s_roi=9)
+    with pytest.raises(ValueError, match="unknown parameter 'colour'"):
+        params.replace(colour=1)
 
 
 def test_json_schema_describes_every_field() -> None:
