@@ -31,15 +31,37 @@ def test_events_stream_passes_then_finishes(events) -> None:
     kinds = [e.type for e in events]
     assert kinds[0] == "stage" and kinds[-1] == "done"
     passes = [e for e in events if e.type == "pass"]
-    assert [p.level for p in passes] == list(range(len(passes)))
-    assert 1 <= len(passes) <= 2
+    assert [p.level for p in passes] == list(range(PARAMS["levels"]))  # no level skipped
     first = passes[0]
     assert first.collage.shape == (256, 256, 3)
     assert first.error_map.shape == (256, 256)
-    if len(passes) == 2:
-        assert first.active_overlay is not None and first.next_active == passes[1].n_active
+    assert first.active_overlay is not None and first.next_active == passes[1].n_active
+    assert passes[-1].active_overlay is None and passes[-1].next_active == 0
     progress = [e for e in events if e.type == "progress"]
     assert progress and all(0 <= e.done <= e.total for e in progress)
+
+
+def test_every_level_refines_its_worst_tiles_and_the_error_drops(sample_store: Path,
+                                                                 target: np.ndarray) -> None:
+    """A refinement that stopped after the first pass, refined no tile, or made the
+    collage worse fails here: each of the three levels yields its pass, level 0 matches
+    every tile, each later level the worst ``floor(refine_fraction * K)`` of its K tiles
+    (all of which have error left on this target), and the collage gets closer to the
+    target from pass to pass."""
+    params = make_params(PARAMS | {"levels": 3})
+    passes = [e for e in pipeline.iter_events(target, Library.open(sample_store), params, rng=7)
+              if e.type == "pass"]
+    assert [p.level for p in passes] == [0, 1, 2]
+    assert passes[0].n_active == passes[0].n_tiles > 0
+    for before, after in zip(passes, passes[1:], strict=False):
+        expected = int(np.floor(params.refine_fraction * after.n_tiles + 1e-9))
+        assert after.n_tiles > before.n_tiles
+        assert before.next_active == after.n_active == expected > 0, after.level
+    assert passes[-1].next_active == 0
+    errors = [float(np.mean((p.collage - target) ** 2)) for p in passes]
+    assert all(b < a for a, b in zip(errors, errors[1:], strict=False)), errors
+    psnr = [p.metrics["psnr_y"]["0.02"] for p in passes]
+    assert all(b > a for a, b in zip(psnr, psnr[1:], strict=False)), psnr
 
 
 def test_plan_describes_every_visible_tile(events) -> None:
