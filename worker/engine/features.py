@@ -20,7 +20,7 @@ from collections.abc import Sequence
 import cv2
 import numpy as np
 
-from worker.engine._checks import check_image_2d, check_non_negative
+from worker.engine._checks import check_image_2d, check_non_negative, check_unit
 
 __all__ = [
     "corner_map",
@@ -242,9 +242,7 @@ def salience_map(
     with ``G_smooth`` (default ``radius``), and mapped to ``floor + (1 - floor) S``.
     """
     image = check_image_2d(image, "image", np.float32)
-    if not 0.0 <= floor <= 1.0:
-        msg = f"floor must be in [0, 1], got {floor}"
-        raise ValueError(msg)
+    check_unit(floor, "floor")
     corners = corner_map(image, radius)
     smooth = radius if smooth is None else smooth
     if smooth > 0:

@@ -28,7 +28,7 @@ from scipy.spatial.distance import pdist
 from skimage.color import deltaE_ciede2000, rgb2lab
 from skimage.metrics import structural_similarity
 
-from worker.engine._checks import check_labels, check_non_negative, check_rgb_pair
+from worker.engine._checks import check_labels, check_non_negative, check_positive, check_rgb_pair
 from worker.engine.color import luminance
 
 __all__ = [
@@ -500,9 +500,7 @@ def _detail_moments(result: np.ndarray, source_rendering: np.ndarray, labels: np
     """:func:`_tile_moments` of the two renderings' high-pass luminance (validated)."""
     check_rgb_pair(result, source_rendering, ("result", "source_rendering"))
     check_labels(labels, shape=result.shape[:2], non_negative=True)
-    if not (np.isfinite(sigma) and sigma > 0):
-        msg = f"sigma must be a finite number > 0, got {sigma}"
-        raise ValueError(msg)
+    check_positive(sigma, "sigma")
     return _tile_moments(_high_pass(luminance(result), sigma),
                          _high_pass(luminance(source_rendering), sigma), labels)
 

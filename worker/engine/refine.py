@@ -5,6 +5,8 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
+from worker.engine._checks import check_non_negative, check_unit
+
 __all__ = ["PIXEL_SHARE", "STRUCTURE_SHARE", "error_density", "error_map", "select_active",
            "structure_sigma"]
 
@@ -61,9 +63,7 @@ def error_map(
     if salience.shape != collage_yiq.shape[:2] or edge.shape != collage_yiq.shape[:2]:
         msg = "salience and edge maps must have the collage's (M, N) shape"
         raise ValueError(msg)
-    if not (np.isfinite(structure_sigma) and structure_sigma >= 0):
-        msg = f"structure_sigma must be a finite number >= 0, got {structure_sigma}"
-        raise ValueError(msg)
+    check_non_negative(structure_sigma, "structure_sigma")
     signed = (collage_yiq - target_yiq).astype(np.float32)
     error = _weighted(np.abs(signed), w_luminance, w_chroma) * salience * edge
     if structure_sigma > 0:
@@ -97,9 +97,7 @@ def select_active(density: np.ndarray, fraction: float, *, tolerance: float = 1e
     and only tiles whose density exceeds ``tolerance``: a perfect collage
     activates none. Ties are broken by tile index.
     """
-    if not 0.0 <= fraction <= 1.0:
-        msg = f"fraction must be in [0, 1], got {fraction}"
-        raise ValueError(msg)
+    check_unit(fraction, "fraction")
     density = np.asarray(density, dtype=np.float64)
     count = int(np.floor(fraction * density.size + 1e-9))
     order = np.lexsort((np.arange(density.size), -density))[:count]

@@ -21,6 +21,8 @@ import numpy as np
 from scipy import ndimage
 from scipy.spatial import cKDTree
 
+from worker.engine._checks import check_count
+
 __all__ = ["Tiling", "centroidal_voronoi", "tile_counts"]
 
 # Reference size of the thesis's tile counts: about 10 tiles for a 640x480 target.
@@ -303,9 +305,7 @@ def tile_counts(
     if not growth >= 1:
         msg = f"growth must be >= 1, got {growth}"
         raise ValueError(msg)
-    if isinstance(levels, bool) or int(levels) != levels or levels < 1:
-        msg = f"levels must be an integer >= 1, got {levels!r}"
-        raise ValueError(msg)
+    check_count(levels, "levels")
     pixels = int(shape[0]) * int(shape[1])
     first = max(1, round(initial_tiles * pixels / _REFERENCE_PIXELS))
     return [min(pixels, max(1, round(first * growth**level))) for level in range(int(levels))]
