@@ -21,6 +21,15 @@ class _Event(BaseModel):
     model_config = {"extra": "forbid"}
 
 
+class _Progressing(_Event):
+    """An event of a running job: its progress and the time it still needs."""
+
+    percent: float = Field(description="Overall progress of the job, 0-100.")
+    eta_seconds: float | None = Field(None, description="About how many seconds the job "
+                                      "still needs, from the stage times measured so far "
+                                      "(and recent collages'); null until it can tell.")
+
+
 class StateEvent(_Event):
     """The job changed state."""
 
@@ -30,7 +39,7 @@ class StateEvent(_Event):
                          "more once a lost worker's job is taken over).")
 
 
-class StageEvent(_Event):
+class StageEvent(_Progressing):
     """A stage of the job started."""
 
     type: Literal["stage"] = "stage"
@@ -38,13 +47,9 @@ class StageEvent(_Event):
                        "``features``, ``tiling``, ``matching``, ``compositing``, "
                        "``postprocess`` or ``metrics``.")
     level: int | None = Field(None, description="The pass it belongs to (0-based), if any.")
-    percent: float = Field(description="Overall progress of the job, 0-100.")
-    eta_seconds: float | None = Field(None, description="About how many seconds the job "
-                                      "still needs, from the stage times measured so far "
-                                      "(and recent collages'); null until it can tell.")
 
 
-class ProgressEvent(_Event):
+class ProgressEvent(_Progressing):
     """Progress within a stage (the tiles matched so far)."""
 
     type: Literal["progress"] = "progress"
@@ -52,13 +57,9 @@ class ProgressEvent(_Event):
     level: int | None = Field(None, description="The pass (0-based), if any.")
     done: int = Field(description="Items done so far.")
     total: int = Field(description="Items in the stage.")
-    percent: float = Field(description="Overall progress of the job, 0-100.")
-    eta_seconds: float | None = Field(None, description="About how many seconds the job "
-                                      "still needs, from the stage times measured so far "
-                                      "(and recent collages'); null until it can tell.")
 
 
-class PassEvent(_Event):
+class PassEvent(_Progressing):
     """A pass is finished and its images can be fetched."""
 
     type: Literal["pass"] = "pass"
@@ -73,10 +74,6 @@ class PassEvent(_Event):
     urls: dict[str, str] = Field(description="PNG URLs: ``collage``, ``error`` (its error "
                                  "map) and, but after the last pass, ``tiles`` (the tiles the "
                                  "next pass refines, outlined).")
-    percent: float = Field(description="Overall progress of the job, 0-100.")
-    eta_seconds: float | None = Field(None, description="About how many seconds the job "
-                                      "still needs, from the stage times measured so far "
-                                      "(and recent collages'); null until it can tell.")
 
 
 class DoneEvent(_Event):

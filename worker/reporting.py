@@ -137,16 +137,7 @@ class Reporter:
         self.frames: list[np.ndarray] = []  # uint8 copies of the pass collages
         self._last_progress = 0.0
         self.runner = runner
-        # the time left (backend.services.eta): each pass's tiles, the rates known before
-        # (recent collages'), the passes measured, the stage running and since when
-        self.active: list[int] = []
-        self.tile_counts: list[int] = []
-        self.prior: eta.Rates | None = None
-        self.megapixels = 0.0
-        self.pass_times: list[eta.PassTime] = []
-        self._clock: tuple[str, int | None, float] = ("starting", None, time.monotonic())
-        self._parts: dict[str, float] = {}
-        self.finish_seconds: float | None = None
+        self.clock = eta.JobClock()  # the time left
 
     # -- plumbing --------------------------------------------------------------
 
@@ -176,60 +167,10 @@ class Reporter:
                shape: tuple[int, int]) -> None:
         """What the job will do (its levels' tile counts at its working ``shape``), and
         the rates of recent collages, for the time left before this one measured any."""
-        self.tile_counts = list(tile_counts)
-        self.active = eta.planned_active(tile_counts, refine_fraction)
-        self.megapixels = shape[0] * shape[1] / 1e6
         with self.context.sessions() as session:
-            self.prior = eta.recent_rates(session, self.megapixels,
-                                          library_id=self.library_id)
-
-    def _enter(self, stage: str, level: int | None) -> None:
-        """A new stage starts now: the one before is added to its pass's parts (the rest
-        of a pass runs from its compositing's end to the next pass's start)."""
-        now = time.monotonic()
-        before, before_level, since = self._clock
-        seconds = now - since
-        if before in ("matching", "compositing"):
-            self._parts[before] = self._parts.get(before, 0.0) + seconds
-        elif (before == "tiling" and before_level) or before == "passed":
-            self._parts["rest"] = self._parts.get("rest", 0.0) + seconds
-        elif before in ("postprocess", "metrics"):
-            self._parts["finish"] = self._parts.get("finish", 0.0) + seconds
-        if before == "passed":  # the pass before is measured
-            self.pass_times.append(self._pass_time())
-            self._parts = {}
-        self._clock = (stage, level, now)
-
-    def _pass_time(self, more_rest: float = 0.0) -> eta.PassTime:
-        return eta.PassTime(work=self._parts.get("work", 0.0),
-                            matching=self._parts.get("matching", 0.0),
-                            compositing=self._parts.get("compositing", 0.0),
-                            rest=self._parts.get("rest", 0.0) + more_rest)
-
-    def eta_seconds(self, done: int = 0, total: int = 0) -> float | None:
-        """About how long the job still needs, as it stands (None: not known yet)."""
-        if not self.active:
-            return None
-        stage, level, since = self._clock
-        elapsed = time.monotonic() - since
-        if stage == "metrics":  # the finish began with the post-processing
-            elapsed += self._parts.get("finish", 0.0)
-        now = eta.Now(stage, level, elapsed, done, total)
-        # a pass just published counts as measured (its rest so far)
-        passes = [*self.pass_times, self._pass_time(elapsed)] if stage == "passed" else \
-            self.pass_times
-        work = eta.planned_work(self.active, self.tile_counts, self.megapixels * 1e6)
-        left = eta.estimate(work, now, eta.rates_from(passes, self.prior))
-        return None if left is None else round(left, 1)
-
-    def rates_record(self) -> dict[str, float] | None:
-        """This job's rates (its passes and finish), kept in its timings for the next."""
-        rates = eta.rates_from(self.pass_times, None)
-        if rates is None or self.finish_seconds is None:
-            return None
-        measured = eta.Rates(rates.matching, rates.compositing, rates.pass_rest,
-                             self.finish_seconds)
-        return measured.record(self.megapixels)
+            prior = eta.recent_rates(session, shape[0] * shape[1] / 1e6,
+                                     library_id=self.library_id)
+        self.clock.expect(tile_counts, refine_fraction, shape, prior)
 
     # -- events ----------------------------------------------------------------
 
@@ -237,14 +178,14 @@ class Reporter:
         self.check()
         if isinstance(event, StageStarted):
             self.stage, self.level = event.stage, event.level
-            self._enter(event.stage, event.level)
+            self.clock.enter(event.stage, event.level)
             pct = percent(event.stage, event.level, 0.0, self.levels)
             values = {"stage": event.stage, "progress": pct / 100}
             if event.level is not None:  # post-processing keeps the last pass's number
                 values["level"] = event.level
             self._write(
                 events.StageEvent(stage=event.stage, level=event.level, percent=pct,
-                                  eta_seconds=self.eta_seconds()), **values
+                                  eta_seconds=self.clock.seconds_left()), **values
             )
         elif isinstance(event, Progress):
             now = time.monotonic()
@@ -259,7 +200,7 @@ class Reporter:
                     done=event.done,
                     total=event.total,
                     percent=pct,
-                    eta_seconds=self.eta_seconds(event.done, event.total),
+                    eta_seconds=self.clock.seconds_left(event.done, event.total),
                 ),
                 progress=pct / 100,
             )
@@ -269,14 +210,7 @@ class Reporter:
             self._finished(event)
 
     def _pass(self, event: PassDone) -> None:
-        self._enter("passed", event.level)
-        if event.level < len(self.active):  # what the pass did, not what was planned
-            self.active[event.level] = event.n_active
-            self.tile_counts[event.level] = event.n_tiles
-            self._parts["work"] = eta.planned_work(
-                [event.n_active], [event.n_tiles], self.megapixels * 1e6)[0]
-        if event.level + 1 < len(self.active):
-            self.active[event.level + 1] = event.next_active
+        self.clock.passed(event.level, event.n_active, event.n_tiles, event.next_active)
         keys = {
             "image_key": self._put_png(event.collage),
             "error_map_key": self._put_png(error_heatmap(event.error_map)),
@@ -330,15 +264,13 @@ class Reporter:
                         metrics=event.metrics,
                         urls=urls,
                         percent=pct,
-                        eta_seconds=self.eta_seconds(),
+                        eta_seconds=self.clock.seconds_left(),
                     ),
                 )
             session.commit()
 
     def _finished(self, event: Finished) -> None:
-        stage, _level, since = self._clock
-        if stage in ("postprocess", "metrics"):
-            self.finish_seconds = time.monotonic() - since + self._parts.get("finish", 0.0)
+        self.clock.finished()
         storage = self.context.storage
         result_key = self._put_png(event.result)
         layers = io.BytesIO()
@@ -379,7 +311,7 @@ class Reporter:
         self.finished = (event, plan)
 
     def _timings(self, timings: dict[str, Any]) -> dict[str, Any]:
-        record = self.rates_record()
+        record = self.clock.record()
         return {**timings, eta.RATES_KEY: record} if record is not None else timings
 
     def measure(self, library: Any) -> dict[str, Any] | None:

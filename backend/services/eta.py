@@ -16,14 +16,16 @@ pass), or, before the first pass ended, at the medians of recent collages (whose
 are kept in their ``timings``). While a pass matches, its own pace so far takes over
 from the rate as more of it is done.
 
-:func:`estimate` is pure (numbers in, seconds out); :func:`recent_rates` reads the history.
+:func:`estimate` is pure (numbers in, seconds out); :class:`JobClock` keeps one running
+job's measures as its stages and passes come; :func:`recent_rates` reads the history.
 """
 
 from __future__ import annotations
 
 import math
 import statistics
-from collections.abc import Sequence
+import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import sqlalchemy as sa
@@ -162,6 +164,102 @@ def estimate(work: Sequence[float], now: Now, rates: Rates | None) -> float | No
         raise ValueError(msg)
     left += sum(whole(k) for k in range(first, levels) if runs(k))
     return left + rates.finish
+
+
+class JobClock:
+    """The time left of one running job, fed its stages and passes as they happen.
+
+    :meth:`expect` tells it the job's plan (its levels' tile counts) and the ``prior``
+    rates of recent collages; :meth:`enter` each stage as it starts, :meth:`passed` each
+    pass as it is published and :meth:`finished` the end. :meth:`seconds_left` is the
+    estimate as it stands, :meth:`record` the job's own rates for the next jobs.
+    ``monotonic`` is the clock (``time.monotonic``; a test passes its own).
+    """
+
+    def __init__(self, monotonic: Callable[[], float] = time.monotonic) -> None:
+        self._monotonic = monotonic
+        self.active: list[int] = []  # the tiles each pass matches (planned, then as done)
+        self.tile_counts: list[int] = []
+        self.prior: Rates | None = None
+        self.megapixels = 0.0
+        self.pass_times: list[PassTime] = []
+        self._stage: tuple[str, int | None, float] = ("starting", None, monotonic())
+        self._parts: dict[str, float] = {}  # seconds of the running pass's parts so far
+        self.finish_seconds: float | None = None
+
+    def expect(self, tile_counts: Sequence[int], refine_fraction: float,
+               shape: tuple[int, int], prior: Rates | None) -> None:
+        """The job's plan: its levels' tile counts at its working ``shape``."""
+        self.tile_counts = list(tile_counts)
+        self.active = planned_active(tile_counts, refine_fraction)
+        self.megapixels = shape[0] * shape[1] / 1e6
+        self.prior = prior
+
+    def enter(self, stage: str, level: int | None) -> None:
+        """A new stage starts now: the one before is added to its pass's parts (the rest
+        of a pass runs from its compositing's end to the next pass's start)."""
+        now = self._monotonic()
+        before, before_level, since = self._stage
+        seconds = now - since
+        if before in ("matching", "compositing"):
+            self._parts[before] = self._parts.get(before, 0.0) + seconds
+        elif (before == "tiling" and before_level) or before == "passed":
+            self._parts["rest"] = self._parts.get("rest", 0.0) + seconds
+        elif before in ("postprocess", "metrics"):
+            self._parts["finish"] = self._parts.get("finish", 0.0) + seconds
+        if before == "passed":  # the pass before is measured
+            self.pass_times.append(self._pass_time())
+            self._parts = {}
+        self._stage = (stage, level, now)
+
+    def passed(self, level: int, n_active: int, n_tiles: int, next_active: int) -> None:
+        """Pass ``level`` is published: what it did (``n_active`` of ``n_tiles``), not what
+        was planned, and the ``next_active`` tiles the next pass will match."""
+        self.enter("passed", level)
+        if level < len(self.active):
+            self.active[level] = n_active
+            self.tile_counts[level] = n_tiles
+            self._parts["work"] = planned_work([n_active], [n_tiles], self.megapixels * 1e6)[0]
+        if level + 1 < len(self.active):
+            self.active[level + 1] = next_active
+
+    def finished(self) -> None:
+        """The job's result is in: the finish (post-processing, measures) is measured."""
+        stage, _level, since = self._stage
+        if stage in ("postprocess", "metrics"):
+            self.finish_seconds = self._monotonic() - since + self._parts.get("finish", 0.0)
+
+    def _pass_time(self, more_rest: float = 0.0) -> PassTime:
+        return PassTime(work=self._parts.get("work", 0.0),
+                        matching=self._parts.get("matching", 0.0),
+                        compositing=self._parts.get("compositing", 0.0),
+                        rest=self._parts.get("rest", 0.0) + more_rest)
+
+    def seconds_left(self, done: int = 0, total: int = 0) -> float | None:
+        """About how long the job still needs, as it stands (None: not known yet);
+        ``done`` of ``total`` tiles while matching."""
+        if not self.active:
+            return None
+        stage, level, since = self._stage
+        elapsed = self._monotonic() - since
+        if stage == "metrics":  # the finish began with the post-processing
+            elapsed += self._parts.get("finish", 0.0)
+        now = Now(stage, level, elapsed, done, total)
+        # a pass just published counts as measured (its rest so far)
+        passes = ([*self.pass_times, self._pass_time(elapsed)] if stage == "passed"
+                  else self.pass_times)
+        work = planned_work(self.active, self.tile_counts, self.megapixels * 1e6)
+        left = estimate(work, now, rates_from(passes, self.prior))
+        return None if left is None else round(left, 1)
+
+    def record(self) -> dict[str, float] | None:
+        """This job's rates (its passes and finish), kept in its timings for the next."""
+        rates = rates_from(self.pass_times, None)
+        if rates is None or self.finish_seconds is None:
+            return None
+        measured = Rates(rates.matching, rates.compositing, rates.pass_rest,
+                         self.finish_seconds)
+        return measured.record(self.megapixels)
 
 
 def recent_rates(session: Session, megapixels: float, *, library_id: str | None = None,

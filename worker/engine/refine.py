@@ -68,7 +68,6 @@ def error_map(
     error = _weighted(np.abs(signed), w_luminance, w_chroma) * salience * edge
     if structure_sigma > 0:
         error *= np.float32(PIXEL_SHARE)
-    if structure_sigma > 0:
         seen = cv2.GaussianBlur(signed, (0, 0), structure_sigma)
         error = error + _weighted(np.abs(seen), w_luminance, w_chroma)
     return error.astype(np.float32)

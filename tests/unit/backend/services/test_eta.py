@@ -128,3 +128,45 @@ def test_the_prior_is_the_median_of_recent_collages_of_the_library_first(session
 
 def test_a_record_round_trips_at_the_same_size() -> None:
     assert Rates.of_record(RATES.record(2.0), 2.0) == RATES
+
+
+def test_the_job_clock_measures_its_passes_and_counts_down() -> None:
+    from backend.services.eta import JobClock
+
+    now = [0.0]
+    clock = JobClock(lambda: now[0])
+    clock.expect([10, 50], 0.2, (100, 100), prior=None)
+    assert clock.active == [10, 10]
+    steps = [("features", None, 1.0), ("tiling", 0, 1.0), ("matching", 0, 4.0),
+             ("compositing", 0, 2.0)]
+    for stage, level, seconds in steps:
+        clock.enter(stage, level)
+        assert clock.seconds_left() is None  # nothing measured, no recent collages
+        now[0] += seconds
+    clock.passed(0, n_active=10, n_tiles=10, next_active=3)
+    assert clock.active == [10, 3]  # what the pass found to refine, not the plan
+    now[0] += 1.0
+    clock.enter("tiling", 1)
+    first_work = 10 * (10_000 / 10) ** 0.5
+    assert clock.pass_times[0].matching == pytest.approx(4.0)
+    assert clock.pass_times[0].compositing == pytest.approx(2.0)
+    assert clock.pass_times[0].work == pytest.approx(first_work)
+    left = clock.seconds_left()
+    assert left is not None and left > 0
+    now[0] += 0.5
+    assert clock.seconds_left() < left  # counts down within a stage
+    clock.enter("matching", 1)
+    now[0] += 1.0
+    clock.enter("compositing", 1)
+    now[0] += 0.5
+    clock.passed(1, n_active=3, n_tiles=50, next_active=0)
+    now[0] += 0.2
+    clock.enter("postprocess", None)
+    now[0] += 2.0
+    clock.finished()
+    assert clock.finish_seconds == pytest.approx(2.0)
+    record = clock.record()
+    work = first_work + 3 * (10_000 / 50) ** 0.5
+    assert record["matching_per_work"] == pytest.approx(5.0 / work)
+    assert record["compositing_per_work"] == pytest.approx(2.5 / work)
+    assert record["finish_per_megapixel"] == pytest.approx(2.0 / 0.01)
