@@ -89,4 +89,5 @@ def test_match_tile_weighs_each_candidate_by_the_keypoints_its_tile_shows(tmp_pa
     weighed, plain = energies(WEIGHT), energies(0.0)
     assert weighed["flat.png"] == pytest.approx(plain["flat.png"] * (1.0 + WEIGHT),
                                                 rel=1e-6)
-    assert weighed["coffee.png"] < plain["coffee.png"] * (1.0 + WEIGHT)
+    # coffee shows plenty of its keypoints there: left as it is
+    assert weighed["coffee.png"] == pytest.approx(plain["coffee.png"], rel=1e-6)
