@@ -183,11 +183,13 @@ class FeatureCache:
         self._keypoints: dict[int, np.ndarray | None] = {}
 
     def keypoints(self, photo: int) -> np.ndarray | None:
-        """(n, 4) SIFT keypoints of ``photo`` stored at index time
-        (:class:`~worker.engine.recognition.PhotoFeatures` ``points``), None without."""
+        """(n, 2) rows and columns of the SIFT keypoints of ``photo`` stored at index time
+        (:class:`~worker.engine.recognition.PhotoFeatures` ``points``, without the sizes
+        and angles: 4.8 kB a photo), None without."""
         if photo not in self._keypoints:
             try:
-                found = read_features(self.library, photo).points if self.with_keypoints else None
+                found = (np.ascontiguousarray(read_features(self.library, photo).points[:, :2])
+                         if self.with_keypoints else None)
             except MissingFeaturesError:
                 found = None
             self._keypoints[photo] = found
