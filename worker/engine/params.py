@@ -222,6 +222,14 @@ class Params:
                               help="How much of each photo's own light and shade the colour "
                                    "correction keeps: 0 takes the target's, 1 only shifts "
                                    "the colours.")
+    fill_structure: float = _p(0.0, 0.0, 1.0,
+                               "Share of the target's strong sub-tile shapes (dark outlines, "
+                               "thin lines) the colour correction draws into the photos' "
+                               "shading where the tiles lack them; 0 never.", "postprocess",
+                               label="Draw the target's outlines",
+                               help="How much of the target's strong outlines and thin lines "
+                                    "the colour correction shades into the photos where no "
+                                    "tile draws them: 0 never, 1 fully.")
 
     def validate(self) -> Params:
         """Raise ``ValueError`` naming the first parameter out of its range."""

@@ -461,7 +461,8 @@ def iter_events(
     result = postprocess.postprocess(uncorrected, image, scale=scale,
                                      strength=params.post_strength, base_blend=params.base_blend,
                                      detail_amount=params.detail_amount,
-                                     keep_contrast=params.keep_contrast)
+                                     keep_contrast=params.keep_contrast,
+                                     fill_structure=params.fill_structure)
     lap("postprocess")
     yield StageStarted("metrics")
     report = metrics.collage_metrics(result, image, labels, photo_ids, uncorrected=uncorrected)

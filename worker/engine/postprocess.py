@@ -75,6 +75,7 @@ __all__ = [
     "detail_enhancement",
     "new_base",
     "postprocess",
+    "structure_fill",
     "texture_simplify",
 ]
 
@@ -301,6 +302,51 @@ def detail_enhancement(
     return np.repeat(out[..., None], 3, axis=2)
 
 
+# structure_fill: the target's shapes between these scales, as shares of the correction's
+# scale (its band sits between the grain of the photos' texture and the new base's box),
+# and the band contrast (luminance) from which a shape counts fully as a structure.
+_FILL_SMALL = 0.125
+_FILL_LARGE = 0.5
+_FILL_FULL_CONTRAST = 0.15
+
+
+def _band(image: np.ndarray, small: float, large: float) -> np.ndarray:
+    """``G_small(I) - G_large(I)`` (sigmas in pixels), the shapes between the two scales."""
+    fine = cv2.GaussianBlur(image, (0, 0), small, borderType=cv2.BORDER_REFLECT)
+    return fine - _wide_blur(image, 2.0 * large)
+
+
+def structure_fill(
+    target: np.ndarray,
+    corrected: np.ndarray,
+    *,
+    scale: float,
+    amount: float = 1.0,
+) -> np.ndarray:
+    """The target's own strong shapes that the corrected collage lacks (issue 14, not in
+    the thesis): ``amount * g(T) * band(T - P)``, to be added to ``P``.
+
+    ``band(X) = G_s(X) - G_l(X)`` keeps the shapes between ``s = scale / 8`` (above the
+    photos' texture grain) and ``l = scale / 2`` (the new base's box, eq 6.6, below which
+    ``P_B`` cannot follow the target: it is an affine function of the photos' objects
+    there). ``g(T) = clip(|band(Y(T))| / 0.15, 0, 1)`` gates it to where the *target*
+    itself has a strong shape at that scale (a penguin's black cap and flippers, a dark
+    branch, a horizon): a photo's own object over a flat part of the target has
+    ``g = 0`` and is never painted over. The fill is smooth at scale ``s``, so the
+    photos' texture ``C_D`` passes through unchanged; only their shading bends.
+
+    Returns an (M, N, 3) float32 RGB change.
+    """
+    target_rgb, corrected_rgb = check_float_rgb_pair(target, corrected, ("target", "corrected"))
+    check_positive(scale, "scale")
+    check_non_negative(amount, "amount")
+    small, large = max(1.0, _FILL_SMALL * scale), max(2.0, _FILL_LARGE * scale)
+    shape_contrast = np.abs(_band(luminance(target_rgb), small, large))
+    gate = np.clip(shape_contrast * np.float32(1.0 / _FILL_FULL_CONTRAST), 0.0, 1.0)
+    missing = _band(target_rgb - corrected_rgb, small, large)
+    return (np.float32(amount) * gate[..., None] * missing).astype(np.float32)
+
+
 def postprocess(
     collage: np.ndarray,
     target: np.ndarray,
@@ -312,6 +358,7 @@ def postprocess(
     detail_radius: float | None = None,
     range_sigma: float = _DEFAULT_RANGE_SIGMA,
     keep_contrast: float = 0.0,
+    fill_structure: float = 0.0,
 ) -> np.ndarray:
     """Colour-correct a collage towards its target, ``P_final = P_B' + C_D + P_0`` (eq 6.9).
 
@@ -324,7 +371,9 @@ def postprocess(
     Gaussian of sigma ``scale / 2``: where the target is flat under a tile, ``P_B`` is
     flat and the thesis's blend leaves ``1 - base_blend`` (a third) of the photo's object
     contrast, a smear; ``k = 0.5`` leaves two thirds. The result is
-    ``C + strength (P_final - C)``, clipped to [0, 1].
+    ``C + strength (P_final - C)``, clipped to [0, 1]. With ``fill_structure = f > 0``
+    (issue 14) the target's strong shapes at sub-tile scale that the result still lacks
+    are added at weight ``f`` (:func:`structure_fill`).
     Every detail of the result comes from the collage's photos: the target
     enters only smoothed at tile scale across the photos' objects (``P_B``) and
     bent into the photos' own texture (``P_0``), never as an overlay.
@@ -353,6 +402,8 @@ def postprocess(
         Edge sensitivity of every cross filter in YIQ units, > 0.
     keep_contrast : float
         In [0, 1]: share of the photos' object contrast the new base keeps.
+    fill_structure : float
+        In [0, 1]: weight of :func:`structure_fill` (0 off, the thesis's correction).
 
     Returns
     -------
@@ -368,6 +419,7 @@ def postprocess(
         check_positive(detail_radius, "detail_radius")
     check_positive(range_sigma, "range_sigma")
     check_unit(keep_contrast, "keep_contrast")
+    check_unit(fill_structure, "fill_structure")
     if strength == 0:
         return collage.copy()
     if detail_radius is None:
@@ -385,5 +437,8 @@ def postprocess(
             target_rgb, collage_rgb, radius_small=detail_radius,
             amount=detail_amount, range_sigma=range_sigma,
         )
+    if fill_structure > 0:
+        corrected = np.clip(collage_rgb + change, 0.0, 1.0)
+        change += structure_fill(target_rgb, corrected, scale=scale, amount=fill_structure)
     result = collage + collage.dtype.type(strength) * change.astype(collage.dtype)
     return np.clip(result, 0.0, 1.0)

@@ -14,6 +14,7 @@ from worker.engine.postprocess import (
     detail_enhancement,
     new_base,
     postprocess,
+    structure_fill,
     texture_simplify,
 )
 
@@ -263,6 +264,8 @@ def test_detail_enhancement_adds_nothing_to_a_flat_collage(scene) -> None:
         ({"detail_amount": -1.0}, "detail_amount"),
         ({"detail_radius": 0.0}, "detail_radius"),
         ({"range_sigma": 0.0}, "range_sigma"),
+        ({"fill_structure": 1.5}, "fill_structure"),
+        ({"fill_structure": -0.5}, "fill_structure"),
     ],
 )
 def test_postprocess_rejects_bad_options(scene, options, name) -> None:
@@ -298,3 +301,53 @@ def test_layer_functions_reject_bad_options(scene) -> None:
         detail_enhancement(target, collage, radius_small=-1.0)
     with pytest.raises(ValueError, match="amount"):
         detail_enhancement(target, collage, radius_small=2.0, amount=-0.5)
+
+
+# --- structure fill (issue 14: the target's thin strong shapes) -----------------------
+
+
+def _photo_texture(size: int, seed: int = 3) -> np.ndarray:
+    """A mid-grey photo-like texture: smoothed noise, +-0.1 around 0.5."""
+    noise = np.random.default_rng(seed).normal(0.0, 1.0, (size, size)).astype(np.float32)
+    texture = cv2.GaussianBlur(noise, (0, 0), 1.5)
+    texture = 0.5 + 0.1 * texture / float(np.abs(texture).max())
+    return np.dstack([texture] * 3)
+
+
+def test_structure_fill_draws_a_thin_dark_line_the_tiles_lack() -> None:
+    size, scale = 160, 40.0
+    target = np.full((size, size, 3), 0.6, np.float32)
+    target[:, 76:84] = 0.05  # a dark branch, 8 px wide, across a flat ground
+    collage = _photo_texture(size)
+    plain = postprocess(collage, target, scale=scale)
+    filled = postprocess(collage, target, scale=scale, fill_structure=1.0)
+    line = (slice(None), slice(76, 84))
+    # The thesis's correction smooths the line away at tile scale; the fill darkens it.
+    assert luminance(filled)[line].mean() < luminance(plain)[line].mean() - 0.1
+    assert psnr_2pct(filled, target) > psnr_2pct(plain, target) + 1.0
+    # ...and the photo's own texture passes through: its fine detail is unchanged.
+    assert correlation(high_pass(filled), high_pass(collage)) > 0.9
+
+
+def test_structure_fill_never_paints_over_a_photos_object_on_a_flat_target() -> None:
+    size, scale = 160, 40.0
+    target = np.full((size, size, 3), 0.6, np.float32)
+    collage = _photo_texture(size)
+    collage[60:100, 60:100] = 0.1  # the photo's own dark object
+    fill = structure_fill(target, collage, scale=scale)
+    assert np.abs(fill).max() < 1e-6
+    plain = postprocess(collage, target, scale=scale)
+    filled = postprocess(collage, target, scale=scale, fill_structure=1.0)
+    np.testing.assert_allclose(filled, plain, atol=1e-6)
+
+
+def test_structure_fill_is_linear_in_amount_and_off_at_zero(scene) -> None:
+    target, collage, _ = scene
+    one = structure_fill(target, collage, scale=SCALE, amount=1.0)
+    half = structure_fill(target, collage, scale=SCALE, amount=0.5)
+    assert np.abs(one).max() > 0.01
+    np.testing.assert_allclose(half, 0.5 * one, atol=1e-6)
+    np.testing.assert_array_equal(
+        postprocess(collage, target, scale=SCALE, fill_structure=0.0),
+        postprocess(collage, target, scale=SCALE),
+    )
