@@ -76,6 +76,7 @@ __all__ = [
     "new_base",
     "postprocess",
     "structure_fill",
+    "validate_settings",
     "texture_simplify",
 ]
 
@@ -411,8 +412,26 @@ def postprocess(
         Of the collage's float dtype, in [0, 1]. Computed in float32.
     """
     collage_rgb, target_rgb = check_float_rgb_pair(collage, target, ("collage", "target"))
-    check_positive(scale, "scale")
     check_unit(strength, "strength")
+    validate_settings(scale=scale, base_blend=base_blend, detail_amount=detail_amount,
+                      detail_radius=detail_radius, range_sigma=range_sigma,
+                      keep_contrast=keep_contrast, fill_structure=fill_structure)
+    if strength == 0:
+        return collage.copy()
+    change = _correction_change(
+        collage_rgb, target_rgb, scale=scale, base_blend=base_blend,
+        detail_amount=detail_amount, detail_radius=detail_radius, range_sigma=range_sigma,
+        keep_contrast=keep_contrast, fill_structure=fill_structure,
+    )
+    result = collage + collage.dtype.type(strength) * change.astype(collage.dtype)
+    return np.clip(result, 0.0, 1.0)
+
+
+def validate_settings(*, scale: float, base_blend: float, detail_amount: float,
+                      detail_radius: float | None, range_sigma: float, keep_contrast: float,
+                      fill_structure: float) -> None:
+    """Raise ``ValueError`` naming the first of :func:`postprocess`'s settings out of range."""
+    check_positive(scale, "scale")
     check_unit(base_blend, "base_blend")
     check_non_negative(detail_amount, "detail_amount")
     if detail_radius is not None:
@@ -420,25 +439,39 @@ def postprocess(
     check_positive(range_sigma, "range_sigma")
     check_unit(keep_contrast, "keep_contrast")
     check_unit(fill_structure, "fill_structure")
-    if strength == 0:
-        return collage.copy()
+
+
+def _correction_change(
+    collage: np.ndarray,
+    target: np.ndarray,
+    *,
+    scale: float,
+    base_blend: float,
+    detail_amount: float,
+    detail_radius: float | None,
+    range_sigma: float,
+    keep_contrast: float,
+    fill_structure: float,
+) -> np.ndarray:
+    """``P_final - C = base_blend (P_B - C_B) + P_0`` (eq 6.9 with ``C = C_B + C_D``, eq 6.1),
+    plus the issue-14 terms ``keep_contrast`` and :func:`structure_fill`; the settings are
+    :func:`postprocess`'s, checked by :func:`validate_settings`. Returns an (M, N, 3)
+    float32 change, unclipped.
+    """
     if detail_radius is None:
         detail_radius = float(np.clip(scale / 16.0, 2.0, 4.0))
-
-    collage_base = texture_simplify(collage_rgb, radius=scale, range_sigma=range_sigma)
-    base = new_base(target_rgb, collage_base, radius=scale, range_sigma=range_sigma)
-    # P_final - C = base_blend (P_B - C_B) + P_0, since C = C_B + C_D.
+    collage_base = texture_simplify(collage, radius=scale, range_sigma=range_sigma)
+    base = new_base(target, collage_base, radius=scale, range_sigma=range_sigma)
     if keep_contrast > 0:
         shapes = collage_base - cv2.GaussianBlur(collage_base, (0, 0), scale / 2.0)
         base = base + np.float32(keep_contrast) * shapes
     change = np.float32(base_blend) * (base - collage_base)
     if detail_amount > 0:
         change += detail_enhancement(
-            target_rgb, collage_rgb, radius_small=detail_radius,
+            target, collage, radius_small=detail_radius,
             amount=detail_amount, range_sigma=range_sigma,
         )
     if fill_structure > 0:
-        corrected = np.clip(collage_rgb + change, 0.0, 1.0)
-        change += structure_fill(target_rgb, corrected, scale=scale, amount=fill_structure)
-    result = collage + collage.dtype.type(strength) * change.astype(collage.dtype)
-    return np.clip(result, 0.0, 1.0)
+        corrected = np.clip(collage + change, 0.0, 1.0)
+        change += structure_fill(target, corrected, scale=scale, amount=fill_structure)
+    return change
