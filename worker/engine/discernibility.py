@@ -114,18 +114,10 @@ def measure_collage(
     plain = render(plan, labels, np.zeros_like(correction, dtype=np.float32), strength,
                    load_photo or original_photos(library), size=side)
     lap("render")
-    photo_ids = np.array([library.index_of(t["photo"]["sha256"]) for t in tiles], np.int64)
-    levels = np.array([int(t["level"]) for t in tiles], np.int64)
-    shown = np.array([factor * max(t["size"]) for t in tiles], np.float64)
-    # OpenCV releases the GIL: the two renderings' SIFT run side by side on two cores
-    with ThreadPoolExecutor(max_workers=2) as pool:
-        futures = {name: pool.submit(recognise_tiles, image, labels, photo_ids, index,
-                                     shown_sides=shown)
-                   for name, image in (("uncorrected", plain),
-                                       ("corrected", _with_correction(plain, correction)))}
-        verdicts = {name: future.result() for name, future in futures.items()}
+    verdicts = _recognise_both(plain, correction, labels, tiles, library, index, factor)
     lap("recognition")
     seconds["total"] = round(time.perf_counter() - started, 3)
+    levels = np.array([int(t["level"]) for t in tiles], np.int64)
     metrics = {
         "corrected": discernibility_shares(verdicts["corrected"].recognised, labels, levels),
         "uncorrected": discernibility_shares(verdicts["uncorrected"].recognised, labels,
@@ -135,6 +127,22 @@ def measure_collage(
         "min_inliers": MIN_INLIERS,
     }
     return Measured(metrics, verdicts["corrected"], verdicts["uncorrected"], seconds)
+
+
+def _recognise_both(plain: np.ndarray, correction: np.ndarray, labels: np.ndarray,
+                    tiles: Sequence[Mapping[str, Any]], library, index: FeatureIndex,
+                    factor: int) -> dict[str, TileRecognition]:
+    """:func:`~worker.engine.recognition.recognise_tiles` on the uncorrected rendering
+    and on it with the colour correction, side by side on two threads (OpenCV's SIFT
+    releases the GIL)."""
+    photo_ids = np.array([library.index_of(t["photo"]["sha256"]) for t in tiles], np.int64)
+    shown = np.array([factor * max(t["size"]) for t in tiles], np.float64)
+    images = {"uncorrected": plain, "corrected": _with_correction(plain, correction)}
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        futures = {name: pool.submit(recognise_tiles, image, labels, photo_ids, index,
+                                     shown_sides=shown)
+                   for name, image in images.items()}
+        return {name: future.result() for name, future in futures.items()}
 
 
 def tile_verdicts(measured: Measured) -> list[dict[str, Any]]:

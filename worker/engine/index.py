@@ -449,6 +449,18 @@ def _update(
     yield IndexFinished(summary)
 
 
+@dataclass(slots=True)
+class _Tally:
+    """Files handled so far of ``total``: the counter of the progress events."""
+
+    total: int
+    done: int = 0
+
+    def step(self, name: str) -> IndexProgress:
+        self.done += 1
+        return IndexProgress(self.done, self.total, name)
+
+
 def _process(
     candidates: list[_Candidate],
     writer: StoreWriter,
@@ -461,28 +473,56 @@ def _process(
     batch_size: int,
 ) -> Iterator[IndexEvent]:
     """Hash the candidates, describe the new content, commit every ``batch_size`` photos."""
-    total = len(candidates)
-    done = 0
+    tally = _Tally(len(candidates))
     window = 4 * workers
-    # Phase 1: hash (in chunks, to keep the per-task overhead small).
-    hashes: list[tuple[str | None, str | None]] = []
-    chunk = 16
+    hashes = _hash_all(candidates, executor, window=window)
+    to_describe: dict[str, list[_Candidate]] = {}
+    yield from _sort_by_content(candidates, hashes, writer, to_describe, rejected, counts,
+                                tally, max_pixels=max_pixels)
+    yield from _describe_new(to_describe, writer, executor, rejected, counts, tally,
+                             max_pixels=max_pixels, window=window, batch_size=batch_size)
+
+
+def _hash_all(candidates: list[_Candidate], executor: Executor | None, *,
+              window: int) -> list[tuple[str | None, str | None]]:
+    """``(sha256, None)`` or ``(None, reason)`` per candidate, hashed in chunks of 16 (to
+    keep the per-task overhead small)."""
     paths = [str(c.path) for c in candidates]
-    for result in _ordered_map(executor, _hash_files, ((list(c),) for c in _chunks(paths, chunk)),
+    hashes: list[tuple[str | None, str | None]] = []
+    for result in _ordered_map(executor, _hash_files, ((list(c),) for c in _chunks(paths, 16)),
                                window=window):
         hashes.extend(result)
+    return hashes
 
-    # Decide what each file is: new content, known content, or a duplicate.
-    to_describe: dict[str, list[_Candidate]] = {}
+
+def _reject(candidate: _Candidate, reason: str, writer: StoreWriter,
+            rejected: list[tuple[str, str]], tally: _Tally, *,
+            max_pixels: int) -> Iterator[IndexEvent]:
+    """Record a file that cannot be indexed, with its reason, and report it."""
+    rejected.append((candidate.name, reason))
+    writer.set_rejected(candidate.name, size=candidate.size, mtime_ns=candidate.mtime_ns,
+                        max_pixels=max_pixels, reason=reason)
+    yield FileRejected(candidate.name, reason)
+    yield tally.step(candidate.name)
+
+
+def _sort_by_content(
+    candidates: list[_Candidate],
+    hashes: list[tuple[str | None, str | None]],
+    writer: StoreWriter,
+    to_describe: dict[str, list[_Candidate]],
+    rejected: list[tuple[str, str]],
+    counts: dict[str, int],
+    tally: _Tally,
+    *,
+    max_pixels: int,
+) -> Iterator[IndexEvent]:
+    """Decide what each file is: unreadable (rejected), known content (recorded now, a
+    duplicate or unchanged) or new content, gathered in ``to_describe`` by its hash."""
     for candidate, (sha, reason) in zip(candidates, hashes, strict=True):
         if sha is None:
             assert reason is not None
-            rejected.append((candidate.name, reason))
-            writer.set_rejected(candidate.name, size=candidate.size, mtime_ns=candidate.mtime_ns,
-                                max_pixels=max_pixels, reason=reason)
-            done += 1
-            yield FileRejected(candidate.name, reason)
-            yield IndexProgress(done, total, candidate.name)
+            yield from _reject(candidate, reason, writer, rejected, tally, max_pixels=max_pixels)
             continue
         if sha in to_describe:
             to_describe[sha].append(candidate)
@@ -493,7 +533,7 @@ def _process(
             continue
         writer.set_file(candidate.name, size=candidate.size, mtime_ns=candidate.mtime_ns,
                         sha256=sha, source=str(candidate.path))
-        done += 1
+        progress = tally.step(candidate.name)
         if names:
             counts["duplicates"] += 1
             yield FileDuplicate(candidate.name, names[0])
@@ -501,9 +541,23 @@ def _process(
             counts["unchanged"] += 1
         else:
             counts["added"] += 1
-        yield IndexProgress(done, total, candidate.name)
+        yield progress
 
-    # Phase 2: describe new content in the workers; the JPEGs are written there.
+
+def _describe_new(
+    to_describe: dict[str, list[_Candidate]],
+    writer: StoreWriter,
+    executor: Executor | None,
+    rejected: list[tuple[str, str]],
+    counts: dict[str, int],
+    tally: _Tally,
+    *,
+    max_pixels: int,
+    window: int,
+    batch_size: int,
+) -> Iterator[IndexEvent]:
+    """Describe the new content in the workers (the JPEGs are written there) and commit
+    every ``batch_size`` photos; a file that cannot be described is rejected by name."""
     jobs = ((group[0].path.as_posix(), sha, str(writer.root), max_pixels)
             for sha, group in to_describe.items())
     staged: list[tuple[PhotoRecord, list[_Candidate]]] = []
@@ -512,23 +566,18 @@ def _process(
         if result.record is None:
             assert result.reason is not None
             for candidate in group:
-                rejected.append((candidate.name, result.reason))
-                writer.set_rejected(candidate.name, size=candidate.size,
-                                    mtime_ns=candidate.mtime_ns, max_pixels=max_pixels,
-                                    reason=result.reason)
-                done += 1
-                yield FileRejected(candidate.name, result.reason)
-                yield IndexProgress(done, total, candidate.name)
+                yield from _reject(candidate, result.reason, writer, rejected, tally,
+                                   max_pixels=max_pixels)
             continue
         staged.append((result.record, group))
         counts["added"] += 1
         counts["described"] += 1
         counts["duplicates"] += len(group) - 1
         for candidate in group:
-            done += 1
+            progress = tally.step(candidate.name)
             if candidate is not group[0]:
                 yield FileDuplicate(candidate.name, group[0].name)
-            yield IndexProgress(done, total, candidate.name)
+            yield progress
         if len(staged) >= batch_size:
             _commit(writer, staged)
             staged = []
