@@ -457,12 +457,13 @@ def iter_events(
     photo_ids = np.array([state.placed[i].photo for i in visible], dtype=np.int64)
     areas = np.bincount(labels.ravel(), minlength=len(visible))
     # the thesis: B_cross on the order of the most prominent tiles, within a factor of 2
-    scale = params.correction_scale * _prominent_radius(areas)
-    result = postprocess.postprocess(uncorrected, image, scale=scale,
+    radius = _prominent_radius(areas)
+    result = postprocess.postprocess(uncorrected, image, scale=params.correction_scale * radius,
                                      strength=params.post_strength, base_blend=params.base_blend,
                                      detail_amount=params.detail_amount,
                                      keep_contrast=params.keep_contrast,
-                                     fill_structure=params.fill_structure)
+                                     fill_structure=params.fill_structure,
+                                     fine_weight=postprocess.fine_weight(labels, radius))
     lap("postprocess")
     yield StageStarted("metrics")
     report = metrics.collage_metrics(result, image, labels, photo_ids, uncorrected=uncorrected)

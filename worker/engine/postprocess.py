@@ -61,8 +61,11 @@ import cv2
 import numpy as np
 
 from worker.engine._checks import (
+    check_finite_real,
     check_float_rgb,
     check_float_rgb_pair,
+    check_image_2d,
+    check_labels,
     check_non_negative,
     check_positive,
     check_texture_radius,
@@ -72,7 +75,9 @@ from worker.engine.color import luminance, rgb_to_yiq
 from worker.engine.features import median_filter, texture_contrast
 
 __all__ = [
+    "FINE_RATIO",
     "detail_enhancement",
+    "fine_weight",
     "new_base",
     "postprocess",
     "structure_fill",
@@ -348,6 +353,36 @@ def structure_fill(
     return (np.float32(amount) * gate[..., None] * missing).astype(np.float32)
 
 
+#: The smallest tiles are corrected at the prominent tiles' scale over this (issue 14).
+FINE_RATIO = 3.0
+#: Sigma in pixels softening the blend of the two scales across tile edges.
+_FINE_SOFTEN = 3.0
+
+
+def fine_weight(labels: np.ndarray, prominent_radius: float, *,
+                ratio: float = FINE_RATIO) -> np.ndarray:
+    """Per pixel, the share of the colour correction made at ``scale / ratio`` (issue 14,
+    not in the thesis): ``w = clip(ln(R / r) / ln(ratio), 0, 1)``, ``r = sqrt(area / pi)``
+    the equivalent radius of the pixel's tile and ``R`` the prominent tiles'.
+
+    The thesis sets one scale, on the order of the most prominent tiles (6.3); a
+    refinement tile ``ratio`` times smaller sits where the target has detail at its own
+    size, and at the prominent scale the new base (eq 6.6) averages that detail away
+    over it. Tiles of the prominent size or larger get ``w = 0`` (the thesis's
+    correction). ``w`` is softened by a Gaussian of 3 px so the two corrections meet
+    without a step at tile edges. Returns an (H, W) float32 map.
+    """
+    labels = check_labels(labels, non_negative=True)
+    check_positive(prominent_radius, "prominent_radius")
+    if ratio <= 1:
+        msg = f"ratio must be > 1, got {ratio}"
+        raise ValueError(msg)
+    radius = np.sqrt(np.bincount(labels.ravel()) / np.pi)[labels]
+    share = np.log(prominent_radius / np.maximum(radius, 1.0)) / np.log(ratio)
+    weight = np.clip(share, 0.0, 1.0).astype(np.float32)
+    return np.clip(cv2.GaussianBlur(weight, (0, 0), _FINE_SOFTEN), 0.0, 1.0)
+
+
 def postprocess(
     collage: np.ndarray,
     target: np.ndarray,
@@ -360,6 +395,7 @@ def postprocess(
     range_sigma: float = _DEFAULT_RANGE_SIGMA,
     keep_contrast: float = 0.0,
     fill_structure: float = 0.0,
+    fine_weight: np.ndarray | None = None,
 ) -> np.ndarray:
     """Colour-correct a collage towards its target, ``P_final = P_B' + C_D + P_0`` (eq 6.9).
 
@@ -367,14 +403,14 @@ def postprocess(
     ``P_B = B_cross(T, C_B)`` (eq 6.6) blended with the old base,
     ``P_B' = base_blend P_B + (1 - base_blend) C_B`` (thesis 7.2.14, against
     gradient reversals), and ``P_0 = detail_amount tau(C) [B_cross(T, C) - G_r(T)]``
-    (eq 6.8). With ``keep_contrast = k > 0`` (issue 14, not in the thesis) the new base
-    keeps a share of the photos' own shapes, ``P_B + k (C_B - G(C_B))`` with ``G`` a
-    Gaussian of sigma ``scale / 2``: where the target is flat under a tile, ``P_B`` is
-    flat and the thesis's blend leaves ``1 - base_blend`` (a third) of the photo's object
-    contrast, a smear; ``k = 0.5`` leaves two thirds. The result is
-    ``C + strength (P_final - C)``, clipped to [0, 1]. With ``fill_structure = f > 0``
-    (issue 14) the target's strong shapes at sub-tile scale that the result still lacks
-    are added at weight ``f`` (:func:`structure_fill`).
+    (eq 6.8); the result is ``C + strength (P_final - C)``, clipped to [0, 1]. Issue 14
+    adds, not in the thesis: ``keep_contrast = k`` keeps a share of the photos' own
+    shapes, ``P_B + k (C_B - G(C_B))`` with ``G`` a Gaussian of sigma ``scale / 2``
+    (where the target is flat under a tile the thesis's blend leaves a third of the
+    photo's object contrast, a smear; ``k = 0.5`` leaves two thirds);
+    ``fill_structure = f`` adds the target's strong sub-tile shapes the result lacks
+    (:func:`structure_fill`); ``fine_weight = w`` (:func:`fine_weight`) makes the change
+    ``(1 - w) D(scale) + w D(scale / FINE_RATIO)``, small tiles at their own scale.
     Every detail of the result comes from the collage's photos: the target
     enters only smoothed at tile scale across the photos' objects (``P_B``) and
     bent into the photos' own texture (``P_0``), never as an overlay.
@@ -405,6 +441,9 @@ def postprocess(
         In [0, 1]: share of the photos' object contrast the new base keeps.
     fill_structure : float
         In [0, 1]: weight of :func:`structure_fill` (0 off, the thesis's correction).
+    fine_weight : (M, N) ndarray, optional
+        In [0, 1] per pixel: the share of the correction made at ``scale / FINE_RATIO``
+        (default: none, one scale as in the thesis).
 
     Returns
     -------
@@ -413,16 +452,15 @@ def postprocess(
     """
     collage_rgb, target_rgb = check_float_rgb_pair(collage, target, ("collage", "target"))
     check_unit(strength, "strength")
-    validate_settings(scale=scale, base_blend=base_blend, detail_amount=detail_amount,
-                      detail_radius=detail_radius, range_sigma=range_sigma,
-                      keep_contrast=keep_contrast, fill_structure=fill_structure)
+    settings = {"base_blend": base_blend, "detail_amount": detail_amount,
+                "detail_radius": detail_radius, "range_sigma": range_sigma,
+                "keep_contrast": keep_contrast, "fill_structure": fill_structure}
+    validate_settings(scale=scale, **settings)
+    if fine_weight is not None:
+        fine_weight = _checked_fine_weight(fine_weight, collage_rgb.shape[:2])
     if strength == 0:
         return collage.copy()
-    change = _correction_change(
-        collage_rgb, target_rgb, scale=scale, base_blend=base_blend,
-        detail_amount=detail_amount, detail_radius=detail_radius, range_sigma=range_sigma,
-        keep_contrast=keep_contrast, fill_structure=fill_structure,
-    )
+    change = _scaled_change(collage_rgb, target_rgb, scale, fine_weight, settings)
     result = collage + collage.dtype.type(strength) * change.astype(collage.dtype)
     return np.clip(result, 0.0, 1.0)
 
@@ -439,6 +477,27 @@ def validate_settings(*, scale: float, base_blend: float, detail_amount: float,
     check_positive(range_sigma, "range_sigma")
     check_unit(keep_contrast, "keep_contrast")
     check_unit(fill_structure, "fill_structure")
+
+
+def _scaled_change(collage: np.ndarray, target: np.ndarray, scale: float,
+                   fine_weight: np.ndarray | None, settings: dict) -> np.ndarray:
+    """:func:`_correction_change` at ``scale``, blended by ``fine_weight`` with the one at
+    ``scale / FINE_RATIO`` where the weight is given and not all zero."""
+    change = _correction_change(collage, target, scale=scale, **settings)
+    if fine_weight is not None and fine_weight.max() > 0:
+        fine = _correction_change(collage, target, scale=scale / FINE_RATIO, **settings)
+        change += fine_weight[..., None] * (fine - change)
+    return change
+
+
+def _checked_fine_weight(weight: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
+    """``weight`` as float32 if it is an (H, W) map in [0, 1] of the collage's ``shape``."""
+    weight = check_image_2d(weight, "fine_weight", np.float32)
+    check_finite_real(weight, "fine_weight")
+    if weight.shape != shape or weight.min() < 0 or weight.max() > 1:
+        msg = f"fine_weight must be in [0, 1] with shape {shape}, got {weight.shape}"
+        raise ValueError(msg)
+    return weight
 
 
 def _correction_change(

@@ -12,6 +12,7 @@ from worker.engine.metrics import accuracy_at_distance, detail_correlation, deta
 from worker.engine.postprocess import (
     _bent_detail,
     detail_enhancement,
+    fine_weight,
     new_base,
     postprocess,
     structure_fill,
@@ -351,3 +352,48 @@ def test_structure_fill_is_linear_in_amount_and_off_at_zero(scene) -> None:
         postprocess(collage, target, scale=SCALE, fill_structure=0.0),
         postprocess(collage, target, scale=SCALE),
     )
+
+
+def test_fine_weight_is_zero_on_prominent_tiles_and_one_on_tiles_ratio_times_smaller() -> None:
+    labels = np.zeros((180, 240), np.int64)  # tile 0: the left 180 x 180
+    radius = float(np.sqrt(180 * 180 / np.pi))
+    side = int(round(180 / 3))  # tiles 1-3: 60 x 60, a third of the prominent radius
+    for k in range(3):
+        labels[k * side:(k + 1) * side, 180:] = k + 1
+    weight = fine_weight(labels, radius, ratio=3.0)
+    assert weight.dtype == np.float32 and weight.shape == labels.shape
+    assert np.abs(weight[20:160, 20:160]).max() < 1e-6  # the prominent tile: the thesis's
+    assert weight[70:110, 200:230].min() > 0.99  # a small tile's inside: its own scale
+    # between the two sizes the share grows with ln(R / r)
+    labels[:, 180:] = 1  # one 180 x 60 tile: r = R / sqrt(3), half-way in ln
+    half = fine_weight(labels, radius, ratio=3.0)
+    assert abs(float(half[90, 210]) - 0.5) < 0.01
+    with pytest.raises(ValueError, match="ratio"):
+        fine_weight(labels, radius, ratio=1.0)
+
+
+def test_fine_weight_lets_a_small_tile_take_a_target_shape_of_its_own_size() -> None:
+    size, scale = 160, 40.0
+    target = np.full((size, size, 3), 0.6, np.float32)
+    target[66:94, 66:94] = 0.1  # a dark patch the size of a small refinement tile
+    collage = _photo_texture(size)
+    patch = (slice(66, 94), slice(66, 94))
+    plain = postprocess(collage, target, scale=scale)
+    weight = np.ones((size, size), np.float32)
+    fine = postprocess(collage, target, scale=scale, fine_weight=weight)
+    error = [float(np.abs(luminance(r)[patch] - 0.1).mean()) for r in (plain, fine)]
+    # at the prominent scale the new base averages the patch with its ground (eq 6.6)
+    assert error[1] < 0.75 * error[0]
+    # the photo's texture still passes through
+    assert correlation(high_pass(fine), high_pass(collage)) > 0.9
+    # a zero weight is the thesis's one-scale correction, bit for bit
+    np.testing.assert_array_equal(
+        postprocess(collage, target, scale=scale, fine_weight=np.zeros_like(weight)), plain)
+
+
+@pytest.mark.parametrize("weight", [np.ones((10, 10)), np.full((160, 160), 1.5),
+                                    np.full((160, 160), np.nan)])
+def test_postprocess_rejects_a_bad_fine_weight(weight) -> None:
+    collage = _photo_texture(160)
+    with pytest.raises(ValueError, match="fine_weight"):
+        postprocess(collage, collage, scale=40.0, fine_weight=weight)
