@@ -114,23 +114,59 @@ def _pixel_centres(shape: tuple[int, int], scale: float) -> tuple[np.ndarray, np
 
 # Pixels labelled per k-d tree query: bounds the temporary memory for large targets.
 _QUERY_CHUNK = 1 << 20
+# Grid points per side of a block at most (see _nearest_site); a grid narrower than two
+# blocks is queried point by point.
+_MAX_BLOCK = 16
+
+
+def _query(tree: cKDTree, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+    """Index of the nearest site of each point ``(rows[i], cols[i])``, in chunks."""
+    out = np.empty(rows.size, dtype=np.int64)
+    for start in range(0, rows.size, _QUERY_CHUNK):
+        stop = start + _QUERY_CHUNK
+        points = np.column_stack([rows[start:stop], cols[start:stop]])
+        _, nearest = tree.query(points, k=1, workers=-1)
+        out[start:stop] = nearest
+    return out
+
+
+def _block_corners(length: int, step: int) -> tuple[np.ndarray, np.ndarray]:
+    """Corner indices ``0, step, 2 step, ..., length - 1`` of blocks along one axis, and
+    the block each index ``0..length-1`` falls in (the last index in the last block)."""
+    corners = np.unique(np.append(np.arange(0, length, step), length - 1))
+    block = np.searchsorted(corners, np.arange(length), side="right") - 1
+    return corners, np.minimum(block, max(corners.size - 2, 0))
 
 
 def _nearest_site(sites: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
     """``(len(rows), len(cols))`` index of the nearest site of every grid point.
 
-    Ties are broken by the k-d tree, deterministically.
+    Voronoi cells are convex, so a block of grid points whose four corner points have
+    the same nearest site lies in that site's cell: the k-d tree is asked for the
+    corners of the blocks, and then only for the points of the blocks a cell boundary
+    crosses. The corners cost ``1 / s^2`` of the points for blocks of ``s x s``, the
+    crossed blocks about ``2.3 s / d`` for cells ``d`` points wide (measured), so
+    ``s = (0.9 d)^(1/3)`` is about the cheapest: 2-3x fewer queries for cells 15-35 points
+    wide, 6-9x for 100-200 (the collage's tiles at 1024 px). The result is the
+    k-d tree's nearest site of every point, as if each were queried (``rows`` and
+    ``cols`` ascending; a point exactly on a bisector may take either site, as in the
+    k-d tree).
     """
     tree = cKDTree(sites)
-    out = np.empty((rows.size, cols.size), dtype=np.int64)
-    step = max(1, _QUERY_CHUNK // cols.size)
-    for start in range(0, rows.size, step):
-        block = rows[start : start + step]
-        points = np.empty((block.size, cols.size, 2), dtype=np.float64)
-        points[..., 0] = block[:, None]
-        points[..., 1] = cols[None, :]
-        _, nearest = tree.query(points.reshape(-1, 2), k=1, workers=-1)
-        out[start : start + block.size] = np.asarray(nearest).reshape(block.size, cols.size)
+    cell = np.sqrt(rows.size * cols.size / max(len(sites), 1))
+    step = int(np.clip(round((0.9 * cell) ** (1.0 / 3.0)), 1, _MAX_BLOCK))
+    if step < 2 or min(rows.size, cols.size) < 2 * step:
+        grid_r, grid_c = np.meshgrid(rows, cols, indexing="ij")
+        return _query(tree, grid_r.ravel(), grid_c.ravel()).reshape(rows.size, cols.size)
+    corner_r, block_r = _block_corners(rows.size, step)
+    corner_c, block_c = _block_corners(cols.size, step)
+    grid_r, grid_c = np.meshgrid(rows[corner_r], cols[corner_c], indexing="ij")
+    corner = _query(tree, grid_r.ravel(), grid_c.ravel()).reshape(grid_r.shape)
+    first = corner[:-1, :-1]
+    uniform = (first == corner[1:, :-1]) & (first == corner[:-1, 1:]) & (first == corner[1:, 1:])
+    out = first[block_r[:, None], block_c[None, :]]
+    mixed_r, mixed_c = np.nonzero(~uniform[block_r[:, None], block_c[None, :]])
+    out[mixed_r, mixed_c] = _query(tree, rows[mixed_r], cols[mixed_c])
     return out
 
 

@@ -69,6 +69,15 @@ def test_labels_are_the_nearest_site_partition():
     np.testing.assert_allclose(own_dist, dist, atol=1e-9)
 
 
+@pytest.mark.parametrize(("shape", "n_tiles"), [((400, 600), 12), ((300, 500), 300)])
+def test_large_tilings_label_every_pixel_by_its_nearest_site(shape, n_tiles):
+    # Reference: a k-d tree query per pixel; large cells are labelled block by block.
+    tiling = centroidal_voronoi(_ramp_density(shape), n_tiles, rng=5, iterations=2)
+    rows, cols = np.indices(shape)
+    _, nearest = cKDTree(tiling.sites).query(np.column_stack([rows.ravel(), cols.ravel()]))
+    np.testing.assert_array_equal(tiling.labels.ravel(), nearest)
+
+
 def test_density_with_fewer_positive_pixels_than_tiles():
     density = np.zeros(SHAPE)
     density[40, 60] = 1.0
