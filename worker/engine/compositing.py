@@ -110,6 +110,9 @@ def feather_weights(
     on the edge's one- to three-pixel ridge (which would let the wide blur bleed through
     next to it).
 
+    The steps: :func:`_spread_strength`, :func:`_radius_position`, :func:`_tile_feather`
+    per tile, :func:`_normalise`.
+
     Parameters
     ----------
     labels : (H, W) int ndarray
@@ -137,8 +140,7 @@ def feather_weights(
         msg = f"strength must have shape {labels.shape} (labels), got {strength.shape}"
         raise ValueError(msg)
     radii_array = check_radii(radii)
-    largest = float(radii_array[-1])
-    spread = largest / 2.0 if spread is None else spread
+    spread = float(radii_array[-1]) / 2.0 if spread is None else spread
     if not spread >= 0:
         msg = f"spread must be >= 0, got {spread}"
         raise ValueError(msg)
@@ -148,40 +150,70 @@ def feather_weights(
     elif isinstance(n_labels, bool) or int(n_labels) != n_labels or n_labels < top + 1:
         msg = f"n_labels must be an integer >= labels.max() + 1 = {top + 1}, got {n_labels!r}"
         raise ValueError(msg)
-    n_labels = int(n_labels)
 
-    shape = (int(labels.shape[0]), int(labels.shape[1]))
+    lower, fraction = _radius_position(_spread_strength(strength, spread), radii_array)
+    reach = int(math.ceil(2.0 * float(radii_array[-1]))) + 1
+    raw = [_tile_feather(labels, k, box, radii_array, (lower, fraction), reach)
+           for k, box in enumerate(_tile_slices(labels, int(n_labels)))]
+    return _normalise(raw, labels.shape)
+
+
+def _spread_strength(strength: np.ndarray, spread: float) -> np.ndarray:
+    """The edge strength ``e_final`` (eq 5.2) clipped to [0, 1] and spread by a max filter
+    and a blur ``G_spread``, so that the crisp feather of thesis 5.2.1 covers the whole
+    transition across an edge, not only its ridge (0 disables the spreading)."""
     level = np.clip(strength.astype(np.float32), 0.0, 1.0)
     if spread > 0:
         size = 2 * int(math.ceil(spread)) + 1
         level = cv2.dilate(level, np.ones((size, size), dtype=np.uint8))
         level = gaussian_blur(level, spread)
-    lower, fraction = _radius_position(level, radii_array)
+    return level
 
-    reach = int(math.ceil(2.0 * largest)) + 1
-    slices = _tile_slices(labels, n_labels)
-    raw: list[TileWeight] = []
-    total = np.zeros(shape, dtype=np.float32)
-    for k, box in enumerate(slices):
-        if box is None:
-            raw.append(TileWeight((0, 0, 0, 0), np.zeros((0, 0), dtype=np.float32)))
-            continue
-        r0, c0, r1, c1 = clip_box(
-            (box[0] - reach, box[1] - reach, box[2] + reach, box[3] + reach), shape
-        )
-        tile = (labels[r0:r1, c0:c1] == k).astype(np.float32)
-        blurred = np.stack([gaussian_blur(tile, float(r)) for r in radii_array])
-        if radii_array.size == 1:
-            weight = blurred[0]
-        else:
-            low = lower[r0:r1, c0:c1]
-            below = np.take_along_axis(blurred, low[None], axis=0)[0]
-            above = np.take_along_axis(blurred, low[None] + 1, axis=0)[0]
-            weight = below + fraction[r0:r1, c0:c1] * (above - below)
-        weight = np.clip(weight, 0.0, 1.0)
-        total[r0:r1, c0:c1] += weight
-        raw.append(TileWeight((r0, c0, r1, c1), weight))
 
+def _tile_feather(
+    labels: np.ndarray,
+    k: int,
+    box: tuple[int, int, int, int] | None,
+    radii: np.ndarray,
+    position: tuple[np.ndarray, np.ndarray],
+    reach: int,
+) -> TileWeight:
+    """Unnormalised weight of tile ``k``: its binary mask under the adaptive Gaussian blur
+    of thesis 5.2.1 (the blur radius shrinks with ``e_final``, eq 5.2), in the tile's
+    bounding ``box`` grown by ``reach``.
+
+    Per pixel the mask blurred with the radii just below and above the wanted one
+    (``position``: :func:`_radius_position`'s index and fraction) is interpolated,
+    ``below + fraction (above - below)``; the blurs are selected with ``np.where``
+    rather than gathered from a stack.
+    """
+    if box is None:
+        return TileWeight((0, 0, 0, 0), np.zeros((0, 0), dtype=np.float32))
+    r0, c0, r1, c1 = clip_box(
+        (box[0] - reach, box[1] - reach, box[2] + reach, box[3] + reach), labels.shape
+    )
+    tile = (labels[r0:r1, c0:c1] == k).astype(np.float32)
+    blurred = [gaussian_blur(tile, float(r)) for r in radii]
+    if radii.size == 1:
+        weight = blurred[0]
+    else:
+        low = position[0][r0:r1, c0:c1]
+        below, above = blurred[-2], blurred[-1]
+        for index in range(radii.size - 3, -1, -1):
+            selected = low == index
+            below = np.where(selected, blurred[index], below)
+            above = np.where(selected, blurred[index + 1], above)
+        weight = below + position[1][r0:r1, c0:c1] * (above - below)
+    return TileWeight((r0, c0, r1, c1), np.clip(weight, 0.0, 1.0, out=weight))
+
+
+def _normalise(raw: Sequence[TileWeight], shape: tuple[int, ...]) -> list[TileWeight]:
+    """The tiles' weights divided by their sum at every pixel (0 where it is 0), so that
+    the feathered masks of thesis 5.2.1 partition each labelled pixel."""
+    total = np.zeros(shape[:2], dtype=np.float32)
+    for (r0, c0, r1, c1), weight in raw:
+        if weight.size:
+            total[r0:r1, c0:c1] += weight
     out: list[TileWeight] = []
     for bbox, weight in raw:
         r0, c0, r1, c1 = bbox
@@ -227,6 +259,10 @@ def composite(
     unchanged, bit for bit). Where a photo does not cover a pixel its weight is dropped
     and the others are renormalised (the canvas if no photo remains).
 
+    The steps: :func:`_tiles_with_canvas`, :func:`feather_weights`, :func:`_layers`,
+    :func:`_accumulate`, with ``disagreement`` :func:`_crisp_strength` and a second
+    feathering, then the normalised blend.
+
     Parameters
     ----------
     canvas : (H, W, 3) ndarray
@@ -259,13 +295,41 @@ def composite(
     (H, W, 3) float32 ndarray
         The new collage.
     """
+    canvas, photos, offsets, labels, strength, mask = _check_inputs(
+        canvas, photos, offsets, labels, strength, mask, radii, spread)
+    shape = (int(canvas.shape[0]), int(canvas.shape[1]))
+    out = canvas.astype(np.float32, copy=True)
+    tiles, uses_canvas = _tiles_with_canvas(labels, mask, len(photos))
+    if tiles is None:
+        return out
+    n_labels = len(photos) + int(uses_canvas)
+    weights = feather_weights(tiles, strength, radii=radii, spread=spread, n_labels=n_labels)
+    layers = _layers(out, photos, offsets, weights, uses_canvas)
+    accum, wsum, square, touched = _accumulate(shape, layers, weights)
+    if disagreement is not None and disagreement > 0:
+        # Where the blended photos disagree, a wide feather is a double exposure:
+        # make the seam crisp there as if it ran along an edge, and blend again.
+        crisp = _crisp_strength(accum, wsum, square, strength, disagreement)
+        weights = feather_weights(tiles, crisp, radii=radii, spread=spread, n_labels=n_labels)
+        accum, wsum, _, touched = _accumulate(shape, layers, weights, second_moment=False)
+    # Only pixels some photo contributes to change; everything else is the canvas, exactly.
+    np.divide(accum, wsum[..., None], out=out, where=touched[..., None])
+    return out
+
+
+def _check_inputs(canvas: np.ndarray, photos: Sequence[np.ndarray], offsets: np.ndarray,
+                  labels: np.ndarray, strength: np.ndarray, mask: np.ndarray | None,
+                  radii: Sequence[float], spread: float | None) -> tuple:
+    """:func:`composite`'s arguments checked (ValueError before any work): the maps
+    against the canvas's shape, the labels against the number of photos, the radii and
+    the spread; returns ``(canvas, photos, offsets, labels, strength, mask)``."""
     canvas = np.asarray(canvas)
     if canvas.ndim != 3 or canvas.shape[2] != 3 or canvas.shape[0] == 0 or canvas.shape[1] == 0:
         msg = f"canvas must be a non-empty (H, W, 3) RGB image, got shape {canvas.shape}"
         raise ValueError(msg)
     photos, offsets = check_placements(photos, offsets)
-    labels = check_labels(labels)
     shape = (int(canvas.shape[0]), int(canvas.shape[1]))
+    labels = check_labels(labels)
     if labels.shape != shape:
         msg = f"labels must have shape {shape} (canvas), got {labels.shape}"
         raise ValueError(msg)
@@ -277,61 +341,71 @@ def composite(
     if strength.shape != shape:
         msg = f"strength must have shape {shape} (canvas), got {strength.shape}"
         raise ValueError(msg)
-    check_radii(radii)
-    if spread is not None and not spread >= 0:
-        msg = f"spread must be >= 0, got {spread}"
-        raise ValueError(msg)
     if mask is not None:
         mask = check_image_2d(mask, "mask")
         if mask.shape != shape:
             msg = f"mask must have shape {shape} (canvas), got {mask.shape}"
             raise ValueError(msg)
-    n_tiles = len(photos)
+    check_radii(radii)
+    if spread is not None and not spread >= 0:
+        msg = f"spread must be >= 0, got {spread}"
+        raise ValueError(msg)
+    return canvas, photos, offsets, labels, strength, mask
 
-    out = canvas.astype(np.float32, copy=True)
+
+def _tiles_with_canvas(labels: np.ndarray, mask: np.ndarray | None, n_tiles: int
+                       ) -> tuple[np.ndarray | None, bool]:
+    """The labels to feather (thesis 5.2.1) with the pixels kept from the canvas (off
+    ``mask`` or unlabelled) as one more tile, ``n_tiles``, and whether there are any;
+    None when no pixel is to be composited."""
     tiles = labels.astype(np.int64, copy=True)
     if mask is not None:
         tiles[~mask.astype(bool)] = -1
     keep_canvas = tiles < 0
     if keep_canvas.all():
-        return out
+        return None, False
     uses_canvas = bool(keep_canvas.any())
     if uses_canvas:
         tiles[keep_canvas] = n_tiles
-    n_labels = n_tiles + int(uses_canvas)
-    weights = feather_weights(tiles, strength, radii=radii, spread=spread, n_labels=n_labels)
-    accum, wsum, square, touched = _accumulate(out, photos, offsets, weights, uses_canvas)
-    if disagreement is not None and disagreement > 0:
-        # Where the blended photos disagree, a wide feather is a double exposure:
-        # make the seam crisp there as if it ran along an edge, and blend again.
-        mean = accum / np.maximum(wsum, 1e-6)[..., None]
-        spread_y = np.sqrt(np.maximum(square / np.maximum(wsum, 1e-6) - mean.mean(axis=2) ** 2,
-                                      0.0))
-        crisp = np.clip(spread_y / np.float32(disagreement) - 0.5, 0.0, 1.0) * CRISP_MAX
-        weights = feather_weights(tiles, np.maximum(np.clip(strength, 0.0, 1.0), crisp),
-                                  radii=radii, spread=spread, n_labels=n_labels)
-        accum, wsum, _, touched = _accumulate(out, photos, offsets, weights, uses_canvas)
-    # Only pixels some photo contributes to change; everything else is the canvas, exactly.
-    out[touched] = accum[touched] / wsum[touched][:, None]
-    return out
+    return tiles, uses_canvas
 
 
-def _accumulate(canvas: np.ndarray, photos: Sequence[np.ndarray], offsets: np.ndarray,
-                weights: Sequence[TileWeight], uses_canvas: bool
-                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """``sum_k w_k p_k`` (H, W, 3), ``sum_k w_k`` and ``sum_k w_k mean(p_k)^2`` (H, W) of
-    the weighted photos (and of the canvas as the last weight when ``uses_canvas``;
-    the third is the second moment of grey, the channel mean, for the disagreement),
-    and the (H, W) bool mask of the pixels some photo reaches."""
+def _crisp_strength(accum: np.ndarray, wsum: np.ndarray, square: np.ndarray,
+                    strength: np.ndarray, disagreement: float) -> np.ndarray:
+    """``max(clip(e_final, 0, 1), CRISP_MAX clip(sd / disagreement - 0.5, 0, 1))``: the edge
+    strength of eq 5.2 raised where the photos blended at a pixel disagree (issue 14), ``sd``
+    the weighted standard deviation of their grey from :func:`_accumulate`'s moments."""
+    mean = accum / np.maximum(wsum, 1e-6)[..., None]
+    grey = (mean[..., 0] + mean[..., 1] + mean[..., 2]) / 3
+    spread_y = np.sqrt(np.maximum(square / np.maximum(wsum, 1e-6) - grey ** 2, 0.0))
+    crisp = np.clip(spread_y / np.float32(disagreement) - 0.5, 0.0, 1.0) * CRISP_MAX
+    return np.maximum(np.clip(strength, 0.0, 1.0), crisp)
+
+
+class _Layer(NamedTuple):
+    """The part of one photo (or of the canvas) that its feather window covers:
+    ``box`` ``(i0, j0, i1, j1)`` in the collage, its RGB ``pixels`` (float32, a view
+    where the photo is float32), their ``grey`` (channel mean) and whether it is a photo."""
+
+    index: int
+    box: tuple[int, int, int, int]
+    pixels: np.ndarray
+    grey: np.ndarray
+    is_photo: bool
+
+
+def _layers(canvas: np.ndarray, photos: Sequence[np.ndarray], offsets: np.ndarray,
+            weights: Sequence[TileWeight], uses_canvas: bool) -> list[_Layer]:
+    """Each photo's pixels within its feather window (and the canvas's as the last
+    layer when ``uses_canvas``), cut once for both blends of :func:`composite` (the
+    windows depend on the labels only, not on the strength)."""
     shape = canvas.shape[:2]
-    accum = np.zeros((*shape, 3), dtype=np.float32)
-    wsum = np.zeros(shape, dtype=np.float32)
-    square = np.zeros(shape, dtype=np.float32)
-    layers = [(photos[k], offsets[k], weights[k]) for k in range(len(photos))]
-    touched = np.zeros(shape, dtype=bool)
+    sources = [(photos[k], offsets[k], True) for k in range(len(photos))]
     if uses_canvas:
-        layers.append((canvas, (0, 0), weights[len(photos)]))
-    for index, (pixels_k, (off_r, off_c), (bbox, weight)) in enumerate(layers):
+        sources.append((canvas, (0, 0), False))
+    layers = []
+    for index, (pixels_k, (off_r, off_c), is_photo) in enumerate(sources):
+        bbox, weight = weights[index]
         if weight.size == 0:
             continue
         height, width = pixels_k.shape[:2]
@@ -340,12 +414,32 @@ def _accumulate(canvas: np.ndarray, photos: Sequence[np.ndarray], offsets: np.nd
         i0, j0, i1, j1 = max(i0, r0), max(j0, c0), min(i1, r1), min(j1, c1)
         if i0 >= i1 or j0 >= j1:
             continue
+        pixels = np.asarray(pixels_k[i0 - off_r : i1 - off_r, j0 - off_c : j1 - off_c],
+                            dtype=np.float32)
+        grey = (pixels[..., 0] + pixels[..., 1] + pixels[..., 2]) / 3
+        layers.append(_Layer(index, (i0, j0, i1, j1), pixels, grey, is_photo))
+    return layers
+
+
+def _accumulate(shape: tuple[int, int], layers: Sequence[_Layer],
+                weights: Sequence[TileWeight], *, second_moment: bool = True
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``sum_k w_k p_k`` (H, W, 3), ``sum_k w_k`` and ``sum_k w_k mean(p_k)^2`` (H, W) of
+    the weighted layers (the third, the second moment of grey for the disagreement, only
+    with ``second_moment``; zeros otherwise), and the (H, W) bool mask of the pixels some
+    photo reaches: the numerator and denominator of the blend of thesis 5.2.1."""
+    accum = np.zeros((*shape, 3), dtype=np.float32)
+    wsum = np.zeros(shape, dtype=np.float32)
+    square = np.zeros(shape, dtype=np.float32)
+    touched = np.zeros(shape, dtype=bool)
+    for layer in layers:
+        (r0, c0, _, _), weight = weights[layer.index]
+        i0, j0, i1, j1 = layer.box
         w = weight[i0 - r0 : i1 - r0, j0 - c0 : j1 - c0]
-        pixels = pixels_k[i0 - off_r : i1 - off_r, j0 - off_c : j1 - off_c].astype(np.float32)
-        accum[i0:i1, j0:j1] += w[..., None] * pixels
+        accum[i0:i1, j0:j1] += w[..., None] * layer.pixels
         wsum[i0:i1, j0:j1] += w
-        grey = pixels.mean(axis=2)
-        square[i0:i1, j0:j1] += w * grey * grey
-        if index < len(photos):
+        if second_moment:
+            square[i0:i1, j0:j1] += w * layer.grey * layer.grey
+        if layer.is_photo:
             touched[i0:i1, j0:j1] |= w > 0
     return accum, wsum, square, touched
