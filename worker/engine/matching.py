@@ -307,6 +307,7 @@ def _score_pass(
     origin = regions[:, :2]
     size_array = regions[:, 2:] - regions[:, :2]
     portrait = size_array[:, 0] > size_array[:, 1]
+    spectra: dict[tuple[int, int], np.ndarray] = {}
     for orientation in (False, True):
         members = np.flatnonzero(portrait == orientation)
         for start in range(0, len(members), batch):
@@ -318,14 +319,17 @@ def _score_pass(
                 r0, c0, r1, c1 = regions[i]
                 planes = cache.planes(int(photos[i]), (int(full[i, 0]), int(full[i, 1])))
                 stack[j, :, :r1 - r0, :c1 - c0] = planes[:, r0:r1, c0:c1]
-            kernels = np.zeros((planes_n, fh, fw), dtype=np.float32)
-            kernels[:len(active), :th, :tw] = np.moveaxis(
-                -2.0 * cw * weight[..., None] * window, -1, 0)
-            kernels[len(active), :th, :tw] = weight
-            if content is not None and cache.with_content:
-                mask, gain = content
-                kernels[-1, :th, :tw] = -gain * wsum * mask / max(float(mask.sum()), 1e-6)
-            kernel_spectrum = np.conj(fft.rfft2(kernels, axes=(-2, -1)))
+            kernel_spectrum = spectra.get((fh, fw))
+            if kernel_spectrum is None:
+                # the tile's kernels depend on the canvas size only: once per size
+                kernels = np.zeros((planes_n, fh, fw), dtype=np.float32)
+                kernels[:len(active), :th, :tw] = np.moveaxis(
+                    -2.0 * cw * weight[..., None] * window, -1, 0)
+                kernels[len(active), :th, :tw] = weight
+                if content is not None and cache.with_content:
+                    mask, gain = content
+                    kernels[-1, :th, :tw] = -gain * wsum * mask / max(float(mask.sum()), 1e-6)
+                kernel_spectrum = spectra[fh, fw] = np.conj(fft.rfft2(kernels, axes=(-2, -1)))
             spectrum = fft.rfft2(stack, axes=(-2, -1))
             corr = fft.irfft2(np.einsum("bcij,cij->bij", spectrum, kernel_spectrum),
                               s=(fh, fw), axes=(-2, -1))

@@ -157,8 +157,17 @@ def _tile_radii(shape: tuple[int, int], counts: Sequence[int]) -> list[float]:
 
 
 def _local_runner(library) -> MatchRunner:
+    """A runner matching in this process. Its feature cache lives across the passes
+    (and the retries) of a collage: the stored keypoints of a photo are read once, and
+    photo features at sizes that recur between levels are resized once."""
+    caches: dict[bytes, FeatureCache] = {}
+
     def run(jobs, target, params):
-        cache = FeatureCache(library, channel_weights(params))
+        weights = channel_weights(params)
+        cache = caches.get(weights.tobytes())
+        if cache is None:
+            caches.clear()
+            cache = caches[weights.tobytes()] = FeatureCache(library, weights)
         for job in jobs:
             yield match_tiles([job], target, library, params, cache=cache)
 
