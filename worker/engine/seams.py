@@ -278,7 +278,8 @@ def combined_edge_weight(
     frame (only on the part within reach of the collage, or of its region), pasted at its
     offset, and the maximum is taken over the photos overlapping each collage pixel; the
     maximum is then weighted by the boundary proximity ``v`` (:func:`boundary_proximity`).
-    Pixels covered by no photo get 0.
+    Pixels covered by no photo get 0. The steps: :func:`_check_edge_inputs`, then per
+    photo :func:`_photo_window` and :func:`_edge_weight_box`.
 
     ``regions`` restricts each photo to where it can matter: photo ``k`` takes part in
     the maximum only inside ``regions[k]``, and its edges are computed only there, plus
@@ -321,6 +322,32 @@ def combined_edge_weight(
         ``e_final`` in [0, 1].
     """
     photos, offsets = check_placements(photos, offsets)
+    shape, (scales, corner_radius, corner_iterations) = _check_edge_inputs(
+        labels_shape, proximity, scales, corner_radius, corner_iterations)
+    boxes = None if regions is None else check_regions(regions, len(photos))
+    # Context kept around the wanted part so that blurs and medians see real content.
+    margin = _scale_context(scales - 1, corner_radius)
+    out = np.zeros(shape, dtype=np.float32)
+    for k, (photo, offset) in enumerate(zip(photos, offsets, strict=True)):
+        found = _photo_window(photo.shape[:2], offset, shape, None if boxes is None else boxes[k],
+                              margin, 2 ** (scales - 1))
+        if found is None:
+            continue
+        (r0, c0, r1, c1), (p0, q0, p1, q1), inner = found
+        edges = _edge_weight_box(luminance(photo[p0:p1, q0:q1]), inner, scales, corner_radius,
+                                 corner_iterations)
+        np.maximum(out[r0:r1, c0:c1], edges, out=out[r0:r1, c0:c1])
+    if proximity is not None:
+        out *= proximity.astype(np.float32)
+    return out
+
+
+def _check_edge_inputs(labels_shape: tuple[int, int], proximity: np.ndarray | None,
+                       scales: int, corner_radius: int, corner_iterations: int
+                       ) -> tuple[tuple[int, int], tuple[int, int, int]]:
+    """:func:`combined_edge_weight`'s collage shape ``(H, W)`` and the counts of eq 5.1
+    (scales, corner radius, folds) as ints, after checking them and the proximity map
+    ``v`` of eq 5.3 against the shape (ValueError)."""
     if len(labels_shape) != 2 or any(int(s) != s or s < 1 for s in labels_shape):
         msg = f"labels_shape must be two positive integers (H, W), got {tuple(labels_shape)}"
         raise ValueError(msg)
@@ -330,35 +357,41 @@ def combined_edge_weight(
         if proximity.shape != shape:
             msg = f"proximity must have shape {shape} (labels_shape), got {proximity.shape}"
             raise ValueError(msg)
-    scales = check_count(scales, "scales")
-    corner_radius = check_count(corner_radius, "corner_radius")
-    corner_iterations = check_count(corner_iterations, "corner_iterations")
-    boxes = None if regions is None else check_regions(regions, len(photos))
-    # Context kept around the wanted part so that blurs and medians see real content.
-    margin = _scale_context(scales - 1, corner_radius)
-    coarsest = 2 ** (scales - 1)
-    out = np.zeros(shape, dtype=np.float32)
-    for k, (photo, (off_r, off_c)) in enumerate(zip(photos, offsets, strict=True)):
-        height, width = photo.shape[:2]
-        r0, c0, r1, c1 = clip_box((off_r, off_c, off_r + height, off_c + width), shape)
-        if boxes is not None:
-            g0, h0, g1, h1 = boxes[k]
-            r0, c0, r1, c1 = max(r0, g0), max(c0, h0), min(r1, g1), min(c1, h1)
-        if r0 >= r1 or c0 >= c1:
-            continue
-        # Window of the photo (own frame) = wanted part grown by the margin, starting on
-        # the coarsest block grid of the whole photo (so regions do not move the blocks).
-        p0 = max(r0 - off_r - margin, 0) // coarsest * coarsest
-        q0 = max(c0 - off_c - margin, 0) // coarsest * coarsest
-        p1 = min(r1 - off_r + margin, height)
-        q1 = min(c1 - off_c + margin, width)
-        inner = (r0 - off_r - p0, c0 - off_c - q0, r1 - off_r - p0, c1 - off_c - q0)
-        edges = _edge_weight_box(luminance(photo[p0:p1, q0:q1]), inner, scales, corner_radius,
-                                 corner_iterations)
-        np.maximum(out[r0:r1, c0:c1], edges, out=out[r0:r1, c0:c1])
-    if proximity is not None:
-        out *= proximity.astype(np.float32)
-    return out
+    counts = (check_count(scales, "scales"), check_count(corner_radius, "corner_radius"),
+              check_count(corner_iterations, "corner_iterations"))
+    return shape, counts
+
+
+def _photo_window(
+    photo_shape: tuple[int, int],
+    offset: np.ndarray,
+    shape: tuple[int, int],
+    region: np.ndarray | None,
+    margin: int,
+    coarsest: int,
+) -> tuple[tuple[int, int, int, int], tuple[int, int, int, int], tuple[int, int, int, int]] | None:
+    """Where one placed photo's ``e(I)`` (eq 5.1) enters the maximum of eq 5.2.
+
+    Returns the collage box ``(r0, c0, r1, c1)`` the photo covers (within its
+    ``region`` if given), the window of the photo (own frame) that is read: that part
+    grown by ``margin`` and starting on the coarsest block grid of the whole photo (so
+    regions do not move the blocks), and the part's box in the window's frame; None if
+    the photo covers nothing there.
+    """
+    height, width = photo_shape
+    off_r, off_c = int(offset[0]), int(offset[1])
+    r0, c0, r1, c1 = clip_box((off_r, off_c, off_r + height, off_c + width), shape)
+    if region is not None:
+        g0, h0, g1, h1 = region
+        r0, c0, r1, c1 = max(r0, g0), max(c0, h0), min(r1, g1), min(c1, h1)
+    if r0 >= r1 or c0 >= c1:
+        return None
+    p0 = max(r0 - off_r - margin, 0) // coarsest * coarsest
+    q0 = max(c0 - off_c - margin, 0) // coarsest * coarsest
+    p1 = min(r1 - off_r + margin, height)
+    q1 = min(c1 - off_c + margin, width)
+    inner = (r0 - off_r - p0, c0 - off_c - q0, r1 - off_r - p0, c1 - off_c - q0)
+    return (int(r0), int(c0), int(r1), int(c1)), (p0, q0, p1, q1), inner
 
 
 # --------------------------------------------------------------------------- path cost
@@ -481,7 +514,31 @@ def path_cost_labels(
     (H, W) int32 ndarray
         Site index per pixel in ``[0, K)``, -1 outside ``mask`` (and where no site and
         no fallback reaches).
+
+    Notes
+    -----
+    The steps: :func:`_check_path_inputs`, :func:`_coarse_labels` (with ``downsample``)
+    or :func:`_dijkstra_labels` (:func:`_seed_pixels`, :func:`_grid_graph`, scipy's
+    compiled Dijkstra), :func:`_apply_fallback`. scikit-image's compiled
+    ``MCP_Geometric`` (multi-source, 8-connected) was measured as a replacement: on a
+    512 x 512 grid with 200 sites its ``find_costs`` alone took as long as building the
+    graph and running the Dijkstra here (0.25-0.4 s each, loaded 2-core machine), before
+    labelling the pixels from its traceback, and it prices a diagonal step by its two
+    ends only, without the dearer-diagonal rule of :func:`_grid_graph`.
     """
+    sites, cost, allowed, fallback_labels, mask = _check_path_inputs(
+        sites, cost, allowed, fallback_labels, mask, base_cost, connectivity, downsample)
+    if downsample > 1:
+        out = _coarse_labels(sites, cost, mask, float(base_cost), connectivity, int(downsample))
+    else:
+        out = _dijkstra_labels(sites, cost, mask, float(base_cost), connectivity)
+    return _apply_fallback(out, mask, allowed, fallback_labels)
+
+
+def _check_path_inputs(sites, cost, allowed, fallback_labels, mask, base_cost, connectivity,
+                       downsample) -> tuple:
+    """:func:`path_cost_labels`'s arguments checked (ValueError before any work); returns
+    ``(sites, cost, allowed, fallback_labels, mask)`` as float64, 2-D, int and bool arrays."""
     sites = np.asarray(sites, dtype=np.float64)
     if sites.ndim != 2 or sites.shape[1] != 2 or sites.shape[0] == 0:
         msg = f"sites must have shape (K, 2) with K >= 1, got {sites.shape}"
@@ -524,50 +581,72 @@ def path_cost_labels(
     if not (isinstance(downsample, int | np.integer) and downsample >= 1):
         msg = f"downsample must be an integer >= 1, got {downsample!r}"
         raise ValueError(msg)
+    return sites, cost, allowed, fallback_labels, mask
 
+
+def _coarse_labels(sites: np.ndarray, cost: np.ndarray, mask: np.ndarray | None,
+                   base_cost: float, connectivity: int, factor: int) -> np.ndarray:
+    """The path-cost partition of thesis 5.2.1 solved on a grid ``factor`` times coarser
+    per side and repeated back to full resolution (-1 off ``mask``).
+
+    The edge weight ``e_final`` (eq 5.2) is area-averaged and multiplied by ``factor``,
+    the base cost too, so a coarse step costs what the ``factor`` fine steps it stands
+    for cost: path costs, hence the seams, stay those of the full grid to ``factor``
+    pixels."""
+    height, width = cost.shape
+    small = (-(-height // factor), -(-width // factor))
+    small_cost = cv2.resize(cost.astype(np.float32), (small[1], small[0]),
+                            interpolation=cv2.INTER_AREA) * factor
+    small_mask = None
+    if mask is not None:
+        small_mask = cv2.resize(mask.astype(np.float32), (small[1], small[0]),
+                                interpolation=cv2.INTER_AREA) > 0.5
+    coarse = _dijkstra_labels(sites / factor, small_cost, small_mask, base_cost * factor,
+                              connectivity)
+    out = np.repeat(np.repeat(coarse, factor, axis=0), factor, axis=1)[:height, :width]
+    out = np.ascontiguousarray(out, dtype=np.int32)
+    if mask is not None:
+        out[~mask] = -1
+    return out
+
+
+def _seed_pixels(sites: np.ndarray, shape: tuple[int, int], mask: np.ndarray | None
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Each site's pixel (rounded, clipped into the image) and the sites that grow a
+    region: inside ``mask``, and the first of several sites on one pixel."""
     height, width = shape
-    if downsample > 1:
-        f = int(downsample)
-        small = (-(-height // f), -(-width // f))
-        small_cost = cv2.resize(cost.astype(np.float32), (small[1], small[0]),
-                                interpolation=cv2.INTER_AREA) * f
-        small_mask = None
-        if mask is not None:
-            small_mask = cv2.resize(mask.astype(np.float32), (small[1], small[0]),
-                                    interpolation=cv2.INTER_AREA) > 0.5
-        coarse = path_cost_labels(sites / f, small_cost, mask=small_mask,
-                                  base_cost=base_cost * f, connectivity=connectivity)
-        out = np.repeat(np.repeat(coarse, f, axis=0), f, axis=1)[:height, :width]
-        out = np.ascontiguousarray(out, dtype=np.int32)
-        if mask is not None:
-            out[~mask] = -1
-        return _apply_fallback(out, mask, allowed, fallback_labels)
     pixel_r = np.clip(np.rint(sites[:, 0]), 0, height - 1).astype(np.int64)
     pixel_c = np.clip(np.rint(sites[:, 1]), 0, width - 1).astype(np.int64)
-    nodes = pixel_r * width + pixel_c
-    active = np.ones(n_sites, dtype=bool) if mask is None else mask[pixel_r, pixel_c]
-    # One site per pixel: the first one wins a shared pixel.
-    _, first = np.unique(nodes, return_index=True)
-    unique_site = np.zeros(n_sites, dtype=bool)
+    active = np.ones(len(sites), dtype=bool) if mask is None else mask[pixel_r, pixel_c]
+    _, first = np.unique(pixel_r * width + pixel_c, return_index=True)
+    unique_site = np.zeros(len(sites), dtype=bool)
     unique_site[first] = True
-    seeds = np.flatnonzero(active & unique_site)
+    return pixel_r, pixel_c, np.flatnonzero(active & unique_site)
 
+
+def _dijkstra_labels(sites: np.ndarray, cost: np.ndarray, mask: np.ndarray | None,
+                     base_cost: float, connectivity: int) -> np.ndarray:
+    """The path-cost Voronoi partition of thesis 5.2.1 at the grid's own resolution: one
+    multi-source Dijkstra from the seed pixels over :func:`_grid_graph` (step costs from
+    the edge weight ``e_final`` of eq 5.2), each pixel labelled with the site its
+    cheapest path starts from; -1 off ``mask`` and where no site reaches."""
+    shape = cost.shape
+    pixel_r, pixel_c, seeds = _seed_pixels(sites, shape, mask)
     out = np.full(shape, -1, dtype=np.int32)
-    if seeds.size:
-        graph, node = _grid_graph(cost, mask, float(base_cost), connectivity)
-        seed_nodes = node[pixel_r[seeds], pixel_c[seeds]]
-        _, _, sources = dijkstra(
-            graph, directed=True, indices=seed_nodes, min_only=True, return_predecessors=True
-        )
-        site_of_node = np.full(graph.shape[0], -1, dtype=np.int32)
-        site_of_node[seed_nodes] = seeds.astype(np.int32)
-        winners = np.where(sources >= 0, site_of_node[np.maximum(sources, 0)], -1)
-        if mask is None:
-            out = winners.astype(np.int32).reshape(shape)
-        else:
-            out[mask] = winners
-
-    return _apply_fallback(out, mask, allowed, fallback_labels)
+    if not seeds.size:
+        return out
+    graph, node = _grid_graph(cost, mask, base_cost, connectivity)
+    seed_nodes = node[pixel_r[seeds], pixel_c[seeds]]
+    _, _, sources = dijkstra(
+        graph, directed=True, indices=seed_nodes, min_only=True, return_predecessors=True
+    )
+    site_of_node = np.full(graph.shape[0], -1, dtype=np.int32)
+    site_of_node[seed_nodes] = seeds.astype(np.int32)
+    winners = np.where(sources >= 0, site_of_node[np.maximum(sources, 0)], -1)
+    if mask is None:
+        return winners.astype(np.int32).reshape(shape)
+    out[mask] = winners
+    return out
 
 
 def _apply_fallback(out: np.ndarray, mask: np.ndarray | None, allowed: np.ndarray | None,
