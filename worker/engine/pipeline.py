@@ -293,7 +293,10 @@ def _adjacency(labels: np.ndarray, n: int) -> list[set[int]]:
     for a, b in ((labels[:, :-1], labels[:, 1:]), (labels[:-1, :], labels[1:, :])):
         differ = a != b
         pairs.append(np.stack([a[differ], b[differ]], axis=1))
-    both = np.unique(np.concatenate(pairs), axis=0)
+    # one int64 code per pair, lexicographic like np.unique(axis=0), several times faster
+    codes = np.concatenate(pairs).astype(np.int64) + 1
+    unique = np.unique(codes[:, 0] * (n + 1) + codes[:, 1])
+    both = np.stack([unique // (n + 1), unique % (n + 1)], axis=1) - 1
     neighbours: list[set[int]] = [set() for _ in range(n)]
     for p, q in both:
         if p >= 0 and q >= 0:

@@ -27,8 +27,8 @@ def active_tiles_overlay(collage: np.ndarray, labels: np.ndarray,
     """The collage (M, N, 3) float dimmed outside the ``active`` tiles of ``labels``
     (M, N), their outlines drawn in orange: the next level's tiles to refine."""
     inside = np.isin(labels, active)
-    out = collage.copy()
-    out[~inside] *= 0.45
+    dim = np.where(inside, 1.0, 0.45).astype(collage.dtype)
+    out = collage * dim[..., None]  # whole-array products: no boolean gathers
     edges = np.zeros(labels.shape, bool)
     edges[:, 1:] |= labels[:, 1:] != labels[:, :-1]
     edges[1:, :] |= labels[1:, :] != labels[:-1, :]
