@@ -28,7 +28,6 @@ import argparse
 import hashlib
 import json
 import os
-import resource
 import statistics
 import subprocess
 import sys
@@ -58,7 +57,7 @@ def _one(args: argparse.Namespace) -> None:
 
         pool = process_pool(args.one, preload=["worker.engine.pipeline"])
         runner = pipeline.executor_runner(pool, str(library.root))
-    cpu, start = time.process_time(), time.perf_counter()
+    cpu, start = time.process_time(), time.perf_counter()  # this process, all threads
     first = finished = None
     for event in pipeline.iter_events(target, library, params, rng=args.seed, runner=runner):
         if isinstance(event, pipeline.PassDone) and first is None:
@@ -69,13 +68,12 @@ def _one(args: argparse.Namespace) -> None:
     cpu = time.process_time() - cpu
     if pool is not None:
         pool.shutdown()
-    children = resource.getrusage(resource.RUSAGE_CHILDREN)
     tiles = [(t["photo"]["sha256"], t["size"], t["translation"], t["level"], t["area"])
              for t in finished.plan["tiles"]]
     metrics = finished.plan["metrics"]
     print(json.dumps({
         "wall_s": wall, "first_pass_s": first,
-        "cpu_s": cpu + children.ru_utime + children.ru_stime,
+        "cpu_main_s": cpu,
         "stages_s": finished.plan["timings"],
         "placements": hashlib.sha256(json.dumps(tiles).encode()).hexdigest()[:16],
         "labels": hashlib.sha256(finished.labels.tobytes()).hexdigest()[:16],
@@ -173,7 +171,7 @@ def main() -> int:
     report["load_after"] = round(os.getloadavg()[0], 1)
     for workers, pair in runs.items():
         measures = {key: {n: _median(pair[n], key) for n in pair}
-                    for key in ("wall_s", "cpu_s", "first_pass_s")}
+                    for key in ("wall_s", "cpu_main_s", "first_pass_s")}
         measures.update({f"stage {s}": {n: _median(pair[n], "", s) for n in pair}
                          for s in STAGES})
         everything = pair["before"] + pair["after"]
