@@ -157,8 +157,17 @@ def _tile_radii(shape: tuple[int, int], counts: Sequence[int]) -> list[float]:
 
 
 def _local_runner(library) -> MatchRunner:
+    """A runner matching in this process. Its feature cache lives across the passes
+    (and the retries) of a collage: the stored keypoints of a photo are read once, and
+    photo features at sizes that recur between levels are resized once."""
+    caches: dict[bytes, FeatureCache] = {}
+
     def run(jobs, target, params):
-        cache = FeatureCache(library, channel_weights(params))
+        weights = channel_weights(params)
+        cache = caches.get(weights.tobytes())
+        if cache is None:
+            caches.clear()
+            cache = caches[weights.tobytes()] = FeatureCache(library, weights)
         for job in jobs:
             yield match_tiles([job], target, library, params, cache=cache)
 
@@ -284,7 +293,10 @@ def _adjacency(labels: np.ndarray, n: int) -> list[set[int]]:
     for a, b in ((labels[:, :-1], labels[:, 1:]), (labels[:-1, :], labels[1:, :])):
         differ = a != b
         pairs.append(np.stack([a[differ], b[differ]], axis=1))
-    both = np.unique(np.concatenate(pairs), axis=0)
+    # one int64 code per pair, lexicographic like np.unique(axis=0), several times faster
+    codes = np.concatenate(pairs).astype(np.int64) + 1
+    unique = np.unique(codes[:, 0] * (n + 1) + codes[:, 1])
+    both = np.stack([unique // (n + 1), unique % (n + 1)], axis=1) - 1
     neighbours: list[set[int]] = [set() for _ in range(n)]
     for p, q in both:
         if p >= 0 and q >= 0:
