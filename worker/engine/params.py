@@ -230,6 +230,14 @@ class Params:
                                help="How much of the target's strong outlines and thin lines "
                                     "the colour correction shades into the photos where no "
                                     "tile draws them: 0 never, 1 fully.")
+    fine_correction: float = _p(1.0, 0.0, 1.0,
+                                "Share of the colour correction that tiles smaller than the "
+                                "prominent ones take at their own scale (down to a third of "
+                                "the prominent tiles' radius); 0 corrects every tile at the "
+                                "prominent scale, as the thesis does.", "postprocess",
+                                label="Correct small tiles at their own size",
+                                help="How closely the small tiles follow the target's colours "
+                                     "at their own size: 0 all tiles alike, 1 fully.")
 
     def validate(self) -> Params:
         """Raise ``ValueError`` naming the first parameter out of its range."""

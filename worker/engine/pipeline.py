@@ -475,7 +475,7 @@ def iter_events(
                                      detail_amount=params.detail_amount,
                                      keep_contrast=params.keep_contrast,
                                      fill_structure=params.fill_structure,
-                                     fine_weight=postprocess.fine_weight(labels, radius))
+                                     fine_weight=_fine_weight(labels, radius, params))
     lap("postprocess")
     yield StageStarted("metrics")
     report = metrics.collage_metrics(result, image, labels, photo_ids, uncorrected=uncorrected)
@@ -601,6 +601,13 @@ def _visible_labels(owner: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Renumber the owner map to the tiles that are still visible."""
     visible, labels = np.unique(owner, return_inverse=True)
     return labels.reshape(owner.shape).astype(np.int32), visible
+
+
+def _fine_weight(labels: np.ndarray, radius: float, params: Params) -> np.ndarray | None:
+    """``fine_correction`` times :func:`postprocess.fine_weight`, or none when it is 0."""
+    if params.fine_correction == 0:
+        return None
+    return np.float32(params.fine_correction) * postprocess.fine_weight(labels, radius)
 
 
 def _prominent_radius(areas: np.ndarray) -> float:
