@@ -21,7 +21,7 @@ import numpy as np
 from scipy import ndimage
 from scipy.spatial import cKDTree
 
-from worker.engine._checks import check_count
+from worker.engine._checks import check_count, check_finite_real, check_image_2d
 
 __all__ = ["Tiling", "centroidal_voronoi", "tile_counts"]
 
@@ -231,19 +231,8 @@ def centroidal_voronoi(
         ``K' < K`` only if some cell contains no pixel centre at full resolution (two sites
         within a pixel of each other); such cells are dropped and the labels renumbered.
     """
-    density = np.asarray(density)
-    if density.ndim != 2:
-        msg = f"density must be a 2-D (H, W) array, got shape {density.shape}"
-        raise ValueError(msg)
-    if density.size == 0:
-        msg = "density is empty"
-        raise ValueError(msg)
-    if density.dtype.kind not in "biuf":
-        msg = f"density must be a real array, got dtype {density.dtype}"
-        raise ValueError(msg)
-    if not np.all(np.isfinite(density)):
-        msg = "density must be finite"
-        raise ValueError(msg)
+    density = check_image_2d(density, "density")
+    check_finite_real(density, "density")
     if np.any(density < 0):
         msg = "density must be non-negative"
         raise ValueError(msg)
@@ -268,29 +257,52 @@ def centroidal_voronoi(
     shape = (int(density.shape[0]), int(density.shape[1]))
     mass_full = density.astype(np.float32)
     sites = _initial_sites(mass_full, n_tiles, generator)
-
     if iterations > 0:
-        rows, cols = _pixel_centres(shape, label_scale)
-        if (rows.size, cols.size) == shape:
-            mass = mass_full.astype(np.float64)
-        else:
-            size = (cols.size, rows.size)
-            mass = cv2.resize(mass_full, size, interpolation=cv2.INTER_AREA).astype(np.float64)
-        mass_r = (mass * rows[:, None]).ravel()
-        mass_c = (mass * cols[None, :]).ravel()
-        mass = mass.ravel()
-        for _ in range(iterations):
-            cells = _nearest_site(sites, rows, cols).ravel()
-            total = np.bincount(cells, weights=mass, minlength=n_tiles)
-            sum_r = np.bincount(cells, weights=mass_r, minlength=n_tiles)
-            sum_c = np.bincount(cells, weights=mass_c, minlength=n_tiles)
-            moved = total > 0
-            sites = sites.copy()
-            sites[moved, 0] = sum_r[moved] / total[moved]
-            sites[moved, 1] = sum_c[moved] / total[moved]
+        sites = _lloyd(mass_full, sites, iterations=iterations, label_scale=label_scale)
+    return _final_tiling(sites, shape)
 
+
+def _lloyd(
+    mass_full: np.ndarray, sites: np.ndarray, *, iterations: int, label_scale: float
+) -> np.ndarray:
+    """Lloyd's algorithm on the ``label_scale`` grid (thesis 4.2, figure 4.7c).
+
+    Each of the ``iterations`` labels every grid point by its nearest site and moves each
+    site to the mass-weighted centroid of its cell; a cell without mass keeps its site.
+    ``mass_full`` is the ``(H, W)`` float32 density, area-averaged onto the grid; returns
+    the moved ``(K, 2)`` sites (the input is not mutated).
+    """
+    n_tiles = sites.shape[0]
+    shape = (int(mass_full.shape[0]), int(mass_full.shape[1]))
+    rows, cols = _pixel_centres(shape, label_scale)
+    if (rows.size, cols.size) == shape:
+        mass = mass_full.astype(np.float64)
+    else:
+        size = (cols.size, rows.size)
+        mass = cv2.resize(mass_full, size, interpolation=cv2.INTER_AREA).astype(np.float64)
+    mass_r = (mass * rows[:, None]).ravel()
+    mass_c = (mass * cols[None, :]).ravel()
+    mass = mass.ravel()
+    for _ in range(iterations):
+        cells = _nearest_site(sites, rows, cols).ravel()
+        total = np.bincount(cells, weights=mass, minlength=n_tiles)
+        sum_r = np.bincount(cells, weights=mass_r, minlength=n_tiles)
+        sum_c = np.bincount(cells, weights=mass_c, minlength=n_tiles)
+        moved = total > 0
+        sites = sites.copy()
+        sites[moved, 0] = sum_r[moved] / total[moved]
+        sites[moved, 1] = sum_c[moved] / total[moved]
+    return sites
+
+
+def _final_tiling(sites: np.ndarray, shape: tuple[int, int]) -> Tiling:
+    """The Voronoi diagram of ``sites`` at full resolution (thesis 4.2), empty cells dropped.
+
+    A cell that contains no pixel centre (two sites within a pixel of each other) is
+    removed and the labels renumbered, so every label in ``[0, K')`` is non-empty.
+    """
     labels = _nearest_site(sites, *_pixel_centres(shape, 1.0))
-    counts = np.bincount(labels.ravel(), minlength=n_tiles)
+    counts = np.bincount(labels.ravel(), minlength=sites.shape[0])
     keep = counts > 0
     if not np.all(keep):
         renumber = np.cumsum(keep) - 1
