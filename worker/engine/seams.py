@@ -519,12 +519,7 @@ def path_cost_labels(
     -----
     The steps: :func:`_check_path_inputs`, :func:`_coarse_labels` (with ``downsample``)
     or :func:`_dijkstra_labels` (:func:`_seed_pixels`, :func:`_grid_graph`, scipy's
-    compiled Dijkstra), :func:`_apply_fallback`. scikit-image's compiled
-    ``MCP_Geometric`` (multi-source, 8-connected) was measured as a replacement: on a
-    512 x 512 grid with 200 sites its ``find_costs`` alone took as long as building the
-    graph and running the Dijkstra here (0.25-0.4 s each, loaded 2-core machine), before
-    labelling the pixels from its traceback, and it prices a diagonal step by its two
-    ends only, without the dearer-diagonal rule of :func:`_grid_graph`.
+    compiled Dijkstra), :func:`_apply_fallback`.
     """
     sites, cost, allowed, fallback_labels, mask = _check_path_inputs(
         sites, cost, allowed, fallback_labels, mask, base_cost, connectivity, downsample)
@@ -629,7 +624,14 @@ def _dijkstra_labels(sites: np.ndarray, cost: np.ndarray, mask: np.ndarray | Non
     """The path-cost Voronoi partition of thesis 5.2.1 at the grid's own resolution: one
     multi-source Dijkstra from the seed pixels over :func:`_grid_graph` (step costs from
     the edge weight ``e_final`` of eq 5.2), each pixel labelled with the site its
-    cheapest path starts from; -1 off ``mask`` and where no site reaches."""
+    cheapest path starts from; -1 off ``mask`` and where no site reaches.
+
+    scikit-image's compiled ``MCP_Geometric`` (multi-source, 8-connected) was measured as
+    a replacement: on a 512 x 512 grid with 200 sites its ``find_costs`` alone took as
+    long as building the graph and running the Dijkstra here (0.25-0.4 s each, loaded
+    2-core machine), before labelling the pixels from its traceback, and it prices a
+    diagonal step by its two ends only, without the dearer-diagonal rule of
+    :func:`_grid_graph`."""
     shape = cost.shape
     pixel_r, pixel_c, seeds = _seed_pixels(sites, shape, mask)
     out = np.full(shape, -1, dtype=np.int32)
