@@ -290,15 +290,7 @@ def _score_pass(
     same FFT correlates it with the tile's mask.
     """
     th, tw = weight.shape
-    active, cw = cache.active, cache.weights
-    planes_n = len(active) + 1 + cache.with_content
-    wsum = float(weight.sum())
-    if wsum <= 0:
-        weight = np.ones_like(weight)
-        wsum = float(weight.size)
-    # the target in quantised units: (step q - offset - t) = step (q - (t + offset) / step)
-    window = (target[..., active] + QUANT_OFFSET[active]) / QUANT_STEP[active]
-    const = float((weight[..., None] * window ** 2 * cw).sum())
+    window, weight, wsum, const = _quantised_window(cache, target, weight)
     best_energy = np.full(len(photos), np.inf)
     best_offset = np.zeros((len(photos), 2), dtype=np.int64)
     full = np.asarray(sizes, dtype=np.int64).reshape(len(sizes), 2)
@@ -313,44 +305,121 @@ def _score_pass(
         for start in range(0, len(members), batch):
             chunk = members[start:start + batch]
             hc, wc = size_array[chunk].max(axis=0)
-            fh, fw = fft.next_fast_len(int(hc), real=True), fft.next_fast_len(int(wc), real=True)
-            stack = np.zeros((len(chunk), planes_n, fh, fw), dtype=np.float32)
-            for j, i in enumerate(chunk):
-                r0, c0, r1, c1 = regions[i]
-                planes = cache.planes(int(photos[i]), (int(full[i, 0]), int(full[i, 1])))
-                stack[j, :, :r1 - r0, :c1 - c0] = planes[:, r0:r1, c0:c1]
-            kernel_spectrum = spectra.get((fh, fw))
+            canvas = (fft.next_fast_len(int(hc), real=True), fft.next_fast_len(int(wc), real=True))
+            stack = _photo_stack(cache, photos[chunk], full[chunk], regions[chunk], canvas)
+            kernel_spectrum = spectra.get(canvas)
             if kernel_spectrum is None:
                 # the tile's kernels depend on the canvas size only: once per size
-                kernels = np.zeros((planes_n, fh, fw), dtype=np.float32)
-                kernels[:len(active), :th, :tw] = np.moveaxis(
-                    -2.0 * cw * weight[..., None] * window, -1, 0)
-                kernels[len(active), :th, :tw] = weight
-                if content is not None and cache.with_content:
-                    mask, gain = content
-                    kernels[-1, :th, :tw] = -gain * wsum * mask / max(float(mask.sum()), 1e-6)
-                kernel_spectrum = spectra[fh, fw] = np.conj(fft.rfft2(kernels, axes=(-2, -1)))
-            spectrum = fft.rfft2(stack, axes=(-2, -1))
-            corr = fft.irfft2(np.einsum("bcij,cij->bij", spectrum, kernel_spectrum),
-                              s=(fh, fw), axes=(-2, -1))
+                kernel_spectrum = spectra[canvas] = _kernel_spectrum(
+                    cache, window, weight, wsum, content, canvas)
             out_shape = (int(hc) - th + 1, int(wc) - tw + 1)
-            energy = (corr[:, : out_shape[0], : out_shape[1]] + const) / wsum
+            energy = _translation_energy(stack, kernel_spectrum, canvas, out_shape, const, wsum)
             if content is not None and cache.with_content:
                 energy += content[1]  # E + gain (1 - mean K) >= 0, for the centre factor
             if centre_bias:
                 energy = energy * _centre_factor(full[chunk] - (th - 1, tw - 1), origin[chunk],
                                                  out_shape, centre_bias)
             valid = size_array[chunk] - (th - 1, tw - 1)
-            outside = ((np.arange(out_shape[0])[None, :, None] >= valid[:, 0, None, None])
-                       | (np.arange(out_shape[1])[None, None, :] >= valid[:, 1, None, None]))
-            energy[outside] = np.inf
-            flat = energy.reshape(len(chunk), -1)
-            arg = np.argmin(flat, axis=1)
-            best_energy[chunk] = flat[np.arange(len(chunk)), arg]
-            rows, cols = np.unravel_index(arg, out_shape)
+            best_energy[chunk], rows, cols = _best_translation(energy, valid)
             best_offset[chunk, 0] = rows + origin[chunk, 0]
             best_offset[chunk, 1] = cols + origin[chunk, 1]
     return best_energy, best_offset
+
+
+def _quantised_window(
+    cache: FeatureCache, target: np.ndarray, weight: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, float, float]:
+    """The tile window in quantised units and the constant term of the energy (eq 4.3-4.5).
+
+    ``(step q - offset - t) = step (q - (t + offset) / step)``, so the target is moved to
+    the photos' quantised scale once instead of dequantising every photo. Returns the
+    ``(th, tw, C)`` window of the active channels, the weight ``W = F M`` (all ones if it
+    has no mass), its sum and ``sum_n w_n sum W T_n^2``.
+    """
+    active, cw = cache.active, cache.weights
+    wsum = float(weight.sum())
+    if wsum <= 0:
+        weight = np.ones_like(weight)
+        wsum = float(weight.size)
+    window = (target[..., active] + QUANT_OFFSET[active]) / QUANT_STEP[active]
+    const = float((weight[..., None] * window ** 2 * cw).sum())
+    return window, weight, wsum, const
+
+
+def _photo_stack(
+    cache: FeatureCache,
+    photos: np.ndarray,
+    full: np.ndarray,
+    regions: np.ndarray,
+    canvas: tuple[int, int],
+) -> np.ndarray:
+    """``(B, C + 1 [+ 1], fh, fw)`` float32: each photo's planes (:meth:`FeatureCache.planes`
+    at its size ``full``), cut to its region, at the top-left of a zero-padded canvas for
+    the FFT correlation of eq 4.3-4.5."""
+    planes_n = len(cache.active) + 1 + cache.with_content
+    stack = np.zeros((len(photos), planes_n, canvas[0], canvas[1]), dtype=np.float32)
+    for j in range(len(photos)):
+        r0, c0, r1, c1 = regions[j]
+        planes = cache.planes(int(photos[j]), (int(full[j, 0]), int(full[j, 1])))
+        stack[j, :, :r1 - r0, :c1 - c0] = planes[:, r0:r1, c0:c1]
+    return stack
+
+
+def _kernel_spectrum(
+    cache: FeatureCache,
+    window: np.ndarray,
+    weight: np.ndarray,
+    wsum: float,
+    content: tuple[np.ndarray, float] | None,
+    canvas: tuple[int, int],
+) -> np.ndarray:
+    """Conjugate spectrum of the tile's kernels on a canvas (eq 4.3-4.5 expanded).
+
+    ``E = corr(sum_n w_n I_n^2, W) - 2 sum_n w_n corr(I_n, W T_n) + const``: one kernel
+    ``-2 w_n W T_n`` per active channel, ``W`` for the sum of squares and, with content
+    maps, ``-gain sum(W) M / sum(M)`` for the content term.
+    """
+    th, tw = weight.shape
+    active, cw = cache.active, cache.weights
+    planes_n = len(active) + 1 + cache.with_content
+    kernels = np.zeros((planes_n, canvas[0], canvas[1]), dtype=np.float32)
+    kernels[:len(active), :th, :tw] = np.moveaxis(-2.0 * cw * weight[..., None] * window, -1, 0)
+    kernels[len(active), :th, :tw] = weight
+    if content is not None and cache.with_content:
+        mask, gain = content
+        kernels[-1, :th, :tw] = -gain * wsum * mask / max(float(mask.sum()), 1e-6)
+    return np.conj(fft.rfft2(kernels, axes=(-2, -1)))
+
+
+def _translation_energy(
+    stack: np.ndarray,
+    kernel_spectrum: np.ndarray,
+    canvas: tuple[int, int],
+    out_shape: tuple[int, int],
+    const: float,
+    wsum: float,
+) -> np.ndarray:
+    """``(B, oh, ow)`` mean weighted squared error (eq 4.3-4.5) of every translation of
+    every photo of ``stack``: one batched real FFT, summed over the planes."""
+    spectrum = fft.rfft2(stack, axes=(-2, -1))
+    corr = fft.irfft2(np.einsum("bcij,cij->bij", spectrum, kernel_spectrum),
+                      s=canvas, axes=(-2, -1))
+    return (corr[:, : out_shape[0], : out_shape[1]] + const) / wsum
+
+
+def _best_translation(
+    energy: np.ndarray, valid: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per photo the least energy (eq 4.1) over the ``valid`` (B, 2) offsets, where the
+    window stays inside the photo, and its row and column (``energy`` is overwritten)."""
+    out_shape = energy.shape[1:]
+    outside = ((np.arange(out_shape[0])[None, :, None] >= valid[:, 0, None, None])
+               | (np.arange(out_shape[1])[None, None, :] >= valid[:, 1, None, None]))
+    energy[outside] = np.inf
+    flat = energy.reshape(len(energy), -1)
+    arg = np.argmin(flat, axis=1)
+    rows, cols = np.unravel_index(arg, out_shape)
+    return flat[np.arange(len(energy)), arg], rows, cols
 
 
 def _window(
