@@ -476,12 +476,7 @@ def match_tile(
                                            job.mask, coarse_box)
     tile_mean = (t_coarse * m_coarse[..., None]).sum(axis=(0, 1)) / max(float(m_coarse.sum()),
                                                                         1e-6)
-    # smaller tiles carry less information: each level searches a smaller share
-    cap = max(params.max_candidates_fine,
-              round(params.max_candidates_coarse * params.candidate_decay ** job.level))
-    keep_coarse = min(available, cap, max(1, math.ceil(params.reduction_coarse * n)))
-    keep_fine = min(keep_coarse, params.max_candidates_fine,
-                    max(1, math.ceil(params.reduction_fine * n)))
+    keep_coarse, keep_fine = _stage_keeps(params, n, available, job.level)
     photos = library_reduction(library, tile_mean, params, keep=keep_coarse,
                                exclude=job.exclude)
     fine_box = _pass_window(job.bbox, FINE_FACTOR, target.fine.shape[:2])
@@ -490,38 +485,26 @@ def match_tile(
                                      fine_box)
     gain = (content_gain(params, t_fine[..., 0], m_fine, level=job.level)
             if cache.with_content else 0.0)
-    coarse_window = t_coarse.shape[:2]
     shapes = library.pyramid_shapes[photos, 0]
     fine_sizes = [_fine_size((int(h), int(w)), bbox_shape, params.s_roi, fine_window)
                   for h, w in shapes]
 
     keep_mid = max(2 * keep_fine, math.ceil(len(photos) / 3))
     if target.coarsest is not None and keep_mid < len(photos):
-        box = _pass_window(job.bbox, COARSEST_FACTOR, target.coarsest.shape[:2])
-        if min(box[2] - box[0], box[3] - box[1]) >= COARSEST_MIN_WINDOW:
-            t_first, w_first, m_first = _window(target.coarsest,
-                                                target.edge_coarsest[job.level], job.mask, box)
-            step = COARSEST_FACTOR // FINE_FACTOR
-            th, tw = t_first.shape[:2]
-            sizes = [(max(th, round(h / step)), max(tw, round(w / step))) for h, w in fine_sizes]
-            energy, _ = _score_pass(cache, photos, sizes, t_first, w_first, params.centre_bias,
-                                    content=_content(m_first, gain))
-            chosen = np.sort(np.lexsort((np.arange(len(photos)), energy))[:keep_mid])
-            photos = photos[chosen]
-            fine_sizes = [fine_sizes[i] for i in chosen]
-
+        photos, fine_sizes = _coarsest_pass(job, target, cache, photos, fine_sizes,
+                                            keep=keep_mid, gain=gain,
+                                            centre_bias=params.centre_bias)
+    coarse_offsets = None
     if keep_fine < len(photos):
-        coarse_sizes = [(max(coarse_window[0], round(h / 2)), max(coarse_window[1], round(w / 2)))
-                        for h, w in fine_sizes]
+        coarse_sizes = [(max(t_coarse.shape[0], round(h / 2)),
+                         max(t_coarse.shape[1], round(w / 2))) for h, w in fine_sizes]
         energy, coarse_offsets = _score_pass(cache, photos, coarse_sizes, t_coarse, w_coarse,
                                              params.centre_bias,
                                              content=_content(m_coarse, gain))
-        chosen = np.sort(np.lexsort((np.arange(len(photos)), energy))[:keep_fine])
+        chosen = _lowest(energy, keep_fine)
         photos = photos[chosen]
         fine_sizes = [fine_sizes[i] for i in chosen]
         coarse_offsets = coarse_offsets[chosen]
-    else:
-        coarse_offsets = None
 
     regions = None
     if coarse_offsets is not None and params.fine_radius > 0:
@@ -529,21 +512,95 @@ def match_tile(
                                 params.fine_radius)
     energy, offsets = _score_pass(cache, photos, fine_sizes, t_fine, w_fine, params.centre_bias,
                                   regions=regions, content=_content(m_fine, gain))
+    result = _candidates(photos, fine_sizes, fine_box, offsets, energy)
+    result = _rescored(result, job, library, cache, params, gain)
+    result.sort(key=lambda c: c.energy)  # stable: ties keep the photo order
+    return result[:keep]
+
+
+def _stage_keeps(params: Params, n: int, available: int, level: int) -> tuple[int, int]:
+    """How many photos the library reduction (eq 4.7) and the 1/16 pass keep for a tile of
+    ``level`` (thesis 4.4): the ``reduction_coarse`` and ``reduction_fine`` shares of the
+    ``n`` photos, capped; smaller tiles carry less information, so each level searches a
+    smaller share (``candidate_decay``)."""
+    cap = max(params.max_candidates_fine,
+              round(params.max_candidates_coarse * params.candidate_decay ** level))
+    keep_coarse = min(available, cap, max(1, math.ceil(params.reduction_coarse * n)))
+    keep_fine = min(keep_coarse, params.max_candidates_fine,
+                    max(1, math.ceil(params.reduction_fine * n)))
+    return keep_coarse, keep_fine
+
+
+def _lowest(energy: np.ndarray, keep: int) -> np.ndarray:
+    """Sorted indices of the ``keep`` lowest energies (eq 4.1), ties broken by index."""
+    return np.sort(np.lexsort((np.arange(len(energy)), energy))[:keep])
+
+
+def _coarsest_pass(
+    job: TileJob,
+    target: MatchTarget,
+    cache: FeatureCache,
+    photos: np.ndarray,
+    fine_sizes: list[tuple[int, int]],
+    *,
+    keep: int,
+    gain: float,
+    centre_bias: float,
+) -> tuple[np.ndarray, list[tuple[int, int]]]:
+    """The first pixel-wise pass, at 1/64 of the pixels (thesis 4.4, energy eq 4.1): the
+    ``keep`` best photos and their fine sizes, or all of them where the tile is smaller
+    than :data:`COARSEST_MIN_WINDOW` at that scale."""
+    box = _pass_window(job.bbox, COARSEST_FACTOR, target.coarsest.shape[:2])
+    if min(box[2] - box[0], box[3] - box[1]) < COARSEST_MIN_WINDOW:
+        return photos, fine_sizes
+    t_first, w_first, m_first = _window(target.coarsest, target.edge_coarsest[job.level],
+                                        job.mask, box)
+    step = COARSEST_FACTOR // FINE_FACTOR
+    th, tw = t_first.shape[:2]
+    sizes = [(max(th, round(h / step)), max(tw, round(w / step))) for h, w in fine_sizes]
+    energy, _ = _score_pass(cache, photos, sizes, t_first, w_first, centre_bias,
+                            content=_content(m_first, gain))
+    chosen = _lowest(energy, keep)
+    return photos[chosen], [fine_sizes[i] for i in chosen]
+
+
+def _candidates(
+    photos: np.ndarray,
+    fine_sizes: Sequence[tuple[int, int]],
+    fine_box: tuple[int, int, int, int],
+    offsets: np.ndarray,
+    energy: np.ndarray,
+) -> list[Candidate]:
+    """The placements of the 1/4 pass (thesis 4.4) in working pixels: each photo's size and
+    top-left, the window's top-left minus its position in the photo."""
     result = []
     for i in range(len(photos)):
         h, w = (v * FINE_FACTOR for v in fine_sizes[i])
-        # the photo's top-left: the window's top-left minus its position in the photo
         row = (fine_box[0] - int(offsets[i][0])) * FINE_FACTOR
         col = (fine_box[1] - int(offsets[i][1])) * FINE_FACTOR
         result.append(Candidate(int(photos[i]), (h, w), (row, col), float(energy[i])))
+    return result
+
+
+def _rescored(
+    result: list[Candidate],
+    job: TileJob,
+    library,
+    cache: FeatureCache,
+    params: Params,
+    gain: float,
+) -> list[Candidate]:
+    """The energies (eq 4.1) adjusted for discernibility, unsorted: multiplied by the
+    recognisable-keypoint factor (``w_recognisable``, :func:`_recognisable`) and raised for
+    faces the tile cuts (``face_penalty``, :func:`_face_cut`; objects cut by tile boundaries
+    are a weakness the thesis names, ALGORITHM.md 9)."""
     if params.w_recognisable > 0:
         result = [_recognisable(c, job, cache.keypoints(c.photo), params.w_recognisable)
                   for c in result]
     if callable(getattr(library, "faces", None)) and params.face_penalty > 0:
         result = [_face_cut(c, job, library.faces(c.photo), params.face_penalty, gain)
                   for c in result]
-    result.sort(key=lambda c: c.energy)  # stable: ties keep the photo order
-    return result[:keep]
+    return result
 
 
 #: Energy scale of the content term: a crop showing the most content gains
