@@ -125,6 +125,14 @@ class _State:
     placed: list[PlacedTile] = field(default_factory=list)
     use_counts: dict[int, int] = field(default_factory=dict)
 
+    @classmethod
+    def blank(cls, shape: tuple[int, int]) -> _State:
+        """An empty collage of ``shape``: black, no pixel covered, nothing placed."""
+        return cls(canvas=np.zeros((*shape, 3), np.float32),
+                   owner=np.full(shape, -1, dtype=np.int32),
+                   strength=np.zeros(shape, np.float32),
+                   protected=np.zeros(shape, dtype=bool))
+
 
 def resize_target(target: np.ndarray, size: int) -> np.ndarray:
     """The target as float32 RGB with its long side ``size`` (INTER_AREA to shrink)."""
@@ -375,90 +383,22 @@ def iter_events(
     # one generator per level: the tilings are the same whether or not they run elsewhere
     level_rngs = rng.spawn(params.levels)
     runner = runner or _local_runner(library)
-    executor: Executor | None = getattr(runner, "executor", None)
-    timings: dict[str, float] = {}
-    clock = time.perf_counter()
-
-    def lap(name: str) -> None:
-        nonlocal clock
-        now = time.perf_counter()
-        timings[name] = timings.get(name, 0.0) + now - clock
-        clock = now
+    lap = _Laps()
 
     yield StageStarted("features")
-    image = resize_target(target, params.size)
-    shape = image.shape[:2]
-    counts = tiling.tile_counts(shape, initial_tiles=params.initial_tiles,
-                                growth=params.tile_growth, levels=params.levels)
-    if features is None or features.yiq.shape[:2] != shape or len(features.edge) != len(counts):
-        features = target_features(image, counts, params)
-    yiq, edge_full, salience, match_target = (features.yiq, features.edge, features.salience,
-                                              features.match)
+    image, counts, features = _working_target(target, params, features)
     lap("features")
 
-    photos = _Photos(library)
-    state = _State(canvas=np.zeros((*shape, 3), np.float32),
-                   owner=np.full(shape, -1, dtype=np.int32),
-                   strength=np.zeros(shape, np.float32),
-                   protected=np.zeros(shape, dtype=bool))
+    state = _State.blank(image.shape[:2])
+    run = _Collage(library, params, runner, getattr(runner, "executor", None), image,
+                   features, counts, level_rngs, _Photos(library), state, lap)
 
     yield StageStarted("tiling", 0)
-    tiles = _tiling(edge_full[0], counts[0], params, level_rngs[0])
+    tiles = _tiling(features.edge[0], counts[0], params, level_rngs[0])
     active = np.arange(tiles.n_tiles)
     lap("tiling")
     for level in range(params.levels):
-        yield StageStarted("matching", level)
-        limit = use_limit(params, len(state.placed) + len(active), len(library))
-        jobs = _exclude_used(_tile_jobs(tiles, active, level, params.tile_margin, shape),
-                             state.use_counts, limit)
-        candidates: list[list[Candidate]] = []
-        yield Progress("matching", 0, len(jobs), level)
-        for part in runner(jobs, match_target, params):
-            candidates.extend(part)
-            yield Progress("matching", len(candidates), len(jobs), level)
-        neighbours_all = _adjacency(tiles.labels, tiles.n_tiles)
-        local = {int(k): i for i, k in enumerate(active)}
-        neighbours = [[local[j] for j in neighbours_all[k] if j in local] for k in active]
-        context = _context_photos(state, tiles, active) if level > 0 else None
-        chosen = yield from _select(jobs, candidates, neighbours, context, state, limit,
-                                    runner, match_target, params)
-        lap("matching")
-
-        yield StageStarted("compositing", level)
-        next_level = level + 1
-        pending = None
-        if next_level < params.levels and executor is not None:
-            # independent of this level's collage: tile on the core compositing leaves idle
-            pending = executor.submit(_tiling, edge_full[next_level], counts[next_level],
-                                      params, level_rngs[next_level])
-        _composite(state, tiles, active, chosen, level, photos, params)
-        lap("compositing")
-
-        collage_yiq = rgb_to_yiq(state.canvas)
-        if next_level < params.levels:
-            yield StageStarted("tiling", next_level)
-            next_tiles = (pending.result() if pending is not None else
-                          _tiling(edge_full[next_level], counts[next_level], params,
-                                  level_rngs[next_level]))
-            sigma = refine.structure_sigma(yiq.shape[:2], next_tiles.n_tiles)
-            errors = refine.error_map(collage_yiq, yiq, salience, edge_full[next_level],
-                                      w_luminance=params.w_luminance, w_chroma=params.w_chroma,
-                                      structure_sigma=sigma)
-            density = refine.error_density(errors, next_tiles.labels, next_tiles.n_tiles)
-            next_active = refine.select_active(density, params.refine_fraction)
-            overlay = visualise.active_tiles_overlay(state.canvas, next_tiles.labels,
-                                                      next_active)
-            lap("tiling")
-        else:
-            errors = refine.error_map(collage_yiq, yiq, salience, edge_full[level],
-                                      w_luminance=params.w_luminance, w_chroma=params.w_chroma,
-                                      structure_sigma=refine.structure_sigma(
-                                          yiq.shape[:2], tiles.n_tiles))
-            next_tiles, next_active, overlay = None, np.zeros(0, int), None
-        pass_metrics = metrics.accuracy_at_distance(state.canvas, image)
-        yield PassDone(level, state.canvas.copy(), errors, overlay, tiles.n_tiles, len(active),
-                       len(next_active), pass_metrics)
-        lap("metrics")
+        next_tiles, next_active = yield from _pass(run, level, tiles, active)
         if next_tiles is None or len(next_active) == 0:
             break
         tiles, active = next_tiles, next_active
@@ -466,7 +406,6 @@ def iter_events(
     yield StageStarted("postprocess")
     labels, visible = _visible_labels(state.owner)
     uncorrected = state.canvas
-    photo_ids = np.array([state.placed[i].photo for i in visible], dtype=np.int64)
     areas = np.bincount(labels.ravel(), minlength=len(visible))
     # the thesis: B_cross on the order of the most prominent tiles, within a factor of 2
     radius = _prominent_radius(areas)
@@ -477,14 +416,130 @@ def iter_events(
                                      fill_structure=params.fill_structure,
                                      fine_weight=postprocess.fine_weight(labels, radius))
     lap("postprocess")
+    yield from _finish(run, result, labels, visible)
+
+
+def _finish(run: _Collage, result: np.ndarray, labels: np.ndarray, visible: np.ndarray
+            ) -> Iterator[Event]:
+    """The collage's metrics (accuracy of the corrected and the uncorrected collage, chapter
+    6 and ALGORITHM.md 7) and its plan (section 8), then :class:`Finished`."""
+    state, image = run.state, run.image
+    uncorrected = state.canvas
+    photo_ids = np.array([state.placed[i].photo for i in visible], dtype=np.int64)
     yield StageStarted("metrics")
     report = metrics.collage_metrics(result, image, labels, photo_ids, uncorrected=uncorrected)
     report["uncorrected"] = metrics.accuracy_at_distance(uncorrected, image)
-    lap("metrics")
-    plan = collage_plan([state.placed[i] for i in visible], labels, library, params,
-                        timings, report)
+    run.lap("metrics")
+    plan = collage_plan([state.placed[i] for i in visible], labels, run.library, run.params,
+                        run.lap.timings, report)
     yield Finished(result, uncorrected, labels, (result - uncorrected).astype(np.float32),
                    state.strength, plan)
+
+
+class _Laps:
+    """Wall-clock seconds per stage, summed over the passes (the plan's ``timings``)."""
+
+    def __init__(self) -> None:
+        self.timings: dict[str, float] = {}
+        self._clock = time.perf_counter()
+
+    def __call__(self, name: str) -> None:
+        now = time.perf_counter()
+        self.timings[name] = self.timings.get(name, 0.0) + now - self._clock
+        self._clock = now
+
+
+@dataclass(frozen=True)
+class _Collage:
+    """What the passes of one :func:`iter_events` run share: its inputs, the working-size
+    ``image`` and its features, the tile ``counts`` and tiling generator of each level, the
+    photo pixels and the collage ``state`` (mutated by each pass)."""
+
+    library: Any
+    params: Params
+    runner: MatchRunner
+    executor: Executor | None
+    image: np.ndarray
+    features: TargetFeatures
+    counts: Sequence[int]
+    level_rngs: Sequence[np.random.Generator]
+    photos: _Photos
+    state: _State
+    lap: _Laps
+
+
+def _pass(run: _Collage, level: int, tiles: tiling.Tiling, active: np.ndarray
+          ) -> Generator[Event, None, tuple[tiling.Tiling | None, np.ndarray]]:
+    """One refinement level: match the ``active`` tiles (thesis 4.3-4.4), composite them
+    (chapter 5), then tile the next level and activate its worst tiles by the error
+    ``E_final`` of eq 4.8 (thesis 4.5). A generator; returns the next level's tiling and
+    active tiles (None and none after the last level)."""
+    params, state, lap = run.params, run.state, run.lap
+    chosen = yield from _match_pass(run, level, tiles, active)
+    lap("matching")
+
+    yield StageStarted("compositing", level)
+    next_level = level + 1
+    pending = None
+    if next_level < params.levels and run.executor is not None:
+        # independent of this level's collage: tile on the core compositing leaves idle
+        pending = run.executor.submit(_tiling, run.features.edge[next_level],
+                                      run.counts[next_level], params, run.level_rngs[next_level])
+    _composite(state, tiles, active, chosen, level, run.photos, params)
+    lap("compositing")
+
+    collage_yiq = rgb_to_yiq(state.canvas)
+    if next_level < params.levels:
+        yield StageStarted("tiling", next_level)
+        next_tiles = (pending.result() if pending is not None else
+                      _tiling(run.features.edge[next_level], run.counts[next_level], params,
+                              run.level_rngs[next_level]))
+        errors = _pass_error(collage_yiq, run.features, next_level, next_tiles.n_tiles, params)
+        density = refine.error_density(errors, next_tiles.labels, next_tiles.n_tiles)
+        next_active = refine.select_active(density, params.refine_fraction)
+        overlay = visualise.active_tiles_overlay(state.canvas, next_tiles.labels, next_active)
+        lap("tiling")
+    else:
+        errors = _pass_error(collage_yiq, run.features, level, tiles.n_tiles, params)
+        next_tiles, next_active, overlay = None, np.zeros(0, int), None
+    pass_metrics = metrics.accuracy_at_distance(state.canvas, run.image)
+    yield PassDone(level, state.canvas.copy(), errors, overlay, tiles.n_tiles, len(active),
+                   len(next_active), pass_metrics)
+    lap("metrics")
+    return next_tiles, next_active
+
+
+def _match_pass(run: _Collage, level: int, tiles: tiling.Tiling, active: np.ndarray
+                ) -> Generator[Event, None, list[Candidate]]:
+    """The matching of one level (thesis 4.3-4.4, energy eq 4.1): candidates for every
+    active tile through the runner, with progress, then one placement per tile
+    (:func:`_select`), photos used up under ``max_uses`` excluded."""
+    state, params = run.state, run.params
+    yield StageStarted("matching", level)
+    limit = use_limit(params, len(state.placed) + len(active), len(run.library))
+    jobs = _exclude_used(_tile_jobs(tiles, active, level, params.tile_margin,
+                                    run.image.shape[:2]), state.use_counts, limit)
+    candidates: list[list[Candidate]] = []
+    yield Progress("matching", 0, len(jobs), level)
+    for part in run.runner(jobs, run.features.match, params):
+        candidates.extend(part)
+        yield Progress("matching", len(candidates), len(jobs), level)
+    neighbours_all = _adjacency(tiles.labels, tiles.n_tiles)
+    local = {int(k): i for i, k in enumerate(active)}
+    neighbours = [[local[j] for j in neighbours_all[k] if j in local] for k in active]
+    context = _context_photos(state, tiles, active) if level > 0 else None
+    return (yield from _select(jobs, candidates, neighbours, context, state, limit,
+                               run.runner, run.features.match, params))
+
+
+def _pass_error(collage_yiq: np.ndarray, features: TargetFeatures, level: int, n_tiles: int,
+                params: Params) -> np.ndarray:
+    """``E_final = |C - T| * S * F`` (eq 4.8) of a pass against the edge map of ``level``,
+    at the structure scale of ``n_tiles`` tiles (:func:`refine.structure_sigma`)."""
+    sigma = refine.structure_sigma(features.yiq.shape[:2], n_tiles)
+    return refine.error_map(collage_yiq, features.yiq, features.salience, features.edge[level],
+                            w_luminance=params.w_luminance, w_chroma=params.w_chroma,
+                            structure_sigma=sigma)
 
 
 @dataclass(frozen=True)
@@ -513,10 +568,21 @@ def features_key(target_digest: str, params: Params) -> str:
 
 def prepare_features(target: np.ndarray, params: Params) -> TargetFeatures:
     """The feature maps :func:`iter_events` computes first, for caching between runs."""
+    return _working_target(target, params, None)[2]
+
+
+def _working_target(target: np.ndarray, params: Params, features: TargetFeatures | None
+                    ) -> tuple[np.ndarray, list[int], TargetFeatures]:
+    """The target at working size, the tile count of each level (thesis 4.2, ALGORITHM.md 3)
+    and the target's feature maps (chapter 3): ``features`` when they were computed for
+    this size and number of levels, else computed here."""
     image = resize_target(target, params.size)
-    counts = tiling.tile_counts(image.shape[:2], initial_tiles=params.initial_tiles,
+    shape = image.shape[:2]
+    counts = tiling.tile_counts(shape, initial_tiles=params.initial_tiles,
                                 growth=params.tile_growth, levels=params.levels)
-    return target_features(image, counts, params)
+    if features is None or features.yiq.shape[:2] != shape or len(features.edge) != len(counts):
+        features = target_features(image, counts, params)
+    return image, counts, features
 
 
 def target_features(image: np.ndarray, counts: Sequence[int], params: Params) -> TargetFeatures:
