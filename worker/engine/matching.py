@@ -290,15 +290,7 @@ def _score_pass(
     same FFT correlates it with the tile's mask.
     """
     th, tw = weight.shape
-    active, cw = cache.active, cache.weights
-    planes_n = len(active) + 1 + cache.with_content
-    wsum = float(weight.sum())
-    if wsum <= 0:
-        weight = np.ones_like(weight)
-        wsum = float(weight.size)
-    # the target in quantised units: (step q - offset - t) = step (q - (t + offset) / step)
-    window = (target[..., active] + QUANT_OFFSET[active]) / QUANT_STEP[active]
-    const = float((weight[..., None] * window ** 2 * cw).sum())
+    window, weight, wsum, const = _quantised_window(cache, target, weight)
     best_energy = np.full(len(photos), np.inf)
     best_offset = np.zeros((len(photos), 2), dtype=np.int64)
     full = np.asarray(sizes, dtype=np.int64).reshape(len(sizes), 2)
@@ -313,44 +305,121 @@ def _score_pass(
         for start in range(0, len(members), batch):
             chunk = members[start:start + batch]
             hc, wc = size_array[chunk].max(axis=0)
-            fh, fw = fft.next_fast_len(int(hc), real=True), fft.next_fast_len(int(wc), real=True)
-            stack = np.zeros((len(chunk), planes_n, fh, fw), dtype=np.float32)
-            for j, i in enumerate(chunk):
-                r0, c0, r1, c1 = regions[i]
-                planes = cache.planes(int(photos[i]), (int(full[i, 0]), int(full[i, 1])))
-                stack[j, :, :r1 - r0, :c1 - c0] = planes[:, r0:r1, c0:c1]
-            kernel_spectrum = spectra.get((fh, fw))
+            canvas = (fft.next_fast_len(int(hc), real=True), fft.next_fast_len(int(wc), real=True))
+            stack = _photo_stack(cache, photos[chunk], full[chunk], regions[chunk], canvas)
+            kernel_spectrum = spectra.get(canvas)
             if kernel_spectrum is None:
                 # the tile's kernels depend on the canvas size only: once per size
-                kernels = np.zeros((planes_n, fh, fw), dtype=np.float32)
-                kernels[:len(active), :th, :tw] = np.moveaxis(
-                    -2.0 * cw * weight[..., None] * window, -1, 0)
-                kernels[len(active), :th, :tw] = weight
-                if content is not None and cache.with_content:
-                    mask, gain = content
-                    kernels[-1, :th, :tw] = -gain * wsum * mask / max(float(mask.sum()), 1e-6)
-                kernel_spectrum = spectra[fh, fw] = np.conj(fft.rfft2(kernels, axes=(-2, -1)))
-            spectrum = fft.rfft2(stack, axes=(-2, -1))
-            corr = fft.irfft2(np.einsum("bcij,cij->bij", spectrum, kernel_spectrum),
-                              s=(fh, fw), axes=(-2, -1))
+                kernel_spectrum = spectra[canvas] = _kernel_spectrum(
+                    cache, window, weight, wsum, content, canvas)
             out_shape = (int(hc) - th + 1, int(wc) - tw + 1)
-            energy = (corr[:, : out_shape[0], : out_shape[1]] + const) / wsum
+            energy = _translation_energy(stack, kernel_spectrum, canvas, out_shape, const, wsum)
             if content is not None and cache.with_content:
                 energy += content[1]  # E + gain (1 - mean K) >= 0, for the centre factor
             if centre_bias:
                 energy = energy * _centre_factor(full[chunk] - (th - 1, tw - 1), origin[chunk],
                                                  out_shape, centre_bias)
             valid = size_array[chunk] - (th - 1, tw - 1)
-            outside = ((np.arange(out_shape[0])[None, :, None] >= valid[:, 0, None, None])
-                       | (np.arange(out_shape[1])[None, None, :] >= valid[:, 1, None, None]))
-            energy[outside] = np.inf
-            flat = energy.reshape(len(chunk), -1)
-            arg = np.argmin(flat, axis=1)
-            best_energy[chunk] = flat[np.arange(len(chunk)), arg]
-            rows, cols = np.unravel_index(arg, out_shape)
+            best_energy[chunk], rows, cols = _best_translation(energy, valid)
             best_offset[chunk, 0] = rows + origin[chunk, 0]
             best_offset[chunk, 1] = cols + origin[chunk, 1]
     return best_energy, best_offset
+
+
+def _quantised_window(
+    cache: FeatureCache, target: np.ndarray, weight: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, float, float]:
+    """The tile window in quantised units and the constant term of the energy (eq 4.3-4.5).
+
+    ``(step q - offset - t) = step (q - (t + offset) / step)``, so the target is moved to
+    the photos' quantised scale once instead of dequantising every photo. Returns the
+    ``(th, tw, C)`` window of the active channels, the weight ``W = F M`` (all ones if it
+    has no mass), its sum and ``sum_n w_n sum W T_n^2``.
+    """
+    active, cw = cache.active, cache.weights
+    wsum = float(weight.sum())
+    if wsum <= 0:
+        weight = np.ones_like(weight)
+        wsum = float(weight.size)
+    window = (target[..., active] + QUANT_OFFSET[active]) / QUANT_STEP[active]
+    const = float((weight[..., None] * window ** 2 * cw).sum())
+    return window, weight, wsum, const
+
+
+def _photo_stack(
+    cache: FeatureCache,
+    photos: np.ndarray,
+    full: np.ndarray,
+    regions: np.ndarray,
+    canvas: tuple[int, int],
+) -> np.ndarray:
+    """``(B, C + 1 [+ 1], fh, fw)`` float32: each photo's planes (:meth:`FeatureCache.planes`
+    at its size ``full``), cut to its region, at the top-left of a zero-padded canvas for
+    the FFT correlation of eq 4.3-4.5."""
+    planes_n = len(cache.active) + 1 + cache.with_content
+    stack = np.zeros((len(photos), planes_n, canvas[0], canvas[1]), dtype=np.float32)
+    for j in range(len(photos)):
+        r0, c0, r1, c1 = regions[j]
+        planes = cache.planes(int(photos[j]), (int(full[j, 0]), int(full[j, 1])))
+        stack[j, :, :r1 - r0, :c1 - c0] = planes[:, r0:r1, c0:c1]
+    return stack
+
+
+def _kernel_spectrum(
+    cache: FeatureCache,
+    window: np.ndarray,
+    weight: np.ndarray,
+    wsum: float,
+    content: tuple[np.ndarray, float] | None,
+    canvas: tuple[int, int],
+) -> np.ndarray:
+    """Conjugate spectrum of the tile's kernels on a canvas (eq 4.3-4.5 expanded).
+
+    ``E = corr(sum_n w_n I_n^2, W) - 2 sum_n w_n corr(I_n, W T_n) + const``: one kernel
+    ``-2 w_n W T_n`` per active channel, ``W`` for the sum of squares and, with content
+    maps, ``-gain sum(W) M / sum(M)`` for the content term.
+    """
+    th, tw = weight.shape
+    active, cw = cache.active, cache.weights
+    planes_n = len(active) + 1 + cache.with_content
+    kernels = np.zeros((planes_n, canvas[0], canvas[1]), dtype=np.float32)
+    kernels[:len(active), :th, :tw] = np.moveaxis(-2.0 * cw * weight[..., None] * window, -1, 0)
+    kernels[len(active), :th, :tw] = weight
+    if content is not None and cache.with_content:
+        mask, gain = content
+        kernels[-1, :th, :tw] = -gain * wsum * mask / max(float(mask.sum()), 1e-6)
+    return np.conj(fft.rfft2(kernels, axes=(-2, -1)))
+
+
+def _translation_energy(
+    stack: np.ndarray,
+    kernel_spectrum: np.ndarray,
+    canvas: tuple[int, int],
+    out_shape: tuple[int, int],
+    const: float,
+    wsum: float,
+) -> np.ndarray:
+    """``(B, oh, ow)`` mean weighted squared error (eq 4.3-4.5) of every translation of
+    every photo of ``stack``: one batched real FFT, summed over the planes."""
+    spectrum = fft.rfft2(stack, axes=(-2, -1))
+    corr = fft.irfft2(np.einsum("bcij,cij->bij", spectrum, kernel_spectrum),
+                      s=canvas, axes=(-2, -1))
+    return (corr[:, : out_shape[0], : out_shape[1]] + const) / wsum
+
+
+def _best_translation(
+    energy: np.ndarray, valid: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per photo the least energy (eq 4.1) over the ``valid`` (B, 2) offsets, where the
+    window stays inside the photo, and its row and column (``energy`` is overwritten)."""
+    out_shape = energy.shape[1:]
+    outside = ((np.arange(out_shape[0])[None, :, None] >= valid[:, 0, None, None])
+               | (np.arange(out_shape[1])[None, None, :] >= valid[:, 1, None, None]))
+    energy[outside] = np.inf
+    flat = energy.reshape(len(energy), -1)
+    arg = np.argmin(flat, axis=1)
+    rows, cols = np.unravel_index(arg, out_shape)
+    return flat[np.arange(len(energy)), arg], rows, cols
 
 
 def _window(
@@ -407,12 +476,7 @@ def match_tile(
                                            job.mask, coarse_box)
     tile_mean = (t_coarse * m_coarse[..., None]).sum(axis=(0, 1)) / max(float(m_coarse.sum()),
                                                                         1e-6)
-    # smaller tiles carry less information: each level searches a smaller share
-    cap = max(params.max_candidates_fine,
-              round(params.max_candidates_coarse * params.candidate_decay ** job.level))
-    keep_coarse = min(available, cap, max(1, math.ceil(params.reduction_coarse * n)))
-    keep_fine = min(keep_coarse, params.max_candidates_fine,
-                    max(1, math.ceil(params.reduction_fine * n)))
+    keep_coarse, keep_fine = _stage_keeps(params, n, available, job.level)
     photos = library_reduction(library, tile_mean, params, keep=keep_coarse,
                                exclude=job.exclude)
     fine_box = _pass_window(job.bbox, FINE_FACTOR, target.fine.shape[:2])
@@ -421,38 +485,26 @@ def match_tile(
                                      fine_box)
     gain = (content_gain(params, t_fine[..., 0], m_fine, level=job.level)
             if cache.with_content else 0.0)
-    coarse_window = t_coarse.shape[:2]
     shapes = library.pyramid_shapes[photos, 0]
     fine_sizes = [_fine_size((int(h), int(w)), bbox_shape, params.s_roi, fine_window)
                   for h, w in shapes]
 
     keep_mid = max(2 * keep_fine, math.ceil(len(photos) / 3))
     if target.coarsest is not None and keep_mid < len(photos):
-        box = _pass_window(job.bbox, COARSEST_FACTOR, target.coarsest.shape[:2])
-        if min(box[2] - box[0], box[3] - box[1]) >= COARSEST_MIN_WINDOW:
-            t_first, w_first, m_first = _window(target.coarsest,
-                                                target.edge_coarsest[job.level], job.mask, box)
-            step = COARSEST_FACTOR // FINE_FACTOR
-            th, tw = t_first.shape[:2]
-            sizes = [(max(th, round(h / step)), max(tw, round(w / step))) for h, w in fine_sizes]
-            energy, _ = _score_pass(cache, photos, sizes, t_first, w_first, params.centre_bias,
-                                    content=_content(m_first, gain))
-            chosen = np.sort(np.lexsort((np.arange(len(photos)), energy))[:keep_mid])
-            photos = photos[chosen]
-            fine_sizes = [fine_sizes[i] for i in chosen]
-
+        photos, fine_sizes = _coarsest_pass(job, target, cache, photos, fine_sizes,
+                                            keep=keep_mid, gain=gain,
+                                            centre_bias=params.centre_bias)
+    coarse_offsets = None
     if keep_fine < len(photos):
-        coarse_sizes = [(max(coarse_window[0], round(h / 2)), max(coarse_window[1], round(w / 2)))
-                        for h, w in fine_sizes]
+        coarse_sizes = [(max(t_coarse.shape[0], round(h / 2)),
+                         max(t_coarse.shape[1], round(w / 2))) for h, w in fine_sizes]
         energy, coarse_offsets = _score_pass(cache, photos, coarse_sizes, t_coarse, w_coarse,
                                              params.centre_bias,
                                              content=_content(m_coarse, gain))
-        chosen = np.sort(np.lexsort((np.arange(len(photos)), energy))[:keep_fine])
+        chosen = _lowest(energy, keep_fine)
         photos = photos[chosen]
         fine_sizes = [fine_sizes[i] for i in chosen]
         coarse_offsets = coarse_offsets[chosen]
-    else:
-        coarse_offsets = None
 
     regions = None
     if coarse_offsets is not None and params.fine_radius > 0:
@@ -460,21 +512,95 @@ def match_tile(
                                 params.fine_radius)
     energy, offsets = _score_pass(cache, photos, fine_sizes, t_fine, w_fine, params.centre_bias,
                                   regions=regions, content=_content(m_fine, gain))
+    result = _candidates(photos, fine_sizes, fine_box, offsets, energy)
+    result = _rescored(result, job, library, cache, params, gain)
+    result.sort(key=lambda c: c.energy)  # stable: ties keep the photo order
+    return result[:keep]
+
+
+def _stage_keeps(params: Params, n: int, available: int, level: int) -> tuple[int, int]:
+    """How many photos the library reduction (eq 4.7) and the 1/16 pass keep for a tile of
+    ``level`` (thesis 4.4): the ``reduction_coarse`` and ``reduction_fine`` shares of the
+    ``n`` photos, capped; smaller tiles carry less information, so each level searches a
+    smaller share (``candidate_decay``)."""
+    cap = max(params.max_candidates_fine,
+              round(params.max_candidates_coarse * params.candidate_decay ** level))
+    keep_coarse = min(available, cap, max(1, math.ceil(params.reduction_coarse * n)))
+    keep_fine = min(keep_coarse, params.max_candidates_fine,
+                    max(1, math.ceil(params.reduction_fine * n)))
+    return keep_coarse, keep_fine
+
+
+def _lowest(energy: np.ndarray, keep: int) -> np.ndarray:
+    """Sorted indices of the ``keep`` lowest energies (eq 4.1), ties broken by index."""
+    return np.sort(np.lexsort((np.arange(len(energy)), energy))[:keep])
+
+
+def _coarsest_pass(
+    job: TileJob,
+    target: MatchTarget,
+    cache: FeatureCache,
+    photos: np.ndarray,
+    fine_sizes: list[tuple[int, int]],
+    *,
+    keep: int,
+    gain: float,
+    centre_bias: float,
+) -> tuple[np.ndarray, list[tuple[int, int]]]:
+    """The first pixel-wise pass, at 1/64 of the pixels (thesis 4.4, energy eq 4.1): the
+    ``keep`` best photos and their fine sizes, or all of them where the tile is smaller
+    than :data:`COARSEST_MIN_WINDOW` at that scale."""
+    box = _pass_window(job.bbox, COARSEST_FACTOR, target.coarsest.shape[:2])
+    if min(box[2] - box[0], box[3] - box[1]) < COARSEST_MIN_WINDOW:
+        return photos, fine_sizes
+    t_first, w_first, m_first = _window(target.coarsest, target.edge_coarsest[job.level],
+                                        job.mask, box)
+    step = COARSEST_FACTOR // FINE_FACTOR
+    th, tw = t_first.shape[:2]
+    sizes = [(max(th, round(h / step)), max(tw, round(w / step))) for h, w in fine_sizes]
+    energy, _ = _score_pass(cache, photos, sizes, t_first, w_first, centre_bias,
+                            content=_content(m_first, gain))
+    chosen = _lowest(energy, keep)
+    return photos[chosen], [fine_sizes[i] for i in chosen]
+
+
+def _candidates(
+    photos: np.ndarray,
+    fine_sizes: Sequence[tuple[int, int]],
+    fine_box: tuple[int, int, int, int],
+    offsets: np.ndarray,
+    energy: np.ndarray,
+) -> list[Candidate]:
+    """The placements of the 1/4 pass (thesis 4.4) in working pixels: each photo's size and
+    top-left, the window's top-left minus its position in the photo."""
     result = []
     for i in range(len(photos)):
         h, w = (v * FINE_FACTOR for v in fine_sizes[i])
-        # the photo's top-left: the window's top-left minus its position in the photo
         row = (fine_box[0] - int(offsets[i][0])) * FINE_FACTOR
         col = (fine_box[1] - int(offsets[i][1])) * FINE_FACTOR
         result.append(Candidate(int(photos[i]), (h, w), (row, col), float(energy[i])))
+    return result
+
+
+def _rescored(
+    result: list[Candidate],
+    job: TileJob,
+    library,
+    cache: FeatureCache,
+    params: Params,
+    gain: float,
+) -> list[Candidate]:
+    """The energies (eq 4.1) adjusted for discernibility, unsorted: multiplied by the
+    recognisable-keypoint factor (``w_recognisable``, :func:`_recognisable`) and raised for
+    faces the tile cuts (``face_penalty``, :func:`_face_cut`; objects cut by tile boundaries
+    are a weakness the thesis names, ALGORITHM.md 9)."""
     if params.w_recognisable > 0:
         result = [_recognisable(c, job, cache.keypoints(c.photo), params.w_recognisable)
                   for c in result]
     if callable(getattr(library, "faces", None)) and params.face_penalty > 0:
         result = [_face_cut(c, job, library.faces(c.photo), params.face_penalty, gain)
                   for c in result]
-    result.sort(key=lambda c: c.energy)  # stable: ties keep the photo order
-    return result[:keep]
+    return result
 
 
 #: Energy scale of the content term: a crop showing the most content gains
