@@ -1,11 +1,22 @@
 from __future__ import annotations
 
 import json
+from dataclasses import dataclass
 from typing import Annotated, Any
 
-from fastapi import APIRouter, File, Query, Request, Response, UploadFile, status
+from fastapi import (
+    APIRouter,
+    Depends,
+    File,
+    Form,
+    Query,
+    Request,
+    Response,
+    UploadFile,
+    status,
+)
 from fastapi.responses import JSONResponse
-from starlette.datastructures import UploadFile as StarletteUpload
+from pydantic import ValidationError, WithJsonSchema
 
 from backend.api.deps import (
     CurrentUser,
@@ -20,9 +31,11 @@ from backend.api.images import label_png
 from backend.api.routers import prints as print_routes
 from backend.api.routers.files import png_bytes, stored_image, stored_json
 from backend.api.schemas.collages import (
+    PARAMS_DESCRIPTION,
     CollageCreate,
     CollageOut,
     CollagePage,
+    PresetName,
     RerunRequest,
     TargetOut,
     TargetPage,
@@ -37,94 +50,112 @@ router = APIRouter(tags=["collages"], responses=ERROR_RESPONSES,
                    dependencies=[PlainText])
 router.include_router(print_routes.router)  # prints and the deep-zoom pyramid
 
-_JSON_CREATE = CollageCreate.model_json_schema()
+#: The JSON body beside the multipart form FastAPI describes from
+#: :func:`_create_request`'s parameters (one operation, two content types).
 _CREATE_BODY = {
     "requestBody": {
         "content": {
-            "application/json": {"schema": _JSON_CREATE},
-            "multipart/form-data": {"schema": {
-                "type": "object",
-                "properties": {
-                    "target": {"type": "string", "format": "binary",
-                               "description": "The target image (or name one as `target_id`)."},
-                    "target_id": {"type": "string", "description":
-                                  _JSON_CREATE["properties"]["target_id"]["description"]},
-                    "library_id": _JSON_CREATE["properties"]["library_id"],
-                    "preset": _JSON_CREATE["properties"]["preset"],
-                    "params": {"type": "string", "description": "A JSON object. "
-                               + _JSON_CREATE["properties"]["params"]["description"]},
-                    "seed": {"type": "integer"},
-                },
-                "required": ["library_id"],
-            }},
+            "application/json": {"schema": CollageCreate.model_json_schema()},
+            "multipart/form-data": {"schema": {"required": ["library_id"]}},
         },
         "required": True,
     }
 }
+_FIELDS = CollageCreate.model_fields
 
 
-async def _read_create(request: Request) -> tuple[CollageCreate, StarletteUpload | None]:
+@dataclass(frozen=True, slots=True)
+class CreateRequest:
+    """What ``POST /collages`` asks for: the fields, and the target's upload if any."""
+
+    body: CollageCreate
+    upload: UploadFile | None
+
+
+#: Form fields' text, documented as the JSON fields' types: FastAPI hands the text over
+#: unchanged and :class:`CollageCreate` validates it, as it validates a JSON body.
+Text = Annotated[str | None, WithJsonSchema({"type": "string"})]
+Seed = Annotated[str | None, WithJsonSchema({"type": "integer"})]
+
+
+def _invalid(exc: ValidationError) -> InvalidInput:
+    """The first error of a :class:`CollageCreate`, naming its field (422 ``invalid``)."""
+    first = exc.errors()[0]
+    field = ".".join(str(p) for p in first["loc"]) or "body"
+    return InvalidInput(f"{field}: {first['msg']}", code="invalid", details={"field": field})
+
+
+def _form_fields(params: str, **form: str | None) -> dict[str, Any]:
+    """The form's fields as :class:`CollageCreate` reads them: ``params`` parsed as JSON,
+    the fields left out (or empty) absent."""
+    try:
+        parsed = json.loads(params)
+    except json.JSONDecodeError as exc:
+        raise InvalidInput(f"params: not valid JSON ({exc})", code="invalid",
+                           details={"field": "params"}) from None
+    return {"params": parsed, **{name: value for name, value in form.items() if value is not None}}
+
+
+async def _create_request(
+    request: Request,
+    target: Annotated[UploadFile | None, File(
+        description="The target image (or name one as `target_id`).")] = None,
+    library_id: Annotated[Text, Form(
+        description=_FIELDS["library_id"].description)] = None,
+    target_id: Annotated[Text, Form(description=_FIELDS["target_id"].description)] = None,
+    preset: Annotated[PresetName, Form(description=_FIELDS["preset"].description)] = "balanced",
+    params: Annotated[str, Form(description="A JSON object. " + PARAMS_DESCRIPTION)] = "{}",
+    seed: Annotated[Seed, Form(description=_FIELDS["seed"].description)] = None,
+) -> CreateRequest:
+    """The request's fields: FastAPI reads a multipart form into the parameters; any
+    other body is JSON. Both are validated as :class:`CollageCreate` (422 naming the
+    field)."""
     kind = request.headers.get("content-type", "")
     if kind.startswith("multipart/form-data"):
-        form = await request.form()
-        upload = form.get("target")
-        fields: dict[str, Any] = {k: v for k, v in form.items() if isinstance(v, str)}
-        if "params" in fields:
-            try:
-                fields["params"] = json.loads(fields["params"] or "{}")
-            except json.JSONDecodeError as exc:
-                raise InvalidInput(f"params: not valid JSON ({exc})", code="invalid",
-                                   details={"field": "params"}) from None
-        if fields.get("seed") in ("", None):
-            fields.pop("seed", None)
-        body = CollageCreate.model_validate(fields)
-        return body, upload if isinstance(upload, StarletteUpload) else None
+        fields = _form_fields(library_id=library_id, target_id=target_id, preset=preset,
+                              params=params, seed=seed)
+        upload = target
+    elif kind.startswith("application/x-www-form-urlencoded"):  # read by FastAPI already
+        raise InvalidInput("the body must be JSON or a multipart form", code="invalid")
+    else:
+        try:
+            fields, upload = json.loads(await request.body()), None
+        except (json.JSONDecodeError, UnicodeDecodeError):
+            raise InvalidInput("the body must be JSON or a multipart form",
+                               code="invalid") from None
     try:
-        raw = await request.json()
-    except (json.JSONDecodeError, UnicodeDecodeError):
-        raise InvalidInput("the body must be JSON or a multipart form", code="invalid") from None
-    return CollageCreate.model_validate(raw), None
+        return CreateRequest(CollageCreate.model_validate(fields), upload)
+    except ValidationError as exc:
+        raise _invalid(exc) from None
 
 
 @router.post("/collages", status_code=status.HTTP_202_ACCEPTED, response_model=CollageOut,
              openapi_extra=_CREATE_BODY)
-async def create_collage(request: Request, me: CurrentUser) -> JSONResponse:
+def create_collage(me: CurrentUser,  # first: who asks is known before the body is read
+                   create: Annotated[CreateRequest, Depends(_create_request)],
+                   session: SessionDep, storage: StorageDep, settings: SettingsDep,
+                   queue: QueueDep) -> JSONResponse:
     """Start a collage: a target (uploaded as ``target`` or ``target_id``) and a library.
 
     JSON or a multipart form; ``preset`` and ``params`` set the engine's parameters
     (``GET /params/schema``). Answers ``202`` with the queued job and its ``Location``;
     follow it with ``GET /collages/{collage_id}/events``."""
-    from pydantic import ValidationError
-    from starlette.concurrency import run_in_threadpool
-
-    try:
-        body, upload = await _read_create(request)
-    except ValidationError as exc:
-        first = exc.errors()[0]
-        field = ".".join(str(p) for p in first["loc"]) or "body"
-        raise InvalidInput(f"{field}: {first['msg']}", code="invalid",
-                           details={"field": field}) from None
-    state = request.app.state
-    if upload is None and body.target_id is None:
+    body, upload = create.body, create.upload
+    if upload is not None:
+        target = targets.add_target(session, storage, settings,
+                                    uploads.client_file_name(upload.filename, "target"),
+                                    upload.file, owner_id=me.user_id)
+    elif body.target_id is not None:
+        target = access.target(session, me, body.target_id, Action.READ)
+    else:
         raise InvalidInput("give a target: upload one as 'target' or name an earlier one as "
                            "'target_id'", code="target_required", details={"field": "target"})
-
-    def create() -> CollageOut:
-        with state.sessions() as session:
-            if upload is not None:
-                target = targets.add_target(session, state.storage, state.settings,
-                                         uploads.client_file_name(upload.filename, "target"),
-                                         upload.file, owner_id=me.user_id)
-            else:
-                target = access.target(session, me, body.target_id, Action.READ)
-            request_ = collages.JobRequest(library_id=body.library_id, params=body.params,
-                                       preset=body.preset, seed=body.seed, target_id=target.id)
-            job = collages.create_collage(session, me, state.settings, request_, target)
-            session.commit()
-            collages.enqueue(state.queue, job)
-            return CollageOut.of(job)
-
-    out = await run_in_threadpool(create)
+    request = collages.JobRequest(library_id=body.library_id, params=body.params,
+                                  preset=body.preset, seed=body.seed, target_id=target.id)
+    job = collages.create_collage(session, me, settings, request, target)
+    session.commit()
+    collages.enqueue(queue, job)
+    out = CollageOut.of(job)
     return JSONResponse(out.model_dump(mode="json"), status_code=202,
                         headers={"Location": out.urls["self"]})
 

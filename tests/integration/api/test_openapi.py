@@ -76,11 +76,28 @@ def test_every_operation_has_a_summary_and_a_description(spec: dict) -> None:
     assert len(list(_operations(spec))) >= 60
 
 
+def _create_bodies(spec: dict) -> tuple[dict, dict]:
+    """The JSON and the multipart schema of ``POST /collages`` (the form's is FastAPI's
+    component of the route's form parameters)."""
+    content = spec["paths"]["/collages"]["post"]["requestBody"]["content"]
+    form = content["multipart/form-data"]["schema"]
+    name = form["$ref"].rsplit("/", 1)[-1]
+    return content["application/json"]["schema"], {**spec["components"]["schemas"][name],
+                                                   "required": form["required"]}
+
+
+def test_post_collages_takes_json_or_a_multipart_form(spec: dict) -> None:
+    as_json, form = _create_bodies(spec)
+    assert as_json["required"] == form["required"] == ["library_id"]
+    assert set(form["properties"]) == set(as_json["properties"]) | {"target"}
+    assert form["properties"]["target"]["anyOf"][0]["format"] == "binary"
+    assert form["properties"]["params"]["type"] == "string"  # a JSON object, as text
+
+
 def test_preset_is_an_enum_of_the_engines_presets(spec: dict) -> None:
     schemas = spec["components"]["schemas"]
-    body = spec["paths"]["/collages"]["post"]["requestBody"]["content"]
-    for preset in (body["application/json"]["schema"]["properties"]["preset"],
-                   body["multipart/form-data"]["schema"]["properties"]["preset"]):
+    as_json, form = _create_bodies(spec)
+    for preset in (as_json["properties"]["preset"], form["properties"]["preset"]):
         assert preset["enum"] == list(PRESETS) and preset["default"] == "balanced"
     rerun = schemas["RerunRequest"]["properties"]["preset"]["anyOf"]
     assert {"type": "string", "enum": list(PRESETS)} in rerun and {"type": "null"} in rerun
@@ -88,9 +105,8 @@ def test_preset_is_an_enum_of_the_engines_presets(spec: dict) -> None:
 
 def test_params_point_to_the_parameter_schema(spec: dict) -> None:
     schemas = spec["components"]["schemas"]
-    body = spec["paths"]["/collages"]["post"]["requestBody"]["content"]
-    for params in (body["application/json"]["schema"]["properties"]["params"],
-                   body["multipart/form-data"]["schema"]["properties"]["params"],
+    as_json, form = _create_bodies(spec)
+    for params in (as_json["properties"]["params"], form["properties"]["params"],
                    schemas["RerunRequest"]["properties"]["params"]):
         assert "GET /params/schema" in params["description"]
 
