@@ -21,6 +21,10 @@ class _Event(BaseModel):
     model_config = {"extra": "forbid"}
 
 
+#: Any event's payload (what :func:`publish` takes).
+JobPayload = _Event
+
+
 class _Progressing(_Event):
     """An event of a running job: its progress and the time it still needs."""
 
@@ -59,6 +63,18 @@ class ProgressEvent(_Progressing):
     total: int = Field(description="Items in the stage.")
 
 
+class PassRecord(BaseModel):
+    """What a pass is, as its row keeps it, the plan lists it and its event and the API
+    show it: its level, tile counts and metrics (``tiles``, ``refined`` and ``next_active``
+    are missing from passes of old releases)."""
+
+    level: int
+    tiles: int | None = None
+    refined: int | None = None
+    next_active: int | None = None
+    metrics: dict[str, Any] = Field(default_factory=dict)
+
+
 class PassEvent(_Progressing):
     """A pass is finished and its images can be fetched."""
 
@@ -71,18 +87,19 @@ class PassEvent(_Progressing):
     metrics: dict[str, Any] = Field(description="How close the pass is to the target: "
                                     "``psnr_y`` and ``ssim_y`` by blur (a share of the long "
                                     "side), ``ciede2000_2pct`` (colour difference).")
-    urls: dict[str, str] = Field(description="PNG URLs: ``collage``, ``error`` (its error "
-                                 "map) and, but after the last pass, ``tiles`` (the tiles the "
-                                 "next pass refines, outlined).")
+    urls: dict[str, str] = Field(default_factory=dict, description="PNG URLs: ``collage``, "
+                                 "``error`` (its error map) and, but after the last pass, "
+                                 "``tiles`` (the tiles the next pass refines, outlined).")
 
 
 class DoneEvent(_Event):
     """The collage succeeded (the stream ends)."""
 
     type: Literal["done"] = "done"
-    urls: dict[str, str] = Field(description="``result`` (PNG), ``plan`` (JSON), ``job``, "
-                                 "``animation`` (GIF of the passes), ``passes_zip`` (every "
-                                 "pass and its error map, then the result, in a zip).")
+    urls: dict[str, str] = Field(default_factory=dict, description="``result`` (PNG), "
+                                 "``plan`` (JSON), ``job``, ``animation`` (GIF of the "
+                                 "passes), ``passes_zip`` (every pass and its error map, then "
+                                 "the result, in a zip).")
     metrics: dict[str, Any] = Field(description="The collage's measures: ``accuracy`` (as "
                                     "in a pass) and ``accuracy_uncorrected``, ``tiles`` "
                                     "(counts, sizes, photos used), ``detail_retention``.")
@@ -111,20 +128,6 @@ EVENT_ADAPTER: TypeAdapter[Event] = TypeAdapter(Event)
 EVENT_TYPES: tuple[type[_Event], ...] = get_args(get_args(Event)[0])
 #: After one of these, a stream ends.
 TERMINAL = frozenset({"done", "failed", "cancelled"})
-
-
-def collage_urls(collage_id: str) -> dict[str, str]:
-    base = f"/collages/{collage_id}"
-    return {"result": f"{base}/result.png", "plan": f"{base}/plan", "job": base,
-            "animation": f"{base}/animation.gif", "passes_zip": f"{base}/passes.zip"}
-
-
-def pass_urls(collage_id: str, level: int, *, active: bool) -> dict[str, str]:
-    base = f"/collages/{collage_id}/passes/{level}"
-    urls = {"collage": f"{base}/collage.png", "error": f"{base}/error.png"}
-    if active:
-        urls["tiles"] = f"{base}/tiles.png"
-    return urls
 
 
 def publish(session: Session, collage_id: str, event: _Event) -> JobEvent:

@@ -13,11 +13,9 @@ import shutil
 import time
 from datetime import timedelta
 
-import sqlalchemy as sa
-
 from backend import events
-from backend.db.models import Collage, CollageState, Photo, PhotoState
-from backend.services import job_lease, prints
+from backend.db.models import Collage
+from backend.services import collage_runs, job_lease, prints
 from backend.storage import CorruptObject, StorageUnavailable
 from backend.storage.base import unwritable
 from worker.context import WorkerContext
@@ -39,18 +37,19 @@ def lease(settings) -> timedelta:
     return timedelta(seconds=settings.job_lease_seconds)
 
 
+class JobFailed(Exception):
+    """The job cannot be done for a reason a person can act on (the message says it)."""
+
+
 def _fail(context: WorkerContext, job_id: str, attempt: int, reason: str) -> None:
     with context.sessions() as session:
-        if job_lease.finish(session, job_id, attempt, CollageState.FAILED, error=reason,
-                       stage="failed"):
-            events.publish(session, job_id, events.FailedEvent(reason=reason))
+        collage_runs.fail(session, job_id, attempt, reason)
         session.commit()
 
 
 def _cancelled(context: WorkerContext, job_id: str, attempt: int) -> None:
     with context.sessions() as session:
-        if job_lease.finish(session, job_id, attempt, CollageState.CANCELLED, stage="cancelled"):
-            events.publish(session, job_id, events.CancelledEvent())
+        collage_runs.cancelled(session, job_id, attempt)
         session.commit()
 
 
@@ -60,31 +59,18 @@ def _wait_for_index(context: WorkerContext, job: Collage, reporter: Reporter) ->
     announced = False
     while True:
         with context.sessions() as session:
-            pending = session.scalar(sa.select(sa.func.count()).where(
-                Photo.library_id == job.library_id, Photo.state == PhotoState.PENDING)) or 0
+            pending = collage_runs.pending_photos(session, job.library_id)
         if not pending:
             return
-        if not announced:
-            _announce_indexing(context, job.id, reporter)
+        if not announced:  # the job's stage is "indexing" meanwhile
+            reporter.report(events.StageEvent(stage="indexing", percent=0.0), stage="indexing")
             announced = True
         if time.monotonic() > deadline:
             msg = (f"the library still has {pending} photo(s) waiting to be indexed after "
                    f"{INDEX_WAIT_SECONDS / 60:.0f} minutes; is an index worker running?")
-            raise ValueError(msg)
+            raise JobFailed(msg)
         reporter.check()
         time.sleep(0.5)
-
-
-def _announce_indexing(context: WorkerContext, job_id: str, reporter: Reporter) -> None:
-    """The job's stage is "indexing" (its library's photos are still being indexed)."""
-    with context.sessions() as session:
-        owned = job_lease.update_progress(session, job_id, reporter.attempt, stage="indexing")
-        if owned:
-            events.publish(session, job_id, events.StageEvent(stage="indexing", percent=0.0))
-        session.commit()
-    if not owned:
-        reporter.check()
-        raise JobLost(job_id)
 
 
 def _start_zoom(context: WorkerContext, job_id: str) -> None:
@@ -161,7 +147,7 @@ def run(context: WorkerContext, delivered_id: str) -> str:
             library = Library.open(store)
         except StoreError:
             msg = "the library has no indexed photos yet: upload photos and wait for indexing"
-            raise ValueError(msg) from None
+            raise JobFailed(msg) from None
         features = _cached_features(context, job.target_key, target, params)
         shape = features.yiq.shape[:2]
         reporter.expect(tile_counts(shape, initial_tiles=params.initial_tiles,
@@ -182,8 +168,9 @@ def run(context: WorkerContext, delivered_id: str) -> str:
         return "cancelled"
     except JobLost:
         return "lost to another attempt"
-    except (ValueError, ImageDecodeError, StoreError, FileNotFoundError, StorageUnavailable,
-            CorruptObject) as exc:
+    # ValueError: the engine's word for parameters or a library it cannot work with
+    except (JobFailed, ValueError, ImageDecodeError, StoreError, FileNotFoundError,
+            StorageUnavailable, CorruptObject) as exc:
         _fail(context, job_id, attempt, str(exc))
         return "failed"
     except OSError as exc:

@@ -15,14 +15,15 @@ import json
 import logging
 import threading
 import time
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
-import sqlalchemy as sa
+from sqlalchemy.orm import Session
 
 from backend import events
-from backend.db.models import Collage, CollagePass, CollageState, Photo
-from backend.services import eta, job_lease
+from backend.db.models import Collage
+from backend.services import collage_runs, eta, job_lease
 from worker.context import WorkerContext
 from worker.engine.io import encode_png
 from worker.engine.pipeline import Event, Finished, PassDone, Progress, StageStarted
@@ -73,14 +74,11 @@ class Heartbeat(threading.Thread):
                     self.lost.set()
             return
         with self.context.sessions() as session:
-            job = session.get(Collage, self.job_id)
-            owned = job_lease.heartbeat(session, self.job_id, self.attempt)
-            if job is None or (
-                not owned and not (job.cancel_requested and job.attempts == self.attempt)
-            ):
-                self.lost.set()
-            elif not owned or job.cancel_requested:
-                self.cancelled.set()
+            held = job_lease.collage_heartbeat(session, self.job_id, self.attempt)
+        if held == "lost":
+            self.lost.set()
+        elif held == "cancelled":
+            self.cancelled.set()
 
     def stop(self) -> None:
         self._stop_event.set()
@@ -147,16 +145,23 @@ class Reporter:
         if self.heartbeat.cancelled.is_set():
             raise JobCancelled(self.job_id)
 
-    def _write(self, event: events._Event | None, **values: Any) -> None:
+    def report(self, event: events.JobPayload | None, **values: Any) -> None:
+        """Write the job's ``values`` (stage, progress, level) and publish ``event``;
+        raises :class:`JobCancelled` or :class:`JobLost` when the attempt cannot."""
+        self._owned(lambda session: collage_runs.report(session, self.job_id, self.attempt,
+                                                        event, **values))
+
+    def _owned(self, write: Callable[[Session], bool]) -> None:
+        """Run ``write`` in a session and commit it; raise :class:`JobCancelled` or
+        :class:`JobLost` (nothing written) when the attempt no longer owns the job."""
         with self.context.sessions() as session:
-            if not job_lease.update_progress(session, self.job_id, self.attempt, **values):
-                session.rollback()
-                self.heartbeat.beat()
-                self.check()
-                raise JobLost(self.job_id)
-            if event is not None:
-                events.publish(session, self.job_id, event)
-            session.commit()
+            if write(session):
+                session.commit()
+                return
+            session.rollback()
+        self.heartbeat.beat()
+        self.check()
+        raise JobLost(self.job_id)
 
     def _put_png(self, image: np.ndarray) -> str:
         return self.context.storage.put_bytes(encode_png(image), suffix=".png")
@@ -183,7 +188,7 @@ class Reporter:
             values = {"stage": event.stage, "progress": pct / 100}
             if event.level is not None:  # post-processing keeps the last pass's number
                 values["level"] = event.level
-            self._write(
+            self.report(
                 events.StageEvent(stage=event.stage, level=event.level, percent=pct,
                                   eta_seconds=self.clock.seconds_left()), **values
             )
@@ -193,7 +198,7 @@ class Reporter:
                 return
             self._last_progress = now
             pct = percent(event.stage, event.level, event.done / max(1, event.total), self.levels)
-            self._write(
+            self.report(
                 events.ProgressEvent(
                     stage=event.stage,
                     level=event.level,
@@ -219,55 +224,15 @@ class Reporter:
             ),
         }
         pct = percent("tiling", event.level + 1, 0.0, self.levels)
-        record = {
-            "level": event.level,
-            "tiles": event.n_tiles,
-            "refined": event.n_active,
-            "next_active": event.next_active,
-            "metrics": event.metrics,
-        }
-        self.passes.append(record)
+        record = events.PassRecord(level=event.level, tiles=event.n_tiles,
+                                   refined=event.n_active, next_active=event.next_active,
+                                   metrics=event.metrics)
+        self.passes.append(record.model_dump())
         self.frames.append(_frame(event.collage))
-        with self.context.sessions() as session:
-            row = session.scalar(
-                sa.select(CollagePass).where(
-                    CollagePass.collage_id == self.job_id, CollagePass.level == event.level
-                )
-            )
-            published = row is not None
-            if row is None:
-                row = CollagePass(collage_id=self.job_id, level=event.level, **keys)
-                session.add(row)
-            else:  # an earlier attempt made it; the seed makes this one the same
-                for name, value in keys.items():
-                    setattr(row, name, value)
-            row.metrics = record
-            if not job_lease.update_progress(session, self.job_id, self.attempt,
-                                             progress=pct / 100):
-                session.rollback()
-                self.heartbeat.beat()
-                self.check()
-                raise JobLost(self.job_id)
-            if not published:
-                urls = events.pass_urls(
-                    self.job_id, event.level, active=keys["active_key"] is not None
-                )
-                events.publish(
-                    session,
-                    self.job_id,
-                    events.PassEvent(
-                        level=event.level,
-                        levels=self.levels,
-                        tiles=event.n_tiles,
-                        refined=event.n_active,
-                        next_active=event.next_active,
-                        metrics=event.metrics,
-                        urls=urls,
-                        percent=pct,
-                        eta_seconds=self.clock.seconds_left(),
-                    ),
-                )
-            session.commit()
+        published = events.PassEvent(**record.model_dump(), levels=self.levels, percent=pct,
+                                     eta_seconds=self.clock.seconds_left())
+        self._owned(lambda session: collage_runs.record_pass(
+            session, self.job_id, self.attempt, record, keys, published, progress=pct / 100))
 
     def _finished(self, event: Finished) -> None:
         self.clock.finished()
@@ -284,29 +249,18 @@ class Reporter:
         animation_key = storage.put_bytes(
             passes_animation([*self.frames, _frame(event.result)]), suffix=".gif")
         with self.context.sessions() as session:
-            plan = self._plan(session, event.plan)
-            plan_key = storage.put_bytes(json.dumps(plan, default=float).encode(), suffix=".json")
-            if not job_lease.finish(
-                session,
-                self.job_id,
-                self.attempt,
-                CollageState.SUCCEEDED,
-                result_key=result_key,
-                plan_key=plan_key,
-                layers_key=layers_key,
-                animation_key=animation_key,
-                metrics=plan["metrics"],
-                timings=self._timings(plan["timings"]),
-                progress=1.0,
-                stage="done",
-            ):
+            plan = collage_runs.plan_of(
+                session, self.job_id, event.plan,
+                matching={"chunks_by_worker": dict(getattr(self.runner, "computed_by", {}))},
+                passes=self.passes)
+        plan_key = storage.put_bytes(json.dumps(plan, default=float).encode(), suffix=".json")
+        with self.context.sessions() as session:
+            if not collage_runs.succeed(session, self.job_id, self.attempt, plan["metrics"],
+                                        result_key=result_key, plan_key=plan_key,
+                                        layers_key=layers_key, animation_key=animation_key,
+                                        timings=self._timings(plan["timings"])):
                 session.rollback()
                 raise JobLost(self.job_id)
-            events.publish(
-                session,
-                self.job_id,
-                events.DoneEvent(urls=events.collage_urls(self.job_id), metrics=plan["metrics"]),
-            )
             session.commit()
         self.finished = (event, plan)
 
@@ -348,36 +302,3 @@ class Reporter:
         if stale is not None:
             self.context.storage.delete(stale)
         return value
-
-    def _plan(self, session, plan: dict[str, Any]) -> dict[str, Any]:
-        """The engine's plan with each tile's photo id, name and thumbnail URL."""
-        photos = {
-            sha: (pid, name)
-            for pid, sha, name in session.execute(
-                sa.select(Photo.id, Photo.sha256, Photo.original_name).where(
-                    Photo.library_id == self.library_id
-                )
-            )
-        }
-        tiles = []
-        for tile in plan["tiles"]:
-            photo = dict(tile["photo"])
-            pid, name = photos.get(photo["sha256"], (None, photo["name"]))
-            photo.update(id=pid, name=name)
-            if pid is not None:
-                base = f"/libraries/{self.library_id}/images/{pid}"
-                photo.update(thumbnail=f"{base}/thumbnail.jpg", original=f"{base}/original")
-            tiles.append({**tile, "photo": photo})
-        job = session.get(Collage, self.job_id)
-        chunks = dict(getattr(self.runner, "computed_by", {}))
-        return {
-            **plan,
-            "tiles": tiles,
-            "matching": {"chunks_by_worker": chunks},
-            "passes": self.passes,
-            "seed": job.seed,
-            "preset": job.preset,
-            "library_id": self.library_id,
-            "target_id": job.target_id,
-            "collage_id": self.job_id,
-        }

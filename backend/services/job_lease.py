@@ -200,6 +200,17 @@ def heartbeat(session: Session, job_id: str, attempt: int, *,
     return not session.scalar(sa.select(Collage.cancel_requested).where(Collage.id == job_id))
 
 
+def collage_heartbeat(session: Session, job_id: str, attempt: int) -> str:
+    """Renew a running collage's lease: ``"held"``, ``"cancelled"`` (a cancel was
+    requested while this attempt runs it) or ``"lost"`` (another attempt has it, or the
+    job is gone)."""
+    owned = heartbeat(session, job_id, attempt)
+    job = session.get(Collage, job_id)
+    if job is None or (not owned and not (job.cancel_requested and job.attempts == attempt)):
+        return "lost"
+    return "cancelled" if not owned or job.cancel_requested else "held"
+
+
 def update_progress(session: Session, job_id: str, attempt: int, *,
                     model: LeasedModel = Collage, **values: Any) -> bool:
     """Write stage/progress/level of this attempt (the caller commits); False if the

@@ -18,6 +18,7 @@ from fastapi import (
 from fastapi.responses import JSONResponse
 from pydantic import ValidationError, WithJsonSchema
 
+from backend.api import urls
 from backend.api.deps import (
     CurrentUser,
     Offset,
@@ -285,7 +286,7 @@ def collage_plan(collage_id: str, session: SessionDep, storage: StorageDep, me: 
     """The finished collage's plan (JSON): each tile, its photo and thumbnail URL."""
     job = access.collage(session, me, collage_id, Action.READ)
     _finished(job)
-    return stored_json(storage, job.plan_key, f"collage-{job.id}-plan")
+    return stored_json(storage, job.plan_key, f"collage-{job.id}-plan", urls.plan_with_urls)
 
 
 @router.post("/targets", status_code=status.HTTP_201_CREATED, response_model=TargetOut,

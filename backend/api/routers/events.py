@@ -20,6 +20,7 @@ from fastapi.responses import StreamingResponse
 from starlette.concurrency import run_in_threadpool
 
 from backend import events
+from backend.api import urls
 from backend.api.deps import MAX_INT, PlainText, bearer_scheme, principal_of, session_slot
 from backend.api.schemas.errors import ERROR_RESPONSES
 from backend.event_hub import EventHub
@@ -61,7 +62,7 @@ The job itself (`GET /collages/{{collage_id}}`) is the truth about its state.
 
 
 def format_event(row) -> str:
-    data = json.dumps(events.as_dict(row), separators=(",", ":"))
+    data = json.dumps(urls.event_payload(row), separators=(",", ":"))
     return f"id: {row.id}\nevent: {row.type}\ndata: {data}\n\n"
 
 

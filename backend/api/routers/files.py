@@ -14,8 +14,11 @@ from __future__ import annotations
 
 import hashlib
 import io
+import json
 import re
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 from urllib.parse import quote
 
 from fastapi.responses import FileResponse, Response
@@ -94,10 +97,13 @@ def stored_image(storage: Storage, key: str, name: str, *,
         disposition, safe_filename(name, extension), key))
 
 
-def stored_json(storage: Storage, key: str, name: str) -> FileResponse:
-    """A JSON document the service wrote (a plan), as an attachment named ``name``.json."""
-    return FileResponse(_existing(storage, key), media_type="application/json",
-                        headers=file_headers("attachment", safe_filename(name, ".json"), key))
+def stored_json(storage: Storage, key: str, name: str,
+                shown: Callable[[Any], Any] = lambda document: document) -> Response:
+    """A JSON document the service wrote (a plan) as the API shows it (``shown``: e.g.
+    with its URLs), as an attachment named ``name``.json."""
+    document = shown(json.loads(_existing(storage, key).read_bytes()))
+    return Response(json.dumps(document).encode(), media_type="application/json",
+                    headers=file_headers("attachment", safe_filename(name, ".json"), key))
 
 
 def png_bytes(data: bytes, name: str) -> Response:

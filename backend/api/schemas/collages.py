@@ -7,6 +7,7 @@ from pydantic import BaseModel, Field, WithJsonSchema
 
 from backend import events
 from backend.api.schemas.base import RequestModel
+from backend.api.urls import collage_urls, pass_urls
 from backend.db.models import Collage, CollagePass, CollageState, PrintJob, Target
 from worker.engine.params import PRESETS
 
@@ -76,11 +77,10 @@ class PassOut(BaseModel):
     def of(cls, row: CollagePass) -> PassOut:
         """The pass of ``row``, whose ``metrics`` column holds the pass's record
         (``{"level", "tiles", "refined", "next_active", "metrics"}``)."""
-        record = row.metrics or {}
-        return cls(level=row.level, metrics=record.get("metrics", {}),
-                   tiles=record.get("tiles"), refined=record.get("refined"),
-                   next_active=record.get("next_active"),
-                   urls=events.pass_urls(row.collage_id, row.level, active=bool(row.active_key)))
+        record = events.PassRecord.model_validate({"level": row.level, **(row.metrics or {})})
+        return cls(level=row.level, metrics=record.metrics, tiles=record.tiles,
+                   refined=record.refined, next_active=record.next_active,
+                   urls=pass_urls(row.collage_id, row.level, active=bool(row.active_key)))
 
 
 class CollageOut(BaseModel):
@@ -120,7 +120,7 @@ class CollageOut(BaseModel):
                 "rerun": f"{base}/rerun"}
         urls["target"] = f"{base}/target"  # its own copy, also once the target is deleted
         if job.state == CollageState.SUCCEEDED:
-            urls |= events.collage_urls(job.id) | {"prints": f"{base}/prints",
+            urls |= collage_urls(job.id) | {"prints": f"{base}/prints",
                                                     "labels": f"{base}/labels.png"}
         passes = [PassOut.of(p) for p in job.passes]
         return cls(id=job.id, state=job.state, library_id=job.library_id,
