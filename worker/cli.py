@@ -65,9 +65,6 @@ def create_sample_library(settings) -> str | None:
     """On a fresh install: the "Sample photos" library from the photos shipped in
     ``worker/sample`` (queued for indexing), and the sample targets ("Sample: ...",
     the default one created last so that it is the newest)."""
-    import sqlalchemy as sa
-
-    from backend.db.models import Library
     from backend.db.session import create_engine_for, session_factory
     from backend.queue import TaskQueue
     from backend.services import libraries, targets, uploads
@@ -81,7 +78,7 @@ def create_sample_library(settings) -> str | None:
     queue = TaskQueue(settings)
     try:
         with session_factory(engine)() as session:
-            if session.scalar(sa.select(sa.func.count()).select_from(Library)):
+            if libraries.any_library(session):
                 return None
             storage = LocalStorage(settings.storage_dir)
             library = libraries.create(session, None, SAMPLE_LIBRARY)  # the first account adopts it

@@ -12,10 +12,8 @@ from __future__ import annotations
 from collections.abc import Mapping
 from pathlib import Path
 
-import sqlalchemy as sa
-
-from backend.db.models import Library as LibraryRow
-from backend.db.models import Photo, PhotoState
+from backend.db.models import PhotoState
+from backend.services import indexing
 from backend.storage import CorruptObject
 from worker.context import WorkerContext
 from worker.engine.index import FileRejected, IndexFinished, IndexProgress, update_index
@@ -32,19 +30,15 @@ def _sync(context: WorkerContext, library_id: str, store: Path,
     except StoreError:
         index = None
     by_sha = {sha: i for i, sha in enumerate(index.sha256)} if index is not None else {}
+
+    def indexed(sha: str) -> indexing.Indexed | None:
+        if (i := by_sha.get(sha)) is None:
+            return None
+        height, width = (int(v) for v in index.sizes[i])
+        return indexing.Indexed(height, width, index.thumbnail_path(i))
+
     with context.sessions() as session:
-        photos = session.scalars(sa.select(Photo).where(Photo.library_id == library_id,
-                                                        Photo.state == PhotoState.PENDING))
-        for photo in photos:
-            if photo.id in rejected:
-                photo.state, photo.reason = PhotoState.REJECTED, rejected[photo.id]
-            elif photo.sha256 in by_sha:
-                i = by_sha[photo.sha256]
-                height, width = (int(v) for v in index.sizes[i])
-                photo.width, photo.height = width, height
-                photo.thumbnail_key = context.storage.put_file(index.thumbnail_path(i),
-                                                               suffix=".jpg")
-                photo.state, photo.reason = PhotoState.INDEXED, None
+        indexing.record(session, context.storage, library_id, rejected, indexed)
         session.commit()
 
 
@@ -58,10 +52,9 @@ def index_library(context: WorkerContext, library_id: str) -> dict[str, int]:
     done: set[str] = set()
     while True:
         with context.sessions() as session:
-            if session.get(LibraryRow, library_id) is None:
-                return totals
-            rows = session.execute(sa.select(Photo.id, Photo.original_key, Photo.state)
-                                   .where(Photo.library_id == library_id)).all()
+            rows = indexing.photos_of(session, library_id)
+        if rows is None:  # the library is gone
+            return totals
         sources, missing = {}, {}
         for pid, key, state in rows:
             try:  # a photo still to index is read whole anyway: check its hash first

@@ -8,9 +8,7 @@ import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import sqlalchemy as sa
-
-from backend.db.models import KEY_COLUMNS, Library, Photo, PhotoState
+from backend.services import consistency, indexing
 from backend.storage.base import KEY, digest_of
 from worker.context import WorkerContext
 from worker.indexing import index_library
@@ -47,20 +45,15 @@ def check(context: WorkerContext, *, verify: bool = True) -> CheckReport:
               and KEY.fullmatch(str(p.relative_to(root)))} if root.exists() else set()
     report.objects = len(stored)
     with context.sessions() as session:
-        referenced: set[str] = set()
-        for column in KEY_COLUMNS:
-            referenced |= {k for k in session.scalars(sa.select(column).distinct()) if k}
-        for pid, name, key in session.execute(sa.select(Photo.id, Photo.original_name,
-                                                        Photo.original_key)):
-            if key not in stored:
-                report.missing_originals.append((pid, name, key))
-        photo_keys = {k for _p, _n, k in report.missing_originals}
-        report.missing_objects = sorted(k for k in referenced - stored if k not in photo_keys)
-        indexed = session.scalars(sa.select(Photo.library_id).distinct()
-                                  .where(Photo.state == PhotoState.INDEXED))
-        for library_id in indexed:
-            if not (context.settings.stores_dir / library_id / "manifest.json").exists():
-                report.missing_indexes.append(library_id)
+        referenced = consistency.referenced_keys(session)
+        originals = consistency.originals(session)
+        indexed = consistency.indexed_libraries(session)
+    report.missing_originals = [(pid, name, key) for pid, name, key in originals
+                                if key not in stored]
+    photo_keys = {k for _p, _n, k in report.missing_originals}
+    report.missing_objects = sorted(k for k in referenced - stored if k not in photo_keys)
+    report.missing_indexes = [library_id for library_id in indexed if not (
+        context.settings.stores_dir / library_id / "manifest.json").exists()]
     report.orphaned = sorted(stored - referenced)
     if verify:
         report.damaged = sorted(k for k in stored if _sha256(root / k) != digest_of(k))
@@ -81,7 +74,7 @@ def reindex(context: WorkerContext, library_ids: list[str] | None = None) -> dic
     """
     out = {}
     with context.sessions() as session:
-        ids = library_ids or list(session.scalars(sa.select(Library.id)))
+        ids = library_ids or indexing.library_ids(session)
     for library_id in ids:
         store = context.settings.stores_dir / library_id
         aside = store.with_name(f"{library_id}.old")
@@ -89,8 +82,7 @@ def reindex(context: WorkerContext, library_ids: list[str] | None = None) -> dic
         if store.exists():
             store.rename(aside)
         with context.sessions() as session:
-            session.execute(sa.update(Photo).where(Photo.library_id == library_id)
-                            .values(state=PhotoState.PENDING, reason=None))
+            indexing.mark_pending(session, library_id)
             session.commit()
         try:
             out[library_id] = index_library(context, library_id)

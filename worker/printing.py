@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from backend.db.models import Collage, CollageState, PrintJob
+from backend.db.models import CollageState, PrintJob
 from backend.services import job_lease, prints
 from backend.storage import CorruptObject, StorageUnavailable
 from worker import print_files
@@ -59,7 +59,7 @@ def render_print(context: WorkerContext, print_id: str) -> str:
         job = job_lease.claim_print(session, print_id, lease=lease, worker=worker_name())
         if job is None:
             return "nothing to do"
-        collage = session.get(Collage, job.collage_id)
+        collage = job.collage
         work = PrintWork(print_id, job.attempts, job.size, collage.plan_key,
                          collage.layers_key, collage.library_id,
                          print_files.Output(job.format, job.dpi, job.quality or 90))

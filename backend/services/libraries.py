@@ -54,6 +54,11 @@ def create(session: Session, principal: Principal | None, name: str,
     return library
 
 
+def any_library(session: Session) -> bool:
+    """Whether the installation has a library (a fresh one has none)."""
+    return session.scalar(sa.select(Library.id).limit(1)) is not None
+
+
 def list_libraries(session: Session, principal: Principal, *, offset: int = 0,
                    limit: int = 50, team_id: str | None = None) -> Page:
     where = [access.visible_libraries(principal)]
