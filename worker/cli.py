@@ -22,7 +22,7 @@ from datetime import timedelta
 from pathlib import Path
 
 from worker.engine import cli as engine_cli
-from worker.engine.cli import EXIT_FAILED, EXIT_OK, subcommand
+from worker.engine.cli import EXIT_FAILED, EXIT_OK, Subcommand
 
 log = logging.getLogger("photocollage")
 
@@ -40,19 +40,24 @@ def _service_arguments(parser: argparse.ArgumentParser, *, http: bool = True) ->
 
 
 def _settings_from(args: argparse.Namespace):
-    """Command-line options become ``PHOTOCOLLAGE_*`` variables (inherited by workers)."""
-    for option in ("host", "port", "data_dir"):
-        value = getattr(args, option, None)
-        if value is not None:
-            os.environ[f"PHOTOCOLLAGE_{option.upper()}"] = str(value)
-    from backend.settings import get_settings
+    """The settings: ``PHOTOCOLLAGE_*`` with the command line's options over them, the
+    data folder made and absolute (the processes this one starts get them through
+    :func:`_environment`)."""
+    from backend.settings import Settings
 
-    get_settings.cache_clear()
-    settings = get_settings()
+    given = {option: value for option in ("host", "port", "data_dir")
+             if (value := getattr(args, option, None)) is not None}
+    settings = Settings(**given)
     settings.data_dir.mkdir(parents=True, exist_ok=True)
-    os.environ["PHOTOCOLLAGE_DATA_DIR"] = str(settings.data_dir.resolve())
-    get_settings.cache_clear()
-    return get_settings()
+    return Settings(**{**given, "data_dir": settings.data_dir.resolve()})
+
+
+def _environment(settings) -> dict[str, str]:
+    """The environment of a process this one starts (a worker, the API's processes):
+    this one's, with the settings the command line may have changed."""
+    return {**os.environ, "PHOTOCOLLAGE_HOST": settings.host,
+            "PHOTOCOLLAGE_PORT": str(settings.port),
+            "PHOTOCOLLAGE_DATA_DIR": str(settings.data_dir)}
 
 
 def _migrate(settings) -> None:
@@ -155,7 +160,8 @@ class _Supervisor(threading.Thread):
         while not self.stopping.is_set():
             # same process group: Ctrl-C in a terminal reaches the worker too (warm
             # shutdown), and the worker dies with this process (PDEATHSIG on Linux)
-            self.process = subprocess.Popen(self.command, preexec_fn=_die_with_parent)
+            self.process = subprocess.Popen(self.command, preexec_fn=_die_with_parent,
+                                            env=_environment(self.settings))
             code = self.process.wait()
             if self.stopping.is_set() or code == 0:
                 return
@@ -183,8 +189,6 @@ class _Supervisor(threading.Thread):
                 process.kill()
 
 
-@subcommand("serve", help="run the web service on its embedded default (SQLite, one worker)",
-            arguments=_service_arguments)
 def _serve(args: argparse.Namespace) -> int:
     import uvicorn
 
@@ -222,12 +226,12 @@ def _serve(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-@subcommand("api", help="run the HTTP API only (scaled out: configure PHOTOCOLLAGE_*)",
-            arguments=_service_arguments)
 def _api(args: argparse.Namespace) -> int:
     import uvicorn
 
     settings = _settings_from(args)
+    # uvicorn's processes make the app from the environment (create_app()): it is theirs
+    os.environ.update(_environment(settings))
     # an open event stream would hold a graceful shutdown forever: close it after
     # the grace, its client resumes from Last-Event-ID on another (or the next) API.
     # No proxy_headers: uvicorn would believe X-Forwarded-For from 127.0.0.1; the app
@@ -244,17 +248,13 @@ def _worker_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--concurrency", type=int, help="processes (default 2)")
 
 
-@subcommand("worker", help="run a Celery worker for indexing and collage jobs",
-            arguments=_worker_arguments)
 def _worker(args: argparse.Namespace) -> int:
     settings = _settings_from(args)
     command = worker_command(settings, concurrency=args.concurrency)
-    os.execv(command[0], command)
+    os.execve(command[0], command, _environment(settings))
     return EXIT_FAILED  # pragma: no cover - execv does not return
 
 
-@subcommand("migrate", help="apply the database migrations and exit",
-            arguments=lambda p: _service_arguments(p, http=False))
 def _migrate_command(args: argparse.Namespace) -> int:
     settings = _settings_from(args)
     _migrate(settings)
@@ -270,15 +270,12 @@ def _check_arguments(parser: argparse.ArgumentParser) -> None:
                         help="remove stored objects that no database row refers to")
 
 
-@subcommand("check", help="compare stored files with the database: orphaned files, missing "
-            "or damaged originals, missing indexes", arguments=_check_arguments)
 def _check(args: argparse.Namespace) -> int:
-    from worker.context import context
+    from worker.context import context_for
     from worker.maintenance import check, delete_orphans
 
-    _settings_from(args)
-    context.cache_clear()
-    report = check(context(), verify=not args.no_verify)
+    context = context_for(_settings_from(args))
+    report = check(context, verify=not args.no_verify)
     print(f"{report.objects} stored objects")
     for pid, name, key in report.missing_originals:
         print(f"missing original: photo {pid} ({name}), object {key}")
@@ -291,7 +288,7 @@ def _check(args: argparse.Namespace) -> int:
     for key in report.orphaned:
         print(f"orphaned object: {key}")
     if args.delete_orphans and report.orphaned:
-        print(f"deleted {delete_orphans(context(), report)} orphaned object(s)")
+        print(f"deleted {delete_orphans(context, report)} orphaned object(s)")
         report.orphaned = []
     print("everything is consistent" if report.ok else "problems found")
     return EXIT_OK if report.ok else EXIT_FAILED
@@ -302,15 +299,12 @@ def _reindex_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("library", nargs="*", help="library ids (default: every library)")
 
 
-@subcommand("reindex", help="rebuild the index of every library from the original photos",
-            arguments=_reindex_arguments)
 def _reindex(args: argparse.Namespace) -> int:
-    from worker.context import context
+    from worker.context import context_for
     from worker.maintenance import reindex
 
-    _settings_from(args)
-    context.cache_clear()
-    for library_id, totals in reindex(context(), args.library or None).items():
+    for library_id, totals in reindex(context_for(_settings_from(args)),
+                                      args.library or None).items():
         print(f"library {library_id}: {totals['indexed']} photos indexed, "
               f"{totals['rejected']} rejected")
     return EXIT_OK
@@ -321,8 +315,6 @@ def _backup_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("folder", type=Path, help="the backup folder (new or empty / to read)")
 
 
-@subcommand("backup", help="copy the database and the stored files into a folder "
-            "(safe while the service runs)", arguments=_backup_arguments)
 def _backup(args: argparse.Namespace) -> int:
     from worker.backup import BackupError, backup
 
@@ -337,8 +329,6 @@ def _backup(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-@subcommand("restore", help="put a backup into an empty installation (then run migrate)",
-            arguments=_backup_arguments)
 def _restore(args: argparse.Namespace) -> int:
     from worker.backup import BackupError, restore
 
@@ -353,8 +343,36 @@ def _restore(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def service_commands() -> dict[str, Subcommand]:
+    """The service's subcommands by name, in ``--help`` order (after the engine's)."""
+    return {
+        "serve": Subcommand("run the web service on its embedded default (SQLite, one "
+                            "worker)", _service_arguments, _serve),
+        "api": Subcommand("run the HTTP API only (scaled out: configure PHOTOCOLLAGE_*)",
+                          _service_arguments, _api),
+        "worker": Subcommand("run a Celery worker for indexing and collage jobs",
+                             _worker_arguments, _worker),
+        "migrate": Subcommand("apply the database migrations and exit",
+                              lambda p: _service_arguments(p, http=False), _migrate_command),
+        "check": Subcommand("compare stored files with the database: orphaned files, missing "
+                            "or damaged originals, missing indexes", _check_arguments, _check),
+        "reindex": Subcommand("rebuild the index of every library from the original photos",
+                              _reindex_arguments, _reindex),
+        "backup": Subcommand("copy the database and the stored files into a folder (safe "
+                             "while the service runs)", _backup_arguments, _backup),
+        "restore": Subcommand("put a backup into an empty installation (then run migrate)",
+                              _backup_arguments, _restore),
+    }
+
+
+def commands() -> dict[str, Subcommand]:
+    """Every ``photocollage`` subcommand: the engine's, then the service's."""
+    return {**engine_cli.engine_commands(), **service_commands()}
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    return engine_cli.main(argv)
+    """Entry point of the ``photocollage`` console script; returns the exit code."""
+    return engine_cli.main(argv, commands())
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -26,7 +26,12 @@ class WorkerContext:
 
 @cache
 def context() -> WorkerContext:
-    settings = get_settings()
+    """The worker process's context, from the environment's settings."""
+    return context_for(get_settings())
+
+
+def context_for(settings: Settings) -> WorkerContext:
+    """A context of ``settings`` (a command's, e.g. ``photocollage check --data-dir``)."""
     engine = create_engine_for(settings.resolved_database_url)
     return WorkerContext(settings, session_factory(engine), LocalStorage(settings.storage_dir),
                          TaskQueue(settings))

@@ -13,6 +13,7 @@ import pytest
 import yaml
 
 from tests.integration.workers import free_port, wait_for
+from worker.cli import commands
 from worker.engine.cli import build_parser
 
 REPO = Path(__file__).resolve().parents[2]
@@ -22,9 +23,7 @@ def test_compose_declares_the_services_and_their_commands_exist() -> None:
     compose = yaml.safe_load((REPO / "docker-compose.yml").read_text())
     services = compose["services"]
     assert {"redis", "postgres", "migrate", "api", "worker"} <= set(services)
-    import worker.cli  # noqa: F401 - registers the service subcommands
-
-    parser = build_parser()
+    parser = build_parser(commands())
     for name in ("migrate", "api", "worker"):
         args = parser.parse_args(services[name]["command"])
         assert args.command == name

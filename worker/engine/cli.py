@@ -1,16 +1,18 @@
 """The ``photocollage`` command line.
 
-Each subcommand is a :class:`Subcommand` in :data:`SUBCOMMANDS`: a help line,
-a function adding its arguments to its sub-parser and a function running it
-(``Namespace -> exit code``). Add one with the :func:`subcommand` decorator::
+Each subcommand is a :class:`Subcommand`: a help line, a function adding its
+arguments to its sub-parser and a function running it (``Namespace -> exit code``).
+:func:`engine_commands` lists the engine's; :func:`main` runs the commands it is given
+(``worker.cli`` adds the service's), so importing a module registers nothing::
 
     def _make_arguments(parser: argparse.ArgumentParser) -> None:
         parser.add_argument("target", type=Path)
 
-    @subcommand("make", help="make a collage", arguments=_make_arguments)
     def _make(args: argparse.Namespace) -> int:
         ...
         return 0
+
+    main(argv, {"make": Subcommand("make a collage", _make_arguments, _make)})
 
 The engine yields events; this module is the only place they become text
 (progress bars on stderr, results on stdout).
@@ -40,7 +42,7 @@ from worker.engine.index import (
 from worker.engine.io import DEFAULT_MAX_PIXELS
 from worker.engine.store import StoreError
 
-__all__ = ["DEMO_PHOTOS", "SUBCOMMANDS", "Subcommand", "build_parser", "main", "subcommand"]
+__all__ = ["DEMO_PHOTOS", "Subcommand", "build_parser", "engine_commands", "main"]
 
 #: scikit-image's bundled colour photographs used by ``photocollage demo``.
 DEMO_PHOTOS = (
@@ -70,28 +72,6 @@ class Subcommand:
     run: Callable[[argparse.Namespace], int]
 
 
-#: Registered subcommands by name, in the order they appear in ``--help``.
-SUBCOMMANDS: dict[str, Subcommand] = {}
-
-
-def subcommand(
-    name: str,
-    *,
-    help: str,
-    arguments: Callable[[argparse.ArgumentParser], None] = lambda parser: None,
-) -> Callable[[Callable[[argparse.Namespace], int]], Callable[[argparse.Namespace], int]]:
-    """Register the decorated ``run(args) -> exit code`` as ``photocollage NAME``."""
-
-    def register(run: Callable[[argparse.Namespace], int]) -> Callable[[argparse.Namespace], int]:
-        if name in SUBCOMMANDS:
-            msg = f"subcommand {name!r} is already registered"
-            raise ValueError(msg)
-        SUBCOMMANDS[name] = Subcommand(help=help, add_arguments=arguments, run=run)
-        return run
-
-    return register
-
-
 def _version() -> str:
     try:
         return metadata.version("photocollage")
@@ -99,25 +79,28 @@ def _version() -> str:
         return "unknown"
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The argument parser with every registered subcommand."""
+def build_parser(commands: Mapping[str, Subcommand] | None = None) -> argparse.ArgumentParser:
+    """The argument parser of ``commands`` by name, in ``--help`` order (default: the
+    engine's, :func:`engine_commands`)."""
     parser = argparse.ArgumentParser(
         prog="photocollage",
         description="Photocollages: a target image rendered as a few large irregular tiles "
         "cut from a photo library.",
     )
     parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
-    commands = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
-    for name, command in SUBCOMMANDS.items():
-        sub = commands.add_parser(name, help=command.help, description=command.help)
+    subparsers = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    for name, command in (engine_commands() if commands is None else commands).items():
+        sub = subparsers.add_parser(name, help=command.help, description=command.help)
         command.add_arguments(sub)
         sub.set_defaults(run=command.run)
     return parser
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``photocollage`` console script; returns the exit code."""
-    parser = build_parser()
+def main(argv: Sequence[str] | None = None,
+         commands: Mapping[str, Subcommand] | None = None) -> int:
+    """Run the subcommand ``argv`` names among ``commands`` (default: the engine's);
+    returns the exit code."""
+    parser = build_parser(commands)
     args = parser.parse_args(argv)
     try:
         return args.run(args)
@@ -218,8 +201,6 @@ def _run_index(sources: Mapping[str, Path], store: Path, args: argparse.Namespac
     return EXIT_OK
 
 
-@subcommand("index", help="index a folder of photos into a photo store",
-            arguments=_index_arguments)
 def _index(args: argparse.Namespace) -> int:
     folder: Path = args.folder
     if not folder.is_dir():
@@ -290,8 +271,6 @@ def demo_library(folder: Path) -> dict[str, Path]:
     return written
 
 
-@subcommand("demo", help="build a demo collage from scikit-image's sample photos "
-            "(the `make run` of a fresh checkout)", arguments=_demo_arguments)
 def _demo(args: argparse.Namespace) -> int:
     if not demo_sources():
         print("photocollage demo: scikit-image's sample photos are not installed",
@@ -467,8 +446,6 @@ def _measure(plan: dict, finished, library, folder: Path) -> None:
     _write_plan(folder, plan)
 
 
-@subcommand("make", help="make a collage of TARGET from a photo library",
-            arguments=_make_arguments)
 def _make(args: argparse.Namespace) -> int:
     from worker.engine.io import ImageDecodeError, read_image
     from worker.engine.parallel import process_pool
@@ -535,8 +512,6 @@ def _render_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("-o", "--output", type=Path, required=True, metavar="BIG.png")
 
 
-@subcommand("render", help="render a saved collage at print size from the original photos",
-            arguments=_render_arguments)
 def _render(args: argparse.Namespace) -> int:
     import json
 
@@ -572,3 +547,17 @@ def _render(args: argparse.Namespace) -> int:
 
 if __name__ == "__main__":  # pragma: no cover
     sys.exit(main())
+
+
+def engine_commands() -> dict[str, Subcommand]:
+    """The engine's subcommands by name, in ``--help`` order."""
+    return {
+        "index": Subcommand("index a folder of photos into a photo store", _index_arguments,
+                            _index),
+        "demo": Subcommand("build a demo collage from scikit-image's sample photos (the "
+                           "`make run` of a fresh checkout)", _demo_arguments, _demo),
+        "make": Subcommand("make a collage of TARGET from a photo library", _make_arguments,
+                           _make),
+        "render": Subcommand("render a saved collage at print size from the original photos",
+                             _render_arguments, _render),
+    }

@@ -100,23 +100,20 @@ def test_demo_builds_a_collage_from_the_sample_photos(
     assert {t["photo"]["name"] for t in plan["tiles"]} <= set(library.names)
 
 
-def test_subcommands_are_a_registry() -> None:
-    assert {"index", "demo"} <= set(cli.SUBCOMMANDS)
-    with pytest.raises(ValueError, match="already registered"):
-        cli.subcommand("index", help="again")(lambda args: 0)
+def test_the_commands_run_are_the_ones_given() -> None:
+    assert list(cli.engine_commands()) == ["index", "demo", "make", "render"]
     ran: list[argparse.Namespace] = []
 
     def arguments(parser: argparse.ArgumentParser) -> None:
         parser.add_argument("--flag", action="store_true")
 
-    try:
-        cli.subcommand("extra-test", help="a test command", arguments=arguments)(
-            lambda args: ran.append(args) or 7
-        )
-        assert cli.main(["extra-test", "--flag"]) == 7
-        assert ran[0].flag is True
-    finally:
-        del cli.SUBCOMMANDS["extra-test"]
+    extra = cli.Subcommand("a test command", arguments, lambda args: ran.append(args) or 7)
+    assert cli.main(["extra-test", "--flag"], {"extra-test": extra}) == 7
+    assert ran[0].flag is True
+    with pytest.raises(SystemExit):  # a command not given is unknown
+        cli.build_parser({"extra-test": extra}).parse_args(["index", "folder"])
+    with pytest.raises(SystemExit):  # and one given to another parser is not registered here
+        cli.build_parser().parse_args(["extra-test"])
 
 
 def _target(tmp_path: Path) -> Path:
