@@ -97,20 +97,26 @@ class _App(FastAPI):
         return SecurityHeaders(super().build_middleware_stack())
 
 
+def limit_threads(app: FastAPI, config: Settings) -> int:
+    """At startup (the lifespan), in the running event loop: sync routes run on
+    ``api_threads`` threads (anyio's default limiter, the loop's own); at most
+    ``api_threads - 4`` requests hold a database session at once
+    (:func:`backend.api.deps.session_slot`); the pool has a connection for every thread
+    (the event hub and the reconciler use the rest). Returns the thread count."""
+    threads = config.api_threads
+    anyio.to_thread.current_default_thread_limiter().total_tokens = threads
+    app.state.session_slots = anyio.Semaphore(threads - 4)
+    app.state.closers = anyio.CapacityLimiter(4)  # request sessions close on these
+    return threads
+
+
 def create_app(settings: Settings | None = None) -> FastAPI:
     """The API for ``settings`` (default: from the environment)."""
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         config = settings or get_settings()
-        # sync routes run on this many threads, each may hold one database connection
-        # Sync routes run on api_threads threads; at most api_threads - 4 requests hold
-        # a database session at once (backend.api.deps.session_slot); the pool has a
-        # connection for every thread (the event hub and the reconciler use the rest).
-        threads = config.api_threads
-        anyio.to_thread.current_default_thread_limiter().total_tokens = threads
-        app.state.session_slots = anyio.Semaphore(threads - 4)
-        app.state.closers = anyio.CapacityLimiter(4)  # request sessions close on these
+        threads = limit_threads(app, config)
         engine = create_engine_for(config.resolved_database_url, threads=threads + 4)
         app.state.settings = config
         app.state.engine = engine
