@@ -1,4 +1,4 @@
-"""The API's URLs of what a collage shows: the one place they are built. Workers store
+"""The API's URLs: the one place they are built. Workers store
 ids; what the API sends (a job, its passes, its events, its plan) gets its URLs here."""
 
 from __future__ import annotations
@@ -6,7 +6,48 @@ from __future__ import annotations
 from typing import Any
 
 from backend import events
-from backend.db.models import JobEvent
+from backend.db.models import Collage, CollageState, JobEvent, PrintJob
+
+
+def job_urls(job: Collage) -> dict[str, str]:
+    """A collage job's: itself, its events, cancel, rerun and its own copy of the target;
+    once it succeeded, its files (:func:`collage_urls`), prints and label map."""
+    base = f"/collages/{job.id}"
+    urls = {"self": base, "events": f"{base}/events", "cancel": f"{base}/cancel",
+            "rerun": f"{base}/rerun", "target": f"{base}/target"}
+    if job.state == CollageState.SUCCEEDED:
+        urls |= collage_urls(job.id) | {"prints": f"{base}/prints",
+                                        "labels": f"{base}/labels.png"}
+    return urls
+
+
+def print_urls(render: PrintJob) -> dict[str, str]:
+    """A print render's list and, once it succeeded, its file (or the pyramid's DZI)."""
+    base = f"/collages/{render.collage_id}/prints"
+    urls = {"prints": base}
+    if render.state == CollageState.SUCCEEDED:
+        if render.format == "dzi":
+            urls["zoom"] = f"/collages/{render.collage_id}/zoom.dzi?size={render.size}"
+        elif render.format == "png" and not render.dpi:
+            urls["file"] = f"{base}/{render.size}.png"
+        else:
+            urls["file"] = f"{base}/{render.id}/file"
+    return urls
+
+
+def target_url(target_id: str) -> str:
+    """A target's image."""
+    return f"/targets/{target_id}/image"
+
+
+def library_urls(library_id: str) -> dict[str, str]:
+    """A library and its photos."""
+    return {"self": f"/libraries/{library_id}", "images": f"/libraries/{library_id}/images"}
+
+
+def invite_url(token: str) -> str:
+    """The web page that accepts an invitation."""
+    return f"/#/invite/{token}"
 
 
 def collage_urls(collage_id: str) -> dict[str, str]:

@@ -31,6 +31,7 @@ from backend.api.schemas.sharing import (
     TeamInviteOut,
     TeamInvitePage,
 )
+from backend.api.urls import invite_url
 from backend.db.models import Role
 from backend.services import audit, auth, invites, shares, teams
 
@@ -115,7 +116,7 @@ def invite(team_id: str, body: InviteIn, session: SessionDep, me: CurrentUser) -
     new = invites.create_link(session, me, team_id, body.role)
     session.commit()
     return InviteOut(invite={"id": new.invite.id, "token": new.token,
-                             "url": f"/#/invite/{new.token}",
+                             "url": invite_url(new.token),
                              "role": new.invite.role, "expires_at": new.invite.expires_at})
 
 

@@ -7,7 +7,7 @@ from pydantic import BaseModel, Field, WithJsonSchema
 
 from backend import events
 from backend.api.schemas.base import RequestModel
-from backend.api.urls import collage_urls, pass_urls
+from backend.api.urls import job_urls, pass_urls, print_urls, target_url
 from backend.db.models import Collage, CollagePass, CollageState, PrintJob, Target
 from worker.engine.params import PRESETS
 
@@ -52,7 +52,7 @@ class TargetOut(BaseModel):
     @classmethod
     def of(cls, target: Target) -> TargetOut:
         return cls(id=target.id, name=target.name, width=target.width, height=target.height,
-                   created_at=target.created_at, url=f"/targets/{target.id}/image")
+                   created_at=target.created_at, url=target_url(target.id))
 
 
 class TargetPage(BaseModel):
@@ -115,13 +115,6 @@ class CollageOut(BaseModel):
 
     @classmethod
     def of(cls, job: Collage) -> CollageOut:
-        base = f"/collages/{job.id}"
-        urls = {"self": base, "events": f"{base}/events", "cancel": f"{base}/cancel",
-                "rerun": f"{base}/rerun"}
-        urls["target"] = f"{base}/target"  # its own copy, also once the target is deleted
-        if job.state == CollageState.SUCCEEDED:
-            urls |= collage_urls(job.id) | {"prints": f"{base}/prints",
-                                                    "labels": f"{base}/labels.png"}
         passes = [PassOut.of(p) for p in job.passes]
         return cls(id=job.id, state=job.state, library_id=job.library_id,
                    library_name=job.library.name if job.library else None,
@@ -134,7 +127,7 @@ class CollageOut(BaseModel):
                    error=job.error, metrics=job.metrics, timings=job.timings,
                    attempts=job.attempts, worker=job.worker, created_at=job.created_at,
                    started_at=job.started_at, finished_at=job.finished_at, passes=passes,
-                   urls=urls)
+                   urls=job_urls(job))
 
 
 class CollagePage(BaseModel):
@@ -183,22 +176,13 @@ class PrintOut(BaseModel):
 
     @classmethod
     def of(cls, render: PrintJob) -> PrintOut:
-        base = f"/collages/{render.collage_id}/prints"
-        urls = {"prints": base}
-        if render.state == CollageState.SUCCEEDED:
-            if render.format == "dzi":
-                urls["zoom"] = f"/collages/{render.collage_id}/zoom.dzi?size={render.size}"
-            elif render.format == "png" and not render.dpi:
-                urls["file"] = f"{base}/{render.size}.png"
-            else:
-                urls["file"] = f"{base}/{render.id}/file"
         return cls(id=render.id, collage_id=render.collage_id, size=render.size,
                    format=render.format, dpi=render.dpi, quality=render.quality,
                    state=render.state, percent=round(100.0 * render.progress, 1),
                    error=render.error, attempts=render.attempts, upscale=render.upscale,
                    upscaled_tiles=render.upscaled_tiles,
                    created_at=render.created_at, started_at=render.started_at,
-                   finished_at=render.finished_at, urls=urls)
+                   finished_at=render.finished_at, urls=print_urls(render))
 
 
 class PrintList(BaseModel):

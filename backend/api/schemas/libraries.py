@@ -6,6 +6,7 @@ from typing import Any, Literal
 from pydantic import BaseModel, Field
 
 from backend.api.schemas.base import RequestModel
+from backend.api.urls import library_urls, photo_urls
 from backend.db.models import Library, Photo, PhotoState
 
 
@@ -39,8 +40,7 @@ class LibraryOut(BaseModel):
         return cls(id=library.id, name=library.name, photo_count=library.photo_count,
                    states=states, created_at=library.created_at, **about,
                    updated_at=library.updated_at,
-                   urls={"self": f"/libraries/{library.id}",
-                         "images": f"/libraries/{library.id}/images"})
+                   urls=library_urls(library.id))
 
 
 class LibraryPage(BaseModel):
@@ -65,13 +65,13 @@ class ImageOut(BaseModel):
 
     @classmethod
     def of(cls, photo: Photo) -> ImageOut:
-        base = f"/libraries/{photo.library_id}/images/{photo.id}"
+        urls = photo_urls(photo.library_id, photo.id)
         return cls(id=photo.id, name=photo.original_name, state=photo.state,
                    reason=photo.reason, width=photo.width, height=photo.height,
                    size_bytes=photo.size_bytes, sha256=photo.sha256,
                    created_at=photo.created_at,
-                   thumbnail_url=f"{base}/thumbnail.jpg" if photo.thumbnail_key else None,
-                   original_url=f"{base}/original")
+                   thumbnail_url=urls["thumbnail"] if photo.thumbnail_key else None,
+                   original_url=urls["original"])
 
 
 class ImagePage(BaseModel):
