@@ -545,10 +545,6 @@ def _render(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
-
-
 def engine_commands() -> dict[str, Subcommand]:
     """The engine's subcommands by name, in ``--help`` order."""
     return {
@@ -561,3 +557,7 @@ def engine_commands() -> dict[str, Subcommand]:
         "render": Subcommand("render a saved collage at print size from the original photos",
                              _render_arguments, _render),
     }
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -220,3 +220,15 @@ def test_make_on_a_store_without_sift_features_says_how_to_add_them(
     plan = json.loads((out.with_suffix("") / "collage.json").read_text())
     assert plan["metrics"]["discernibility"] is None
     assert out.is_file()
+
+
+def test_python_m_runs_the_engines_commands() -> None:
+    """``python -m worker.engine.cli`` (the bench scripts' and test_print_memory's way) has
+    its commands when its main runs."""
+    import subprocess
+    import sys
+
+    answer = subprocess.run([sys.executable, "-m", "worker.engine.cli", "--help"],
+                            capture_output=True, text=True, timeout=120, check=False)
+    assert answer.returncode == 0, answer.stderr
+    assert all(name in answer.stdout for name in cli.engine_commands())
