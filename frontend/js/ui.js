@@ -34,6 +34,12 @@ export function h(tag, attrs = null, ...children) {
   return el;
 }
 
+/** A custom element `tag` with its properties set, so that it draws them once connected:
+ * element("pc-team-usage", { team }). */
+export function element(tag, properties, attrs = null) {
+  return Object.assign(h(tag, attrs), properties);
+}
+
 /** Show a short message; errors stay until dismissed. */
 export function toast(message, kind = "info") {
   const box = document.getElementById("toasts");

@@ -508,3 +508,31 @@ def test_the_owner_hands_the_team_over(page, new_page, state) -> None:
     roles = {m["user"]["email"]: m["role"] for m in team["members"]}
     assert roles[OTTO["email"]] == "owner" and team["role"] == "editor"
     assert page.console_errors == []
+
+
+def test_an_owner_renames_then_deletes_a_team(page) -> None:
+    page.goto("/#/teams")
+    page.get_by_label("New team").fill("Bench")
+    page.get_by_role("button", name="Create").click()
+    page.wait_for_url(re.compile(r"#/teams/[\w-]+$"))
+    team_id = page.url.rsplit("/", 1)[1]
+    # Rename turns the heading into a form; Cancel gives the heading back
+    page.get_by_role("button", name="Rename").click()
+    expect(page.get_by_label("Team name")).to_be_focused()
+    expect(page.get_by_role("heading", level=1)).to_have_count(0)
+    page.get_by_role("button", name="Cancel").click()
+    expect(page.get_by_role("heading", level=1)).to_have_text(re.compile(r"^Bench\s+owner"))
+    page.get_by_role("button", name="Rename").click()
+    page.get_by_label("Team name").fill("Bench two")
+    page.get_by_role("button", name="Save").click()
+    expect(page.get_by_role("heading", level=1)).to_have_text(re.compile(r"^Bench two\s+owner"))
+    page.locator(".toast", has_text="Renamed").wait_for()
+    expect(page.get_by_label("Workspace").locator("option", has_text="Bench two")).to_have_count(1)
+    assert page.request.get(f"/teams/{team_id}").json()["name"] == "Bench two"
+    # Delete team asks first, then goes back to the list of teams
+    page.once("dialog", lambda dialog: dialog.accept())
+    page.get_by_role("button", name="Delete team").click()
+    page.wait_for_url(re.compile(r"#/teams$"))
+    page.locator(".toast", has_text="Deleted Bench two").wait_for()
+    assert page.request.get(f"/teams/{team_id}").status == 404
+    assert page.console_errors == []
