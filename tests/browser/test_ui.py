@@ -311,6 +311,27 @@ def test_an_invalid_value_is_refused_with_its_message(page, screenshot) -> None:
     screenshot("invalid")
 
 
+def test_a_refusal_from_the_server_is_shown_at_the_parameter_it_names(page) -> None:
+    page.goto("/#/new")
+    page.locator(".target-choice").first.click()
+    advanced = page.locator("details.advanced")
+    advanced.locator("summary").click()
+    # in its own range, but above reduction_coarse (0.33): only the server checks the pair
+    fine = page.locator("#param-reduction_fine")
+    fine.fill("0.5")
+    advanced.locator("summary").click()  # closed again: the refusal opens it
+    submit = page.get_by_role("button", name="Make the collage")
+    submit.click()
+    error = page.locator("#param-reduction_fine-error")
+    expect(error).to_contain_text("must not exceed 'reduction_coarse'")
+    expect(advanced).to_have_attribute("open", "")
+    expect(fine).to_be_focused()
+    assert fine.get_attribute("aria-invalid") == "true"
+    expect(page.locator(".form-error")).to_contain_text("must not exceed")
+    expect(submit).to_be_enabled()
+    assert [e for e in page.console_errors if "status of 422" not in e] == []
+
+
 def test_history_lists_the_collages(page, state) -> None:
     page.goto("/#/history")
     cards = page.locator(".history-card")
