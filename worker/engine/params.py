@@ -275,8 +275,10 @@ PRESETS: dict[str, dict[str, Any]] = {
                     "post_strength": 0.8, "detail_amount": 0.3, "w_content": 6.0,
                     "keep_contrast": 0.3, "w_recognisable": 0.0},
     # the refinement's structure error wins accuracy back: fewer, larger refinement tiles
-    # and the content term spend it on photos people recognise (README, issue 14)
-    "balanced": {"w_content": 6.0, "refine_fraction": 0.16, "keep_contrast": 0.5},
+    # and the content term spend it on photos people recognise (README, issue 14); small
+    # tiles corrected at their own size would cost 1.4 points of discernibility for 0.14 dB
+    "balanced": {"w_content": 6.0, "refine_fraction": 0.16, "keep_contrast": 0.5,
+                 "fine_correction": 0.0},
     # more tiles, more positions to choose from, more refinement
     "accurate": {"initial_tiles": 14.0, "s_roi": 2.0, "levels": 3, "refine_fraction": 0.25,
                  "tile_growth": 5.0, "detail_amount": 0.7, "w_content": 4.0,
