@@ -25,6 +25,7 @@ from . import compositing, metrics, postprocess, refine, seams, tiling, visualis
 from .color import rgb_to_yiq
 from .faces import keep_faces_whole
 from .features import edge_maps, salience_map, texture_contrast
+from .io import to_uint8
 from .matching import (
     COARSE_FACTOR,
     COARSEST_FACTOR,
@@ -329,16 +330,20 @@ def _context_photos(state: _State, tiles: tiling.Tiling, active: np.ndarray) -> 
 
 
 class _Photos:
-    """Photo pixels at working resolution, from the index's previews (cached)."""
+    """Photo pixels at working resolution, from the index's previews, cached as the
+    8-bit pixels they were decoded from (a quarter of the float32 previews' memory,
+    issue 15) and made float32 again exactly as decoding makes them."""
 
     def __init__(self, library) -> None:
         self.library = library
         self.cache: dict[int, np.ndarray] = {}
 
     def render(self, photo: int, size: tuple[int, int]) -> np.ndarray:
-        preview = self.cache.get(photo)
-        if preview is None:
-            preview = self.cache[photo] = self.library.preview(photo)
+        pixels = self.cache.get(photo)
+        if pixels is None:
+            # the previews are 8-bit JPEGs decoded as v / 255: to_uint8 gives v back
+            pixels = self.cache[photo] = to_uint8(self.library.preview(photo))
+        preview = pixels.astype(np.float32) * np.float32(1.0 / 255.0)
         h, w = size
         interp = cv2.INTER_AREA if h < preview.shape[0] else cv2.INTER_LINEAR
         return cv2.resize(preview, (w, h), interpolation=interp)

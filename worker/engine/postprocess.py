@@ -78,6 +78,7 @@ __all__ = [
     "FINE_RATIO",
     "detail_enhancement",
     "fine_weight",
+    "guided_in_bands",
     "new_base",
     "postprocess",
     "structure_fill",
@@ -93,6 +94,10 @@ _TAU_FLOOR = 0.02
 # Domain-transform iterations (3 is the authors' recommendation).
 _DT_ITERATIONS = 3
 _DEFAULT_RANGE_SIGMA = 0.1
+
+#: Above this many pixels (a 1,400 px square) the new base's guided filter runs in bands
+#: of rows (:func:`guided_in_bands`); a 1024 px collage is filtered whole.
+_BAND_PIXELS = 2_000_000
 
 
 def _texture_weight(y: np.ndarray, radius: int) -> np.ndarray:
@@ -232,7 +237,33 @@ def new_base(
     check_positive(radius, "radius")
     check_positive(range_sigma, "range_sigma")
     box_radius = max(1, round(radius / 2.0))
-    return cv2.ximgproc.guidedFilter(rgb_to_yiq(base), target_rgb, box_radius, range_sigma**2)
+    return guided_in_bands(rgb_to_yiq(base), target_rgb, box_radius, range_sigma**2)
+
+
+def guided_in_bands(guide: np.ndarray, source: np.ndarray, radius: int, eps: float,
+                    *, band_pixels: int = _BAND_PIXELS) -> np.ndarray:
+    """``cv2.ximgproc.guidedFilter(guide, source, radius, eps)`` (the filter of eq 6.6)
+    computed in bands of rows when the image has more than ``band_pixels`` pixels.
+
+    The guided filter takes two box means of radius ``radius`` (its coefficients, then
+    their means), so an output pixel depends only on the rows within ``2 radius`` of
+    it: each band is filtered with that many rows of its neighbours around it and
+    keeps its own rows, the same values as the whole image's filter up to float
+    rounding, with the filter's ~30 working planes a band's size instead of the
+    image's (issue 15: bounded memory at large working sizes). Returns float32.
+    """
+    height, width = guide.shape[:2]
+    if height * width <= band_pixels:
+        return cv2.ximgproc.guidedFilter(guide, source, radius, eps)
+    halo = 2 * radius + 1
+    rows = max(halo, band_pixels // width)
+    out = np.empty(source.shape, np.float32)
+    for r0 in range(0, height, rows):
+        r1 = min(height, r0 + rows)
+        a0, a1 = max(0, r0 - halo), min(height, r1 + halo)
+        band = cv2.ximgproc.guidedFilter(guide[a0:a1], source[a0:a1], radius, eps)
+        out[r0:r1] = band[r0 - a0:r1 - a0]
+    return out
 
 
 def _bent_detail(target_y: np.ndarray, collage_y: np.ndarray, radius: float,

@@ -13,6 +13,7 @@ from worker.engine.postprocess import (
     _bent_detail,
     detail_enhancement,
     fine_weight,
+    guided_in_bands,
     new_base,
     postprocess,
     structure_fill,
@@ -397,3 +398,16 @@ def test_postprocess_rejects_a_bad_fine_weight(weight) -> None:
     collage = _photo_texture(160)
     with pytest.raises(ValueError, match="fine_weight"):
         postprocess(collage, collage, scale=40.0, fine_weight=weight)
+
+
+@pytest.mark.parametrize("band_rows", [25, 64, 333])
+def test_the_new_base_in_bands_is_the_whole_images_filter(band_rows: int) -> None:
+    # a pixel depends on the rows within 2 x 12 of it: each band must borrow that many
+    # rows of its neighbours (with only 12 the first case differs by 0.03); the last
+    # band is a partial one
+    guide = data.astronaut()[:500].astype(np.float32) / 255
+    source = cv2.resize(data.coffee(), (512, 500)).astype(np.float32) / 255
+    whole = cv2.ximgproc.guidedFilter(guide, source, 12, 0.01)
+    banded = guided_in_bands(guide, source, 12, 0.01, band_pixels=512 * band_rows)
+    assert banded.dtype == np.float32 and banded.shape == whole.shape
+    np.testing.assert_allclose(banded, whole, atol=1e-6)
