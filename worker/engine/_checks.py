@@ -19,6 +19,7 @@ __all__ = [
     "check_float_rgb_pair",
     "check_image_2d",
     "check_labels",
+    "check_map",
     "check_non_negative",
     "check_placements",
     "check_positive",
@@ -27,6 +28,7 @@ __all__ = [
     "check_rgb",
     "check_rgb_pair",
     "check_same_shape",
+    "check_shape",
     "check_texture_radius",
     "check_unit",
     "clip_box",
@@ -75,6 +77,25 @@ def check_float_rgb(image: np.ndarray, name: str) -> np.ndarray:
     return np.ascontiguousarray(image, dtype=np.float32)
 
 
+def check_shape(array: np.ndarray, name: str, shape: tuple[int, ...], *,
+                of: str | None = None) -> None:
+    """``array.shape == shape``; ``of`` names where the shape comes from (``"canvas"``,
+    ``"one per photo"``), said in brackets after it."""
+    shape = tuple(int(s) for s in shape)
+    if array.shape != shape:
+        source = "" if of is None else f" ({of})"
+        msg = f"{name} must have shape {shape}{source}, got {array.shape}"
+        raise ValueError(msg)
+
+
+def check_map(image: np.ndarray, name: str, shape: tuple[int, ...], *, of: str | None = None,
+              dtype: DTypeLike | None = None) -> np.ndarray:
+    """A :func:`check_image_2d` map of the given ``(H, W)`` (:func:`check_shape`)."""
+    image = check_image_2d(image, name, dtype)
+    check_shape(image, name, shape, of=of)
+    return image
+
+
 def check_same_shape(first: np.ndarray, second: np.ndarray, names: tuple[str, str]) -> None:
     if first.shape != second.shape:
         msg = (
@@ -115,9 +136,11 @@ def check_labels(
     name: str = "labels",
     *,
     shape: tuple[int, ...] | None = None,
+    of: str | None = None,
     non_negative: bool = False,
 ) -> np.ndarray:
-    """A non-empty 2-D integer label map; ``non_negative`` rejects the -1 of "no tile"."""
+    """A non-empty 2-D integer label map; ``non_negative`` rejects the -1 of "no tile";
+    ``shape`` and ``of`` as in :func:`check_shape`."""
     labels = check_image_2d(labels, name)
     if labels.dtype.kind not in "iu":
         msg = f"{name} must be an integer array, got dtype {labels.dtype}"
@@ -125,9 +148,8 @@ def check_labels(
     if non_negative and labels.min() < 0:
         msg = f"{name} must be >= 0, got minimum {labels.min()}"
         raise ValueError(msg)
-    if shape is not None and labels.shape != shape:
-        msg = f"{name} must have shape {shape}, got {labels.shape}"
-        raise ValueError(msg)
+    if shape is not None:
+        check_shape(labels, name, shape, of=of)
     return labels
 
 
@@ -189,9 +211,7 @@ def check_placements(
             msg = f"photos[{k}] must be a non-empty (h, w, 3) RGB image, got shape {photo.shape}"
             raise ValueError(msg)
     offsets = np.asarray(offsets)
-    if offsets.shape != (len(photos), 2):
-        msg = f"offsets must have shape ({len(photos)}, 2) (one per photo), got {offsets.shape}"
-        raise ValueError(msg)
+    check_shape(offsets, "offsets", (len(photos), 2), of="one per photo")
     if offsets.size and not np.array_equal(offsets, np.round(offsets)):
         msg = "offsets must be integer (row, col) positions"
         raise ValueError(msg)
@@ -203,9 +223,7 @@ def check_regions(regions: Sequence[Sequence[int]] | np.ndarray, count: int) -> 
     boxes = np.asarray(regions)
     if count == 0 and boxes.size == 0:
         return np.zeros((0, 4), dtype=np.int64)
-    if boxes.shape != (count, 4):
-        msg = f"regions must have shape ({count}, 4) (one box per photo), got {boxes.shape}"
-        raise ValueError(msg)
+    check_shape(boxes, "regions", (count, 4), of="one box per photo")
     if boxes.dtype.kind not in "biuf" or (
         boxes.size and not (np.all(np.isfinite(boxes)) and np.array_equal(boxes, np.round(boxes)))
     ):

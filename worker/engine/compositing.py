@@ -24,8 +24,8 @@ from scipy import ndimage
 
 from worker.engine._checks import (
     check_finite_real,
-    check_image_2d,
     check_labels,
+    check_map,
     check_placements,
     check_radii,
     clip_box,
@@ -134,11 +134,7 @@ def feather_weights(
         a tile without pixels).
     """
     labels = check_labels(labels)
-    strength = check_image_2d(strength, "strength")
-    check_finite_real(strength, "strength")
-    if strength.shape != labels.shape:
-        msg = f"strength must have shape {labels.shape} (labels), got {strength.shape}"
-        raise ValueError(msg)
+    strength = _check_strength(strength, labels.shape, of="labels")
     radii_array = check_radii(radii)
     spread = float(radii_array[-1]) / 2.0 if spread is None else spread
     if not spread >= 0:
@@ -329,28 +325,25 @@ def _check_inputs(canvas: np.ndarray, photos: Sequence[np.ndarray], offsets: np.
         raise ValueError(msg)
     photos, offsets = check_placements(photos, offsets)
     shape = (int(canvas.shape[0]), int(canvas.shape[1]))
-    labels = check_labels(labels)
-    if labels.shape != shape:
-        msg = f"labels must have shape {shape} (canvas), got {labels.shape}"
-        raise ValueError(msg)
+    labels = check_labels(labels, shape=shape, of="canvas")
     if int(labels.max()) >= len(photos):
         msg = f"labels must be < the number of photos ({len(photos)}), got {int(labels.max())}"
         raise ValueError(msg)
-    strength = check_image_2d(strength, "strength")
-    check_finite_real(strength, "strength")
-    if strength.shape != shape:
-        msg = f"strength must have shape {shape} (canvas), got {strength.shape}"
-        raise ValueError(msg)
+    strength = _check_strength(strength, shape, of="canvas")
     if mask is not None:
-        mask = check_image_2d(mask, "mask")
-        if mask.shape != shape:
-            msg = f"mask must have shape {shape} (canvas), got {mask.shape}"
-            raise ValueError(msg)
+        mask = check_map(mask, "mask", shape, of="canvas")
     check_radii(radii)
     if spread is not None and not spread >= 0:
         msg = f"spread must be >= 0, got {spread}"
         raise ValueError(msg)
     return canvas, photos, offsets, labels, strength, mask
+
+
+def _check_strength(strength: np.ndarray, shape: tuple[int, int], *, of: str) -> np.ndarray:
+    """The edge strength ``e_final`` (eq 5.2) as a finite real ``(H, W)`` map of ``shape``."""
+    strength = check_map(strength, "strength", shape, of=of)
+    check_finite_real(strength, "strength")
+    return strength
 
 
 def _tiles_with_canvas(labels: np.ndarray, mask: np.ndarray | None, n_tiles: int

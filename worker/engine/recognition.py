@@ -33,6 +33,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from worker.engine._checks import check_shape
+
 __all__ = [
     "MAP_NAME",
     "MAX_KEYPOINTS",
@@ -331,9 +333,7 @@ def recognise_tiles(
         msg = f"photo_ids must index the {len(index)} photos of the feature index"
         raise ValueError(msg)
     shown_sides = np.asarray(shown_sides, np.float64)
-    if shown_sides.shape != (count,):
-        msg = f"shown_sides must have shape ({count},), got {shown_sides.shape}"
-        raise ValueError(msg)
+    check_shape(shown_sides, "shown_sides", (count,))
     gray = _gray(image)
     xy, _, descriptors = _detect(gray)
     rows = np.clip((xy[:, 1] * labels.shape[0] / gray.shape[0]).astype(np.int64), 0,

@@ -30,9 +30,11 @@ from worker.engine._checks import (
     check_finite_real,
     check_image_2d,
     check_labels,
+    check_map,
     check_non_negative,
     check_placements,
     check_regions,
+    check_shape,
     clip_box,
 )
 from worker.engine.color import luminance
@@ -353,10 +355,7 @@ def _check_edge_inputs(labels_shape: tuple[int, int], proximity: np.ndarray | No
         raise ValueError(msg)
     shape = (int(labels_shape[0]), int(labels_shape[1]))
     if proximity is not None:
-        proximity = check_image_2d(proximity, "proximity")
-        if proximity.shape != shape:
-            msg = f"proximity must have shape {shape} (labels_shape), got {proximity.shape}"
-            raise ValueError(msg)
+        check_map(proximity, "proximity", shape, of="labels_shape")
     counts = (check_count(scales, "scales"), check_count(corner_radius, "corner_radius"),
               check_count(corner_iterations, "corner_iterations"))
     return shape, counts
@@ -530,8 +529,16 @@ def path_cost_labels(
     return _apply_fallback(out, mask, allowed, fallback_labels)
 
 
-def _check_path_inputs(sites, cost, allowed, fallback_labels, mask, base_cost, connectivity,
-                       downsample) -> tuple:
+def _check_path_inputs(
+    sites: np.ndarray,
+    cost: np.ndarray,
+    allowed: np.ndarray | None,
+    fallback_labels: np.ndarray | None,
+    mask: np.ndarray | None,
+    base_cost: float,
+    connectivity: int,
+    downsample: int,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None, np.ndarray | None]:
     """:func:`path_cost_labels`'s arguments checked (ValueError before any work); returns
     ``(sites, cost, allowed, fallback_labels, mask)`` as float64, 2-D, int and bool arrays."""
     sites = np.asarray(sites, dtype=np.float64)
@@ -550,23 +557,14 @@ def _check_path_inputs(sites, cost, allowed, fallback_labels, mask, base_cost, c
     n_sites = sites.shape[0]
     if allowed is not None:
         allowed = np.asarray(allowed)
-        if allowed.shape != (n_sites, 4):
-            msg = f"allowed must have shape ({n_sites}, 4) (one box per site), got {allowed.shape}"
-            raise ValueError(msg)
+        check_shape(allowed, "allowed", (n_sites, 4), of="one box per site")
         if fallback_labels is None:
             msg = "allowed requires fallback_labels (the label used outside a photo's box)"
             raise ValueError(msg)
     if fallback_labels is not None:
-        fallback_labels = check_labels(fallback_labels, "fallback_labels")
-        if fallback_labels.shape != shape:
-            msg = f"fallback_labels must have shape {shape} (cost), got {fallback_labels.shape}"
-            raise ValueError(msg)
+        fallback_labels = check_labels(fallback_labels, "fallback_labels", shape=shape, of="cost")
     if mask is not None:
-        mask = check_image_2d(mask, "mask")
-        if mask.shape != shape:
-            msg = f"mask must have shape {shape} (cost), got {mask.shape}"
-            raise ValueError(msg)
-        mask = mask.astype(bool)
+        mask = check_map(mask, "mask", shape, of="cost").astype(bool)
     if not base_cost > 0:
         msg = f"base_cost must be > 0, got {base_cost}"
         raise ValueError(msg)
