@@ -61,7 +61,7 @@ from common import (
 from worker.engine import pipeline
 from worker.engine.index import IndexFinished, find_images, update_index
 from worker.engine.io import encode_jpeg, read_image, write_png
-from worker.engine.parallel import process_pool
+from worker.engine.parallel import executor_runner, process_pool
 from worker.engine.params import make_params
 from worker.engine.store import Library
 
@@ -260,7 +260,7 @@ def bench_library(target: np.ndarray, store: Path, runs: int, *, size: int = SIZ
     opening = timed(lambda: Library.open(store), 5)
     pool = process_pool(WORKERS, preload=["worker.engine.pipeline"])
     try:
-        runners = {1: None, WORKERS: pipeline.executor_runner(pool, str(library.root))}
+        runners = {1: None, WORKERS: executor_runner(pool, str(library.root))}
         records: dict[int, list[dict[str, Any]]] = {k: [] for k in runners}
         first: np.ndarray | None = None
         pixel_diff = 0.0
@@ -448,7 +448,7 @@ def bench_quality(
     sheet: list[tuple[str, list[np.ndarray]]] = []
     pool = process_pool(WORKERS, preload=["worker.engine.pipeline"])
     try:
-        runner = pipeline.executor_runner(pool, str(library.root))
+        runner = executor_runner(pool, str(library.root))
         if warmup:  # worker start, library open
             collage(read_image(targets[names[0]]), library, "discernible", runner, size=size)
         for name in names:

@@ -84,7 +84,7 @@ from worker.engine.metrics import (
     detail_retention,
     tile_statistics,
 )
-from worker.engine.parallel import process_pool
+from worker.engine.parallel import executor_runner, process_pool
 from worker.engine.params import make_params
 from worker.engine.store import Library
 
@@ -222,7 +222,7 @@ def bench(photos: Path, targets: Mapping[str, Path], presets, names, *, size: in
     box = (300, 400)
     pool = process_pool(WORKERS, preload=["worker.engine.pipeline"])
     try:
-        runner = pipeline.executor_runner(pool, str(library.root))
+        runner = executor_runner(pool, str(library.root))
         if warmup:
             ours(read_image(targets[names[0]]), library, "discernible", runner, size)
         for name in names:

@@ -52,9 +52,8 @@ from common import (
     write_json,
 )
 
-from worker.engine import pipeline
 from worker.engine.io import read_image, write_png
-from worker.engine.parallel import process_pool
+from worker.engine.parallel import executor_runner, process_pool
 from worker.engine.store import Library
 
 SIZES = (512, 1024, 2048, 4096)
@@ -112,7 +111,7 @@ def bench(target: np.ndarray, store: Path, sizes: Sequence[int], runs: int,
     records: dict[int, list[dict[str, Any]]] = {size: [] for size in sizes}
     pool = process_pool(WORKERS, preload=["worker.engine.pipeline"])
     try:
-        runner = pipeline.executor_runner(pool, str(library.root))
+        runner = executor_runner(pool, str(library.root))
         for rnd in range(0 if warmup else 1, runs + 1):  # 0: the warm-up
             for size in sizes:
                 row = one_run(target, library, runner, pool, size)

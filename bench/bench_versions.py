@@ -55,8 +55,12 @@ def _one(args: argparse.Namespace) -> None:
     if args.one > 1:
         from worker.engine.parallel import process_pool
 
+        try:
+            from worker.engine.parallel import executor_runner
+        except ImportError:  # a checkout from before the runners moved to parallel.py
+            executor_runner = pipeline.executor_runner
         pool = process_pool(args.one, preload=["worker.engine.pipeline"])
-        runner = pipeline.executor_runner(pool, str(library.root))
+        runner = executor_runner(pool, str(library.root))
     cpu, start = time.process_time(), time.perf_counter()  # this process, all threads
     first = finished = None
     for event in pipeline.iter_events(target, library, params, rng=args.seed, runner=runner):

@@ -26,7 +26,9 @@ from pathlib import Path
 from typing import Any
 
 from backend.queue import MATCH_CHUNK, TaskQueue
-from worker.engine.pipeline import match_in_worker
+from worker.engine.matching import Candidate, MatchTarget, TileJob
+from worker.engine.parallel import match_in_worker
+from worker.engine.params import Params
 
 log = logging.getLogger(__name__)
 
@@ -97,7 +99,8 @@ def compute_chunk(pass_dir: Path, index: int) -> str | None:
 
 
 class SharedRunner:
-    """A pipeline ``MatchRunner`` that fans each pass out as ``match_chunk`` tasks.
+    """A :class:`~worker.engine.parallel.MatchRunner` that fans each pass out as
+    ``match_chunk`` tasks.
 
     ``workdir`` is the job's folder under the shared data directory; ``cancelled``
     is polled while waiting. ``computed_by`` counts chunks per worker.
@@ -121,7 +124,8 @@ class SharedRunner:
         self.executor.shutdown(wait=True, cancel_futures=True)
         shutil.rmtree(self.workdir, ignore_errors=True)
 
-    def __call__(self, jobs: Sequence[Any], target: Any, params: Any) -> Iterator[list]:
+    def __call__(self, jobs: Sequence[TileJob], target: MatchTarget,
+                 params: Params) -> Iterator[list[list[Candidate]]]:
         if not jobs:
             return
         if not (self.workdir / _TARGET).exists():

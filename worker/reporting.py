@@ -28,6 +28,7 @@ from worker.context import WorkerContext
 from worker.engine.io import encode_png
 from worker.engine.pipeline import Event, Finished, PassDone, Progress, StageStarted
 from worker.engine.visualise import error_heatmap, passes_animation
+from worker.fanout import SharedRunner
 
 log = logging.getLogger(__name__)
 
@@ -119,7 +120,7 @@ class Reporter:
         job: Collage,
         attempt: int,
         heartbeat: Heartbeat,
-        runner: Any = None,
+        runner: SharedRunner | None = None,
     ) -> None:
         self.context, self.job_id, self.attempt, self.heartbeat = (
             context,
@@ -138,6 +139,10 @@ class Reporter:
         self.clock = eta.JobClock()  # the time left
 
     # -- plumbing --------------------------------------------------------------
+
+    def _chunks_by_worker(self) -> dict[str, int]:
+        """How many matching chunks each worker computed (none without a shared runner)."""
+        return {} if self.runner is None else dict(self.runner.computed_by)
 
     def check(self) -> None:
         if self.heartbeat.lost.is_set():
@@ -251,7 +256,7 @@ class Reporter:
         with self.context.sessions() as session:
             plan = collage_runs.plan_of(
                 session, self.job_id, event.plan,
-                matching={"chunks_by_worker": dict(getattr(self.runner, "computed_by", {}))},
+                matching={"chunks_by_worker": self._chunks_by_worker()},
                 passes=self.passes)
         plan_key = storage.put_bytes(json.dumps(plan, default=float).encode(), suffix=".json")
         with self.context.sessions() as session:

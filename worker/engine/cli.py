@@ -448,9 +448,8 @@ def _measure(plan: dict, finished, library, folder: Path) -> None:
 
 def _make(args: argparse.Namespace) -> int:
     from worker.engine.io import ImageDecodeError, read_image
-    from worker.engine.parallel import process_pool
+    from worker.engine.parallel import executor_runner, process_pool
     from worker.engine.params import library_size_problem, make_params
-    from worker.engine.pipeline import executor_runner
 
     overrides = dict(args.settings)
     for name, value in (("size", args.size), ("levels", args.levels),

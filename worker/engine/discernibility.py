@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from .library import PhotoLibrary
 from .metrics import discernibility_shares
 from .recognition import MIN_INLIERS, RATIO, FeatureIndex, TileRecognition, recognise_tiles
 from .render import PhotoLoader, original_photos, render, upsample
@@ -59,7 +60,7 @@ def measure_collage(
     labels: np.ndarray,
     correction: np.ndarray,
     strength: np.ndarray,
-    library,
+    library: PhotoLibrary,
     *,
     factor: int = RENDER_FACTOR,
     load_photo: PhotoLoader | None = None,
@@ -74,7 +75,7 @@ def measure_collage(
     labels, correction, strength : ndarray
         The working-resolution label map (H, W), colour correction (H, W, 3) and edge
         strength (H, W) of the collage (``Finished`` or the files beside the plan).
-    library : store.Library
+    library : PhotoLibrary
         The photo store the collage was made from, with SIFT features
         (:class:`~worker.engine.recognition.MissingFeaturesError` otherwise).
     factor : int
@@ -130,8 +131,8 @@ def measure_collage(
 
 
 def _recognise_both(plain: np.ndarray, correction: np.ndarray, labels: np.ndarray,
-                    tiles: Sequence[Mapping[str, Any]], library, index: FeatureIndex,
-                    factor: int) -> dict[str, TileRecognition]:
+                    tiles: Sequence[Mapping[str, Any]], library: PhotoLibrary,
+                    index: FeatureIndex, factor: int) -> dict[str, TileRecognition]:
     """:func:`~worker.engine.recognition.recognise_tiles` on the uncorrected rendering
     and on it with the colour correction, side by side on two threads (OpenCV's SIFT
     releases the GIL)."""

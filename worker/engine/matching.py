@@ -37,6 +37,7 @@ from scipy import fft
 
 from .content import structure_map
 from .descriptors import HIST_BINS, HIST_RANGES
+from .library import PhotoLibrary
 from .params import Params
 from .recognisable import recognition_factor, shown_keypoints
 from .recognition import MissingFeaturesError, read_features
@@ -131,7 +132,7 @@ def channel_weights(params: Params) -> np.ndarray:
     return weights if weights.any() else np.array([1, 0, 0, 0], dtype=np.float32)
 
 
-def library_reduction(library, tile_mean: np.ndarray, params: Params, *, keep: int,
+def library_reduction(library: PhotoLibrary, tile_mean: np.ndarray, params: Params, *, keep: int,
                       exclude: Sequence[int] = ()) -> np.ndarray:
     """Indices of the ``keep`` photos with the highest bin-height score (eq 4.7).
 
@@ -168,7 +169,7 @@ class FeatureCache:
     ``max_bytes`` bounds the memory (oldest evicted).
     """
 
-    def __init__(self, library, channel_weights: np.ndarray | None = None, *,
+    def __init__(self, library: PhotoLibrary, channel_weights: np.ndarray | None = None, *,
                  max_bytes: int = 256 << 20) -> None:
         self.library = library
         weights = np.ones(4, np.float32) if channel_weights is None else channel_weights
@@ -449,7 +450,7 @@ def _fine_regions(coarse_offsets: np.ndarray, coarse_box, fine_box,
 def match_tile(
     job: TileJob,
     target: MatchTarget,
-    library,
+    library: PhotoLibrary,
     params: Params,
     *,
     keep: int = 8,
@@ -585,7 +586,7 @@ def _candidates(
 def _rescored(
     result: list[Candidate],
     job: TileJob,
-    library,
+    library: PhotoLibrary,
     cache: FeatureCache,
     params: Params,
     gain: float,
@@ -699,7 +700,7 @@ def _face_cut(candidate: Candidate, job: TileJob, faces: np.ndarray, penalty: fl
 def match_tiles(
     jobs: Sequence[TileJob],
     target: MatchTarget,
-    library,
+    library: PhotoLibrary,
     params: Params,
     *,
     keep: int = 8,

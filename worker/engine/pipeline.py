@@ -13,7 +13,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-from collections.abc import Callable, Generator, Iterator, Sequence
+from collections.abc import Generator, Iterator, Sequence
 from concurrent.futures import Executor
 from dataclasses import dataclass, field
 from typing import Any, Literal
@@ -25,18 +25,17 @@ from . import compositing, metrics, postprocess, refine, seams, tiling, visualis
 from .color import rgb_to_yiq
 from .faces import keep_faces_whole
 from .features import edge_maps, salience_map, texture_contrast
+from .library import PhotoLibrary
 from .matching import (
     COARSE_FACTOR,
     COARSEST_FACTOR,
     FINE_FACTOR,
     Candidate,
-    FeatureCache,
     MatchTarget,
     TileJob,
-    channel_weights,
-    match_tiles,
     select_placements,
 )
+from .parallel import MatchRunner, local_runner
 from .params import MIN_LIBRARY_PHOTOS, Params, library_size_problem, use_limit, working_shape
 from .plan import PlacedTile, collage_plan
 
@@ -49,7 +48,6 @@ __all__ = [
     "TargetFeatures",
     "features_key",
     "iter_events",
-    "match_in_worker",
     "prepare_features",
     "run",
     "target_features",
@@ -112,9 +110,6 @@ class Finished:
 
 Event = StageStarted | Progress | PassDone | Finished
 
-#: Runs ``match_tiles`` over job chunks; the default runs them in this process.
-MatchRunner = Callable[[Sequence[TileJob], MatchTarget, Params], Iterator[list[list[Candidate]]]]
-
 
 @dataclass
 class _State:
@@ -162,68 +157,6 @@ def _pass_features(yiq: np.ndarray, factor: int) -> np.ndarray:
 def _tile_radii(shape: tuple[int, int], counts: Sequence[int]) -> list[float]:
     area = shape[0] * shape[1]
     return [math.sqrt(area / (math.pi * n)) for n in counts]
-
-
-def _local_runner(library) -> MatchRunner:
-    """A runner matching in this process. Its feature cache lives across the passes
-    (and the retries) of a collage: the stored keypoints of a photo are read once, and
-    photo features at sizes that recur between levels are resized once."""
-    caches: dict[bytes, FeatureCache] = {}
-
-    def run(jobs, target, params):
-        weights = channel_weights(params)
-        cache = caches.get(weights.tobytes())
-        if cache is None:
-            caches.clear()
-            cache = caches[weights.tobytes()] = FeatureCache(library, weights)
-        for job in jobs:
-            yield match_tiles([job], target, library, params, cache=cache)
-
-    return run
-
-
-def executor_runner(executor: Executor, library_path: str, *, chunks: int = 8) -> MatchRunner:
-    """A runner that splits a pass's tiles over ``executor``'s processes."""
-
-    def run(jobs, target, params):
-        if not jobs:
-            return
-        size = max(1, math.ceil(len(jobs) / chunks))
-        parts = [jobs[i:i + size] for i in range(0, len(jobs), size)]
-        futures = [executor.submit(match_in_worker, library_path, part, target, params)
-                   for part in parts]
-        for future in futures:
-            yield future.result()
-
-    # the pipeline also runs the next level's tiling there while it composites
-    run.executor = executor  # type: ignore[attr-defined]
-    return run
-
-
-_WORKER_LIBRARIES: dict[str, Any] = {}
-_WORKER_CACHES: dict[tuple[str, bytes], FeatureCache] = {}
-
-
-def match_in_worker(library_path: str, jobs, target, params) -> list[list[Candidate]]:
-    """Match ``jobs`` against the store at ``library_path`` (a process-pool or task
-    entry point): the library is opened once per process and its
-    feature cache lives on across tasks (photo sizes recur within a pass)."""
-    from .store import Library, manifest_version
-
-    # a store re-indexed since (a long-lived worker) is opened afresh
-    version = f"{library_path}@{manifest_version(library_path)}"
-    library = _WORKER_LIBRARIES.get(version)
-    if library is None:
-        cv2.setNumThreads(1)
-        _WORKER_LIBRARIES.clear()
-        library = _WORKER_LIBRARIES[version] = Library.open(library_path)
-    weights = channel_weights(params)
-    key = (version, weights.tobytes())
-    cache = _WORKER_CACHES.get(key)
-    if cache is None:
-        _WORKER_CACHES.clear()
-        cache = _WORKER_CACHES[key] = FeatureCache(library, weights)
-    return match_tiles(jobs, target, library, params, cache=cache)
 
 
 def _tile_jobs(tiles: tiling.Tiling, active: np.ndarray, level: int, margin: float,
@@ -331,7 +264,7 @@ def _context_photos(state: _State, tiles: tiling.Tiling, active: np.ndarray) -> 
 class _Photos:
     """Photo pixels at working resolution, from the index's previews (cached)."""
 
-    def __init__(self, library) -> None:
+    def __init__(self, library: PhotoLibrary) -> None:
         self.library = library
         self.cache: dict[int, np.ndarray] = {}
 
@@ -346,7 +279,7 @@ class _Photos:
 
 def iter_events(
     target: np.ndarray,
-    library,
+    library: PhotoLibrary,
     params: Params,
     *,
     rng: np.random.Generator | int | None = None,
@@ -359,14 +292,14 @@ def iter_events(
     ----------
     target : (M, N, 3) ndarray
         RGB target, float in [0, 1] or uint8.
-    library : Library
+    library : PhotoLibrary
         An opened photo index (``store.Library``).
     params : Params
         Validated before any work.
     rng : Generator, int or None
         Seeds the tilings; a seed reproduces the collage bit for bit.
-    runner : callable, optional
-        Runs the matching of a pass (see :func:`executor_runner`); default: here.
+    runner : MatchRunner, optional
+        Runs the matching of a pass (:mod:`worker.engine.parallel`); default: here.
     features : TargetFeatures, optional
         The target's feature maps computed earlier for the same target and the same
         :func:`features_key` parameters (a rerun); checked against the target's size.
@@ -382,7 +315,7 @@ def iter_events(
     rng = np.random.default_rng(rng)
     # one generator per level: the tilings are the same whether or not they run elsewhere
     level_rngs = rng.spawn(params.levels)
-    runner = runner or _local_runner(library)
+    runner = runner or local_runner(library)
     lap = _Laps()
 
     yield StageStarted("features")
@@ -390,7 +323,7 @@ def iter_events(
     lap("features")
 
     state = _State.blank(image.shape[:2])
-    run = _Collage(library, params, runner, getattr(runner, "executor", None), image,
+    run = _Collage(library, params, runner, runner.executor, image,
                    features, counts, level_rngs, _Photos(library), state, lap)
 
     yield StageStarted("tiling", 0)
@@ -455,7 +388,7 @@ class _Collage:
     ``image`` and its features, the tile ``counts`` and tiling generator of each level, the
     photo pixels and the collage ``state`` (mutated by each pass)."""
 
-    library: Any
+    library: PhotoLibrary
     params: Params
     runner: MatchRunner
     executor: Executor | None
@@ -684,7 +617,7 @@ def _prominent_radius(areas: np.ndarray) -> float:
     return max(4.0, math.sqrt(median_area / math.pi))
 
 
-def run(target: np.ndarray, library, params: Params, **kwargs: Any) -> Finished:
+def run(target: np.ndarray, library: PhotoLibrary, params: Params, **kwargs: Any) -> Finished:
     """Run :func:`iter_events` to the end and return its :class:`Finished` event."""
     for event in iter_events(target, library, params, **kwargs):
         if isinstance(event, Finished):

@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from .library import PhotoLibrary
 from .params import Params
 from .tiling import Tiling
 
@@ -34,8 +35,9 @@ class PlacedTile:
     energy: float
 
 
-def collage_plan(placed: Sequence[PlacedTile], labels: np.ndarray, library, params: Params,
-                 timings: Mapping[str, float], report: dict[str, Any]) -> dict[str, Any]:
+def collage_plan(placed: Sequence[PlacedTile], labels: np.ndarray, library: PhotoLibrary,
+                 params: Params, timings: Mapping[str, float], report: dict[str, Any]
+                 ) -> dict[str, Any]:
     """The JSON-ready plan: ``placed[i]`` is the tile labelled ``i`` in ``labels``
     (H, W), every label in ``[0, len(placed))`` visible."""
     boxes = Tiling(np.zeros((len(placed), 2)), labels).bboxes()

@@ -34,6 +34,7 @@ import cv2
 import numpy as np
 
 from worker.engine._checks import check_shape
+from worker.engine.library import PhotoLibrary
 
 __all__ = [
     "MAP_NAME",
@@ -181,7 +182,7 @@ def decode_features(source: str | os.PathLike[str] | bytes) -> PhotoFeatures:
 # --------------------------------------------------------------------------- the index
 
 
-def read_features(library, i: int) -> PhotoFeatures:
+def read_features(library: PhotoLibrary, i: int) -> PhotoFeatures:
     """Photo ``i``'s stored SIFT features (:class:`MissingFeaturesError` when unreadable)."""
     path = library.map_path(i, MAP_NAME)
     try:
@@ -215,7 +216,7 @@ class FeatureIndex:
         return len(self.features)
 
     @classmethod
-    def for_library(cls, library) -> FeatureIndex:
+    def for_library(cls, library: PhotoLibrary) -> FeatureIndex:
         """The index of a :class:`~worker.engine.store.Library`, cached for the last store
         version asked for. Raises :class:`MissingFeaturesError` if photos lack features."""
         from .store import manifest_version

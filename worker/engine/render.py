@@ -17,13 +17,14 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Iterator, Mapping, Sequence
-from typing import Any, BinaryIO, Protocol
+from typing import Any, BinaryIO
 
 import cv2
 import numpy as np
 
 from .compositing import feather_weights
 from .io import ImageDecodeError, read_image, write_png_strips
+from .library import PhotoSource
 
 __all__ = ["original_photos", "print_shape", "render", "render_png", "render_strips",
            "upsample"]
@@ -31,14 +32,6 @@ __all__ = ["original_photos", "print_shape", "render", "render_png", "render_str
 PhotoLoader = Callable[[Mapping[str, Any], tuple[int, int]], np.ndarray]
 #: ``on_rows(done, total)`` after each strip; raising stops the render.
 RowsDone = Callable[[int, int], None]
-
-
-class PhotoSource(Protocol):
-    """Where a print's photos come from (:class:`worker.engine.store.Library`)."""
-
-    def index_of(self, sha256: str) -> int: ...
-    def source_path(self, index: int) -> Any: ...
-    def preview(self, index: int) -> np.ndarray: ...
 
 
 def original_photos(library: PhotoSource, *, fallbacks: list[str] | None = None

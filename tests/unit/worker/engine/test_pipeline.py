@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import skimage.data
 
-from worker.engine import pipeline
+from worker.engine import parallel, pipeline
 from worker.engine.metrics import accuracy_at_distance
 from worker.engine.params import Params, make_params
 from worker.engine.store import Library
@@ -152,15 +152,26 @@ def _uses(done) -> dict[str, int]:
     return counts
 
 
-def _counting(runner):
-    """``runner`` that also counts its calls (one per pass plus one per re-match round)."""
-    calls = []
+class _Counting:
+    """A ``MatchRunner`` around ``runner`` that also records its calls (one per pass plus
+    one per re-match round), with ``runner``'s executor."""
 
-    def run(jobs, target, params):
-        calls.append([job.exclude for job in jobs])
-        yield from runner(jobs, target, params)
+    def __init__(self, runner: parallel.MatchRunner) -> None:
+        self.runner = runner
+        self.calls: list[list] = []
 
-    return run, calls
+    @property
+    def executor(self):
+        return self.runner.executor
+
+    def __call__(self, jobs, target, params):
+        self.calls.append([job.exclude for job in jobs])
+        yield from self.runner(jobs, target, params)
+
+
+def _counting(runner: parallel.MatchRunner) -> tuple[_Counting, list[list]]:
+    counting = _Counting(runner)
+    return counting, counting.calls
 
 
 @pytest.fixture(scope="module")
@@ -176,7 +187,7 @@ def test_max_uses_1_places_no_photo_twice(sample_store, target, free_use) -> Non
     assert planned_tiles(params, target.shape) <= len(library)
     # without the limit this seed repeats photos: the limit has work to do
     assert max(_uses(free_use).values()) >= 2
-    runner, calls = _counting(pipeline._local_runner(library))
+    runner, calls = _counting(parallel.local_runner(library))
     events = list(pipeline.iter_events(target, library, params, rng=7, runner=runner))
     done = events[-1]
     assert max(_uses(done).values()) == 1
@@ -237,15 +248,13 @@ def test_spread_photos_uses_more_distinct_photos(sample_store, target, free_use)
 
 def test_max_uses_is_deterministic_and_the_same_through_a_process_pool(sample_store,
                                                                       target) -> None:
-    from worker.engine.parallel import process_pool
-
     library = Library.open(sample_store)
     params = make_params(USE_PARAMS | {"max_uses": 1})
     here = pipeline.run(target, library, params, rng=7)
     again = pipeline.run(target, library, params, rng=7)
     np.testing.assert_array_equal(here.result, again.result)
-    with process_pool(2, preload=["worker.engine.pipeline"]) as pool:
-        runner, calls = _counting(pipeline.executor_runner(pool, str(sample_store)))
+    with parallel.process_pool(2, preload=["worker.engine.pipeline"]) as pool:
+        runner, calls = _counting(parallel.executor_runner(pool, str(sample_store)))
         pooled = pipeline.run(target, library, params, rng=7, runner=runner)
     assert len(calls) > params.levels  # the re-match rounds ran in the pool too
     assert [t["photo"] for t in pooled.plan["tiles"]] == [t["photo"] for t in here.plan["tiles"]]
