@@ -43,10 +43,12 @@ def parameter_schema() -> dict[str, Any]:
     return json_schema()
 
 
-def validate_params(values: Mapping[str, Any] | None, preset: str) -> dict[str, Any]:
-    """Validated engine parameters as a dict; :class:`InvalidInput` names the parameter."""
+def validate_params(values: Mapping[str, Any] | None, preset: str) -> Params:
+    """The engine's parameters from a request: the one validation on their way from the
+    form to the engine (the job stores them as :meth:`Params.to_dict`, which the worker
+    reads back); :class:`InvalidInput` names the parameter."""
     try:
-        return make_params(dict(values or {}), preset=preset).to_dict()
+        return make_params(dict(values or {}), preset=preset)
     except UnknownPresetError as exc:
         raise InvalidInput(str(exc), code="invalid_preset",
                            details={"parameter": "preset"}) from None
@@ -83,7 +85,7 @@ def create_collage(session: Session, principal: Principal, settings: Settings,
         msg = (f"library {library.name!r} has {indexed} indexed photo(s); a collage needs at "
                f"least {MIN_LIBRARY_PHOTOS}: upload more photos first")
         raise Conflict(msg, code="library_too_small", details={"field": "library_id"})
-    problem = library_size_problem(Params(**params), (target.height, target.width),
+    problem = library_size_problem(params, (target.height, target.width),
                                    indexed + pending)
     if problem is not None:
         raise Conflict(problem, code="library_too_small", details={"field": "max_uses"})
@@ -92,11 +94,11 @@ def create_collage(session: Session, principal: Principal, settings: Settings,
                            details={"parameter": "seed"})
     seed = request.seed if request.seed is not None else random.SystemRandom().randrange(2**31)
     job_slots.reserve(session, settings, library)  # locks the quota space until commit
-    job = Collage(library_id=library.id, params=params, preset=request.preset, seed=seed,
+    job = Collage(library_id=library.id, params=params.to_dict(), preset=request.preset, seed=seed,
                   target_key=target.key, target_id=target.id, parent_id=parent_id,
                   created_by=principal.user_id, enqueued_at=now(),
                   team_id=access.collage_team(session, principal, library),
-                  levels=int(params["levels"]))
+                  levels=params.levels)
     session.add(job)
     session.flush()
     events.publish(session, job.id, events.StateEvent(state="queued"))

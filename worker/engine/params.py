@@ -2,8 +2,9 @@
 
 One frozen dataclass, :class:`Params`. Every field carries its range, a one-line
 technical explanation (the thesis's terms) and, for people, a label and a sentence in
-plain words in its metadata; :meth:`Params.validate` checks them all
-before any work starts and names the parameter and its range in the error.
+plain words in its metadata; :meth:`Params.validate` checks them all when a
+``Params`` is made (so one that exists is valid: the engine does not check it again)
+and names the parameter and its range in the error.
 The same metadata generates the JSON schema the UI renders (``json_schema``).
 """
 
@@ -239,8 +240,12 @@ class Params:
                                 help="How closely the small tiles follow the target's colours "
                                      "at their own size: 0 all tiles alike, 1 fully.")
 
+    def __post_init__(self) -> None:
+        self.validate()
+
     def validate(self) -> Params:
-        """Raise ``ValueError`` naming the first parameter out of its range."""
+        """Raise ``ValueError`` naming the first parameter out of its range (run when a
+        ``Params`` is made)."""
         for f in dataclasses.fields(self):
             value = getattr(self, f.name)
             lo, hi = f.metadata["min"], f.metadata["max"]
@@ -311,7 +316,7 @@ def make_params(values: Mapping[str, Any] | None = None, *, preset: str = "balan
             msg = f"unknown parameter {name!r}; known: {', '.join(sorted(fields))}"
             raise ValueError(msg)
         merged[name] = _coerce(name, value, fields[name].type)
-    return Params(**merged).validate()
+    return Params(**merged)
 
 
 def working_shape(target_shape: Sequence[int], size: int) -> tuple[int, int]:

@@ -295,7 +295,8 @@ def iter_events(
     library : PhotoLibrary
         An opened photo index (``store.Library``).
     params : Params
-        Validated before any work.
+        Valid by construction (:class:`~worker.engine.params.Params` checks its ranges
+        when it is made), so not checked again here.
     rng : Generator, int or None
         Seeds the tilings; a seed reproduces the collage bit for bit.
     runner : MatchRunner, optional
@@ -304,7 +305,6 @@ def iter_events(
         The target's feature maps computed earlier for the same target and the same
         :func:`features_key` parameters (a rerun); checked against the target's size.
     """
-    params.validate()
     if len(library) < MIN_LIBRARY_PHOTOS:
         msg = (f"the library has {len(library)} photo(s); a collage needs at least "
                f"{MIN_LIBRARY_PHOTOS}: index more photos first")

@@ -29,7 +29,7 @@ def _job(context: WorkerContext, *, pending_photo: bool = False) -> str:
                                     buffer)
         job = Collage(library_id=library.id, target_id=target.id, target_key=target.key,
                       state=CollageState.QUEUED, levels=1,
-                      params=collages.validate_params({"levels": 1}, "balanced"))
+                      params=collages.validate_params({"levels": 1}, "balanced").to_dict())
         session.add(job)
         session.commit()
         return job.id

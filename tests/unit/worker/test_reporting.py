@@ -25,7 +25,8 @@ def reporter(context: WorkerContext) -> Reporter:
         session.add(library)
         session.flush()
         job = Collage(library_id=library.id, state=CollageState.QUEUED, target_key="k",
-                      params=collages.validate_params({"levels": 2}, "balanced"), levels=2)
+                      params=collages.validate_params({"levels": 2}, "balanced").to_dict(),
+                      levels=2)
         session.add(job)
         session.commit()
         job = job_lease.claim(session, job.id, lease=LEASE, worker="w")

@@ -52,6 +52,15 @@ def test_invalid_values_name_the_parameter_and_range(name, value, fragment) -> N
     assert fragment in str(info.value)
 
 
+def test_a_params_is_checked_when_it_is_made_so_the_engine_never_holds_an_invalid_one():
+    with pytest.raises(ValueError, match=r"'s_roi' = 9.0 is out of range \[1.0, 3.0\]"):
+        Params(s_roi=9.0)
+    with pytest.raises(ValueError, match=r"'levels' = 0 is out of range"):
+        dataclasses.replace(Params(), levels=0)
+    with pytest.raises(ValueError, match="'reduction_fine' = 0.06 must not exceed"):
+        Params(reduction_coarse=0.05, reduction_fine=0.06)
+
+
 def test_unknown_parameter_and_preset_are_refused() -> None:
     with pytest.raises(ValueError, match="unknown parameter 'tiles_per_level'") as info:
         make_params({"tiles_per_level": 3})

@@ -10,7 +10,7 @@ import skimage.data
 
 from worker.engine import parallel, pipeline
 from worker.engine.metrics import accuracy_at_distance
-from worker.engine.params import Params, make_params
+from worker.engine.params import make_params
 from worker.engine.store import Library
 
 PARAMS = {"size": 256, "levels": 2, "initial_tiles": 8.0}
@@ -99,13 +99,6 @@ def test_a_seed_reproduces_the_collage_exactly(sample_store, target, events) -> 
     np.testing.assert_array_equal(again.labels, events[-1].labels)
     other = pipeline.run(target, library, make_params(PARAMS), rng=8)
     assert not np.array_equal(other.labels, events[-1].labels)
-
-
-def test_invalid_parameters_fail_before_any_work(sample_store, target) -> None:
-    library = Library.open(sample_store)
-    stream = pipeline.iter_events(target, library, Params(s_roi=9.0), rng=0)
-    with pytest.raises(ValueError, match=r"'s_roi' = 9.0 is out of range \[1.0, 3.0\]"):
-        next(stream)
 
 
 def test_a_library_too_small_fails_clearly(tmp_path, write_photos, target) -> None:
