@@ -77,6 +77,9 @@ class CreateRequest:
 #: unchanged and :class:`CollageCreate` validates it, as it validates a JSON body.
 Text = Annotated[str | None, WithJsonSchema({"type": "string"})]
 Seed = Annotated[str | None, WithJsonSchema({"type": "integer"})]
+#: The optional upload as a plain binary string: Swagger UI shows a file picker for
+#: that, not for the ``anyOf [binary, null]`` FastAPI writes for ``UploadFile | None``.
+Upload = Annotated[UploadFile | None, WithJsonSchema({"type": "string", "format": "binary"})]
 
 
 def _invalid(exc: ValidationError) -> InvalidInput:
@@ -99,7 +102,7 @@ def _form_fields(params: str, **form: str | None) -> dict[str, Any]:
 
 async def _create_request(
     request: Request,
-    target: Annotated[UploadFile | None, File(
+    target: Annotated[Upload, File(
         description="The target image (or name one as `target_id`).")] = None,
     library_id: Annotated[Text, Form(
         description=_FIELDS["library_id"].description)] = None,

@@ -90,7 +90,10 @@ def test_post_collages_takes_json_or_a_multipart_form(spec: dict) -> None:
     as_json, form = _create_bodies(spec)
     assert as_json["required"] == form["required"] == ["library_id"]
     assert set(form["properties"]) == set(as_json["properties"]) | {"target"}
-    assert form["properties"]["target"]["anyOf"][0]["format"] == "binary"
+    # a plain binary string, as before FastAPI read the form: Swagger UI's file picker
+    assert {k: form["properties"]["target"][k] for k in ("type", "format")} == {
+        "type": "string", "format": "binary"}
+    assert "anyOf" not in form["properties"]["target"]
     assert form["properties"]["params"]["type"] == "string"  # a JSON object, as text
 
 
