@@ -25,8 +25,8 @@ from backend import events
 from backend.db.models import Collage
 from backend.services import collage_runs, eta, job_lease
 from worker.context import WorkerContext
+from worker.engine.events import Event, Finished, PassDone, Progress, StageStarted
 from worker.engine.io import encode_png
-from worker.engine.pipeline import Event, Finished, PassDone, Progress, StageStarted
 from worker.engine.visualise import error_heatmap, passes_animation
 from worker.fanout import SharedRunner
 

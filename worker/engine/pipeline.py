@@ -16,13 +16,14 @@ import time
 from collections.abc import Generator, Iterator, Sequence
 from concurrent.futures import Executor
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import Any
 
 import cv2
 import numpy as np
 
 from . import compositing, metrics, postprocess, refine, seams, tiling, visualise
 from .color import rgb_to_yiq
+from .events import Event, Finished, PassDone, Progress, StageStarted
 from .faces import keep_faces_whole
 from .features import edge_maps, salience_map, texture_contrast
 from .library import PhotoLibrary
@@ -39,6 +40,7 @@ from .parallel import MatchRunner, local_runner
 from .params import MIN_LIBRARY_PHOTOS, Params, library_size_problem, use_limit, working_shape
 from .plan import PlacedTile, collage_plan
 
+# the events iter_events yields (defined in .events) are part of its interface
 __all__ = [
     "Event",
     "Finished",
@@ -58,57 +60,6 @@ TAU_RADIUS = 2
 #: Path-cost regions are solved at 1/2 per side: 4x fewer Dijkstra nodes, seams
 #: within 2 px of the full-resolution ones (then feathered over several pixels).
 SEAM_DOWNSAMPLE = 2
-
-
-@dataclass(frozen=True)
-class StageStarted:
-    stage: str
-    level: int | None = None
-    type: Literal["stage"] = "stage"
-
-
-@dataclass(frozen=True)
-class Progress:
-    stage: str
-    done: int
-    total: int
-    level: int | None = None
-    type: Literal["progress"] = "progress"
-
-
-@dataclass(frozen=True)
-class PassDone:
-    """One refinement level composited: ``collage`` (H, W, 3) uncorrected RGB,
-    ``error_map`` (H, W) ``E_final`` (eq 4.8) against the next level's edge map,
-    ``active_overlay`` (H, W, 3) the collage with the next level's active tiles
-    outlined (None after the last level)."""
-
-    level: int
-    collage: np.ndarray
-    error_map: np.ndarray
-    active_overlay: np.ndarray | None
-    n_tiles: int
-    n_active: int
-    next_active: int
-    metrics: dict[str, Any]
-    type: Literal["pass"] = "pass"
-
-
-@dataclass(frozen=True)
-class Finished:
-    """The corrected ``result`` and ``uncorrected`` collage (H, W, 3), the
-    ``labels`` (H, W) int32 index into ``plan["tiles"]``, the JSON-ready plan."""
-
-    result: np.ndarray
-    uncorrected: np.ndarray
-    labels: np.ndarray
-    correction: np.ndarray
-    strength: np.ndarray
-    plan: dict[str, Any]
-    type: Literal["done"] = "done"
-
-
-Event = StageStarted | Progress | PassDone | Finished
 
 
 @dataclass

@@ -11,7 +11,7 @@ import pytest
 from backend.db.models import Collage, CollagePass, CollageState, JobEvent, Library
 from backend.services import collages, job_lease
 from worker.context import WorkerContext
-from worker.engine.pipeline import PassDone, StageStarted
+from worker.engine.events import PassDone, StageStarted
 from worker.reporting import Heartbeat, JobCancelled, JobLost, Reporter, percent
 
 LEASE = timedelta(minutes=1)
