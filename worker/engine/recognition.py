@@ -33,6 +33,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from worker.engine._checks import check_shape
+from worker.engine.library import PhotoLibrary
+
 __all__ = [
     "MAP_NAME",
     "MAX_KEYPOINTS",
@@ -179,7 +182,7 @@ def decode_features(source: str | os.PathLike[str] | bytes) -> PhotoFeatures:
 # --------------------------------------------------------------------------- the index
 
 
-def read_features(library, i: int) -> PhotoFeatures:
+def read_features(library: PhotoLibrary, i: int) -> PhotoFeatures:
     """Photo ``i``'s stored SIFT features (:class:`MissingFeaturesError` when unreadable)."""
     path = library.map_path(i, MAP_NAME)
     try:
@@ -213,7 +216,7 @@ class FeatureIndex:
         return len(self.features)
 
     @classmethod
-    def for_library(cls, library) -> FeatureIndex:
+    def for_library(cls, library: PhotoLibrary) -> FeatureIndex:
         """The index of a :class:`~worker.engine.store.Library`, cached for the last store
         version asked for. Raises :class:`MissingFeaturesError` if photos lack features."""
         from .store import manifest_version
@@ -331,9 +334,7 @@ def recognise_tiles(
         msg = f"photo_ids must index the {len(index)} photos of the feature index"
         raise ValueError(msg)
     shown_sides = np.asarray(shown_sides, np.float64)
-    if shown_sides.shape != (count,):
-        msg = f"shown_sides must have shape ({count},), got {shown_sides.shape}"
-        raise ValueError(msg)
+    check_shape(shown_sides, "shown_sides", (count,))
     gray = _gray(image)
     xy, _, descriptors = _detect(gray)
     rows = np.clip((xy[:, 1] * labels.shape[0] / gray.shape[0]).astype(np.int64), 0,

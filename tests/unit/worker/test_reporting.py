@@ -11,7 +11,7 @@ import pytest
 from backend.db.models import Collage, CollagePass, CollageState, JobEvent, Library
 from backend.services import collages, job_lease
 from worker.context import WorkerContext
-from worker.engine.pipeline import PassDone, StageStarted
+from worker.engine.events import PassDone, StageStarted
 from worker.reporting import Heartbeat, JobCancelled, JobLost, Reporter, percent
 
 LEASE = timedelta(minutes=1)
@@ -25,7 +25,8 @@ def reporter(context: WorkerContext) -> Reporter:
         session.add(library)
         session.flush()
         job = Collage(library_id=library.id, state=CollageState.QUEUED, target_key="k",
-                      params=collages.validate_params({"levels": 2}, "balanced"), levels=2)
+                      params=collages.validate_params({"levels": 2}, "balanced").to_dict(),
+                      levels=2)
         session.add(job)
         session.commit()
         job = job_lease.claim(session, job.id, lease=LEASE, worker="w")
