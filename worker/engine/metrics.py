@@ -49,6 +49,8 @@ _CELL_AREA = 32 * 32
 _FLAT_VARIANCE = 1e-10
 # Fast path of the accuracy measures: blur sigma kept on the coarse grid, in samples.
 _LOW_SIGMA = 3.0
+# Sigma in px from which the detail measures' low-pass runs at reduced resolution.
+_REDUCED_LOW_PASS = 24.0
 # skimage's SSIM defaults (win_size 7, K1 0.01, K2 0.03, data_range 1, sample covariance):
 # second and fourth moments of the window offsets -3..3 per axis, covariance normalisation,
 # stabilising constants and the border left out of the mean ((7 - 1) / 2).
@@ -449,9 +451,31 @@ def tile_statistics(labels: np.ndarray, photo_ids: np.ndarray) -> dict[str, Any]
 
 
 def _high_pass(y: np.ndarray, sigma: float) -> np.ndarray:
-    low = cv2.GaussianBlur(y, (0, 0), sigmaX=sigma, sigmaY=sigma,
-                           borderType=cv2.BORDER_REFLECT)
-    return (y - low).astype(np.float64)
+    """``D = Y - G_sigma(Y)``, reflected borders; float64."""
+    return (y - _low_pass(y, sigma)).astype(np.float64)
+
+
+def _low_pass(y: np.ndarray, sigma: float) -> np.ndarray:
+    """``G_sigma(Y)`` of an (M, N) image, reflected borders.
+
+    Below :data:`_REDUCED_LOW_PASS` px (every sigma of a collage under 1,536 px) the
+    Gaussian runs at full resolution; above it the kernel's cost grows with sigma
+    (a 4096 px collage's detail band is sigma 64: a 513-tap kernel), so the image is
+    area-averaged by ``f = sigma // 8``, blurred there by ``sqrt(sigma^2 - f^2 / 12) / f``
+    (the averaging boxes' variance taken off) and brought back bilinearly: a smooth
+    field sampled 8 times per sigma, within 0.2% of the image's range of the full blur
+    (issue 15: the metrics of a 4096 px collage took longer than its matching).
+    """
+    if sigma < _REDUCED_LOW_PASS:
+        return cv2.GaussianBlur(y, (0, 0), sigmaX=sigma, sigmaY=sigma,
+                                borderType=cv2.BORDER_REFLECT)
+    step = int(sigma // 8)
+    height, width = y.shape
+    small = cv2.resize(y, (-(-width // step), -(-height // step)), interpolation=cv2.INTER_AREA)
+    small_sigma = float(np.sqrt(sigma * sigma - step * step / 12.0)) / step
+    small = cv2.GaussianBlur(small, (0, 0), sigmaX=small_sigma, sigmaY=small_sigma,
+                             borderType=cv2.BORDER_REFLECT)
+    return cv2.resize(small, (width, height), interpolation=cv2.INTER_LINEAR)
 
 
 def detail_correlation(

@@ -14,6 +14,7 @@ from skimage.metrics import structural_similarity
 from worker.engine.color import luminance
 from worker.engine.metrics import (
     _blur_samples,
+    _low_pass,
     accuracy_at_distance,
     collage_metrics,
     detail_correlation,
@@ -378,3 +379,23 @@ def test_discernibility_shares_are_of_area_and_add_up_over_levels() -> None:
     assert total == pytest.approx(shares["area_share"])
     with pytest.raises(ValueError, match="recognised and levels"):
         discernibility_shares(recognised[:3], labels, levels[:3])
+
+
+@pytest.mark.parametrize("sigma", [24.0, 40.0, 64.0])
+def test_the_reduced_low_pass_of_a_large_sigma_is_the_full_gaussian(sigma: float) -> None:
+    # a photo's luminance at 1536 x 1024 plus fine noise: the area averaging must not
+    # alias the noise and the blur must have the full sigma (not sigma / f, not sigma)
+    image = cv2.resize(data.astronaut(), (1536, 1024)).astype(np.float32) / 255.0
+    y = luminance(image) + 0.2 * np.random.default_rng(3).random((1024, 1536), np.float32)
+    full = cv2.GaussianBlur(y, (0, 0), sigmaX=sigma, sigmaY=sigma,
+                            borderType=cv2.BORDER_REFLECT)
+    reduced = _low_pass(y, sigma)
+    assert reduced.shape == y.shape and reduced.dtype == np.float32
+    assert np.abs(reduced - full).max() < 2e-3
+    assert np.abs(reduced - full).mean() < 2e-4
+
+
+def test_the_detail_band_of_a_small_collage_is_blurred_at_full_resolution() -> None:
+    y = noise(5, (96, 128))[..., 0]
+    full = cv2.GaussianBlur(y, (0, 0), sigmaX=16.0, sigmaY=16.0, borderType=cv2.BORDER_REFLECT)
+    np.testing.assert_array_equal(_low_pass(y, 16.0), full)
