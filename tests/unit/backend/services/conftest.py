@@ -1,8 +1,12 @@
-"""A migrated SQLite session for the service tests."""
+"""A migrated SQLite session, local storage, settings and a SQLite broker for the
+service tests."""
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+import base64
+import json
+import sqlite3
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import pytest
@@ -10,6 +14,9 @@ from sqlalchemy.orm import Session
 
 from backend.db.migrate import upgrade
 from backend.db.session import create_engine_for, session_factory
+from backend.queue import TaskQueue
+from backend.settings import Settings
+from backend.storage import LocalStorage
 
 
 @pytest.fixture
@@ -20,3 +27,44 @@ def session(tmp_path: Path) -> Iterator[Session]:
     with session_factory(engine)() as db:
         yield db
     engine.dispose()
+
+
+@pytest.fixture
+def settings(tmp_path: Path) -> Settings:
+    return Settings(data_dir=tmp_path, sample_library=False)
+
+
+@pytest.fixture
+def storage(tmp_path: Path) -> LocalStorage:
+    return LocalStorage(tmp_path / "objects")
+
+
+@pytest.fixture
+def queue(tmp_path: Path) -> Iterator[TaskQueue]:
+    """A task queue on a SQLite broker of its own (read back with ``sent``)."""
+    broker = tmp_path / "broker.db"
+    queue = TaskQueue(Settings(data_dir=tmp_path, sample_library=False,
+                               broker_url=f"sqla+sqlite:///{broker}"))
+    yield queue
+    queue.close()
+
+
+@pytest.fixture
+def sent(tmp_path: Path, queue: TaskQueue) -> Callable[[], list[tuple[str, str, list]]]:
+    """``sent()``: every message on the broker so far as ``(queue, task name, args)``."""
+
+    def read() -> list[tuple[str, str, list]]:
+        broker = tmp_path / "broker.db"
+        if not broker.exists():
+            return []
+        with sqlite3.connect(broker) as db:
+            rows = db.execute("SELECT q.name, m.payload FROM kombu_message m JOIN kombu_queue q"
+                              " ON q.id = m.queue_id ORDER BY m.id").fetchall()
+        messages = []
+        for name, payload in rows:
+            message = json.loads(payload)
+            args = json.loads(base64.b64decode(message["body"]))[0]
+            messages.append((name, message["headers"]["task"], args))
+        return messages
+
+    return read

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import pytest
 from sqlalchemy.orm import Session
 
@@ -27,11 +25,6 @@ def _library(session: Session, owner: str, photos: int) -> tuple[Library, Target
     session.add(target)
     session.flush()
     return library, target
-
-
-@pytest.fixture
-def settings(tmp_path: Path) -> Settings:
-    return Settings(data_dir=tmp_path, sample_library=False)
 
 
 def test_validate_params_makes_the_params_and_names_a_bad_one() -> None:

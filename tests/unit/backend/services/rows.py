@@ -1,0 +1,38 @@
+"""Libraries, photos and collage jobs as rows, for the service tests."""
+
+from __future__ import annotations
+
+from datetime import datetime
+from typing import Any
+
+from sqlalchemy.orm import Session
+
+from backend.db.models import Collage, Library, Photo, PhotoState
+
+
+def library(session: Session, *, team: str | None = None, owner: str | None = None,
+            name: str = "L") -> Library:
+    row = Library(name=name, team_id=team, owner_id=owner)
+    session.add(row)
+    session.flush()
+    return row
+
+
+def photo(session: Session, lib: Library, n: int, *, size: int = 1, key: str | None = None,
+          state: PhotoState = PhotoState.INDEXED, **values: Any) -> Photo:
+    """Photo ``n`` of ``lib`` (its sha256 made from ``n``; its key ``key`` or one of its own)."""
+    row = Photo(library_id=lib.id, sha256=f"{n:064x}", original_key=key or f"k{n}",
+                original_name=f"{n}.jpg", size_bytes=size, state=state, **values)
+    session.add(row)
+    session.flush()
+    return row
+
+
+def job(session: Session, lib: Library, *, created_at: datetime | None = None,
+        **values: Any) -> Collage:
+    """A collage job of ``lib`` (queued unless ``state`` says otherwise)."""
+    row = Collage(library_id=lib.id, params={}, target_key=values.pop("target_key", "t.png"),
+                  **({"created_at": created_at} if created_at else {}), **values)
+    session.add(row)
+    session.flush()
+    return row
