@@ -68,3 +68,22 @@ def sent(tmp_path: Path, queue: TaskQueue) -> Callable[[], list[tuple[str, str, 
         return messages
 
     return read
+
+
+@pytest.fixture
+def writer_waits(tmp_path: Path) -> Callable[[], bool]:
+    """``writer_waits()``: whether another connection to the test database must wait to
+    write (someone holds its write lock)."""
+
+    def probe() -> bool:
+        db = sqlite3.connect(tmp_path / "db.sqlite", timeout=0, isolation_level=None)
+        try:
+            db.execute("BEGIN IMMEDIATE")
+        except sqlite3.OperationalError as exc:
+            assert "locked" in str(exc)
+            return True
+        finally:
+            db.close()  # rolls back the probe's own transaction
+        return False
+
+    return probe

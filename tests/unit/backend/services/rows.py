@@ -7,7 +7,15 @@ from typing import Any
 
 from sqlalchemy.orm import Session
 
-from backend.db.models import Collage, Library, Photo, PhotoState
+from backend.db.models import Collage, Library, Photo, PhotoState, Team
+
+
+def teams(session: Session, *ids: str, **values: Any) -> list[Team]:
+    """Teams ``ids`` (named as their id), each with ``values`` (quotas)."""
+    rows = [Team(id=ident, name=ident, **values) for ident in ids]
+    session.add_all(rows)
+    session.flush()
+    return rows
 
 
 def library(session: Session, *, team: str | None = None, owner: str | None = None,

@@ -10,23 +10,20 @@ import pytest
 import sqlalchemy as sa
 from sqlalchemy.orm import Session
 
-from backend.db.models import Collage, CollageState, JobEvent, PhotoState, PrintJob, Team
+from backend.db.models import Collage, CollageState, JobEvent, PhotoState, PrintJob
 from backend.db.session import session_factory
 from backend.queue import INDEX_LIBRARY, RENDER_PRINT, RUN_COLLAGE
 from backend.services import job_lease
 from tests.unit.backend.services.people import person
-from tests.unit.backend.services.rows import job, library, photo
+from tests.unit.backend.services.rows import job, library, photo, teams
 
 HOUR_AGO = job_lease.now() - timedelta(hours=1)
 LONG_AGO = job_lease.now() - timedelta(minutes=10)
 
 
-def teams(session: Session, *names: str) -> list:
+def libraries(session: Session, *names: str) -> list:
     """A library of each team ``names``."""
-    for name in names:
-        session.add(Team(id=name, name=name))
-    session.flush()
-    return [library(session, team=name) for name in names]
+    return [library(session, team=row.id) for row in teams(session, *names)]
 
 
 def queued(session: Session, lib, n: int = 1, *, start: int = 0) -> list[Collage]:
@@ -52,7 +49,7 @@ def state_events(session: Session, job_id: str) -> list[dict]:
 
 def test_fair_order_puts_busy_spaces_last_and_recently_served_ones_after_the_others(
         session: Session) -> None:
-    a, b, c = teams(session, "A", "B", "C")
+    a, b, c = libraries(session, "A", "B", "C")
     running(session, a)  # A has a job running
     job(session, b, state=CollageState.SUCCEEDED, started_at=LONG_AGO,
         finished_at=LONG_AGO)  # B was served ten minutes ago, C never
@@ -83,7 +80,7 @@ def test_fair_order_counts_a_persons_own_libraries_as_one_space_and_skips_cancel
 
 
 def test_a_claim_takes_the_job_runs_it_as_attempt_one_and_says_so(session: Session) -> None:
-    (lib,) = teams(session, "A")
+    (lib,) = libraries(session, "A")
     (queued_job,) = queued(session, lib)
     session.commit()
     taken = job_lease.claim(session, queued_job.id, worker="host:1")
@@ -99,7 +96,7 @@ def test_a_claim_takes_the_job_runs_it_as_attempt_one_and_says_so(session: Sessi
 
 def test_a_dead_workers_job_is_taken_over_keeping_its_start_and_clearing_its_error(
         session: Session) -> None:
-    (lib,) = teams(session, "A")
+    (lib,) = libraries(session, "A")
     dead = running(session, lib, beat=LONG_AGO, attempts=3, error="half-written")
     other = queued(session, lib)[0]
     session.commit()
@@ -111,7 +108,7 @@ def test_a_dead_workers_job_is_taken_over_keeping_its_start_and_clearing_its_err
 
 
 def test_a_long_lease_keeps_a_quiet_worker_its_job(session: Session) -> None:
-    (lib,) = teams(session, "A")
+    (lib,) = libraries(session, "A")
     quiet = running(session, lib, beat=LONG_AGO)
     session.commit()
     with pytest.raises(job_lease.Busy):
@@ -121,7 +118,7 @@ def test_a_long_lease_keeps_a_quiet_worker_its_job(session: Session) -> None:
 
 def test_a_delivery_that_read_the_job_before_another_took_it_does_not_take_it_too(
         session: Session) -> None:
-    (lib,) = teams(session, "A")
+    (lib,) = libraries(session, "A")
     (queued_job,) = queued(session, lib)
     session.commit()
     with session_factory(session.get_bind())() as other:
@@ -134,7 +131,7 @@ def test_a_delivery_that_read_the_job_before_another_took_it_does_not_take_it_to
 
 def test_a_cancelled_job_whose_worker_died_is_ended_and_the_delivery_runs_the_next(
         session: Session) -> None:
-    (lib,) = teams(session, "A")
+    (lib,) = libraries(session, "A")
     dead = running(session, lib, beat=LONG_AGO, cancel_requested=True)
     (next_job,) = queued(session, lib)
     session.commit()
@@ -151,7 +148,7 @@ def test_a_cancelled_job_whose_worker_died_is_ended_and_the_delivery_runs_the_ne
 
 
 def test_a_heartbeat_renews_the_lease_of_its_own_attempt_only(session: Session) -> None:
-    (lib,) = teams(session, "A")
+    (lib,) = libraries(session, "A")
     held = running(session, lib, beat=LONG_AGO, attempts=2)
     session.commit()
     assert not job_lease.heartbeat(session, held.id, 1)  # an earlier attempt
@@ -169,7 +166,7 @@ def test_a_heartbeat_renews_the_lease_of_its_own_attempt_only(session: Session) 
 
 
 def test_progress_is_written_by_the_owning_attempt_until_a_cancel(session: Session) -> None:
-    (lib,) = teams(session, "A")
+    (lib,) = libraries(session, "A")
     held = running(session, lib, attempts=2)
     session.commit()
     assert job_lease.update_progress(session, held.id, 2, stage="matching", progress=0.25)
@@ -184,7 +181,7 @@ def test_progress_is_written_by_the_owning_attempt_until_a_cancel(session: Sessi
 
 
 def test_only_the_owning_attempt_finishes_the_job_and_only_once(session: Session) -> None:
-    (lib,) = teams(session, "A")
+    (lib,) = libraries(session, "A")
     held = running(session, lib, attempts=2)
     session.commit()
     assert not job_lease.finish(session, held.id, 1, CollageState.FAILED, error="late")
@@ -201,7 +198,7 @@ def test_only_the_owning_attempt_finishes_the_job_and_only_once(session: Session
 
 def test_metrics_added_later_point_at_the_new_plan_and_free_the_old_unless_shared(
         session: Session) -> None:
-    (lib,) = teams(session, "A")
+    (lib,) = libraries(session, "A")
     done = job(session, lib, state=CollageState.SUCCEEDED, attempts=2, plan_key="old",
                metrics={"psnr": 30.0})
     assert job_lease.add_metrics(session, done.id, 1, {"ssim": 0.9}, "new") == (False, None)
@@ -227,7 +224,7 @@ def print_of(session: Session, lib, **values) -> PrintJob:
 
 def test_a_print_is_claimed_with_the_same_lease_and_a_finished_one_is_left_alone(
         session: Session) -> None:
-    (lib,) = teams(session, "A")
+    (lib,) = libraries(session, "A")
     render = print_of(session, lib)
     taken = job_lease.claim_print(session, render.id, worker="w1")
     assert (taken.state, taken.attempts, taken.worker) == (CollageState.RUNNING, 1, "w1")
@@ -248,7 +245,7 @@ def test_a_print_is_claimed_with_the_same_lease_and_a_finished_one_is_left_alone
 
 def test_reconcile_sends_again_what_no_worker_holds_and_nothing_else(session: Session, queue,
                                                                      sent) -> None:
-    a, b = teams(session, "A", "B")
+    a, b = libraries(session, "A", "B")
     dead = running(session, a, beat=LONG_AGO)
     live = running(session, a)
     lost = job(session, b, enqueued_at=LONG_AGO)  # its message may be lost
@@ -274,7 +271,7 @@ def test_reconcile_sends_again_what_no_worker_holds_and_nothing_else(session: Se
 
 def test_reconcile_sends_the_indexing_of_libraries_with_photos_waiting_long(
         session: Session, queue, sent) -> None:
-    waiting, fresh, indexed = teams(session, "A", "B", "C")
+    waiting, fresh, indexed = libraries(session, "A", "B", "C")
     for n in range(2):  # two waiting photos: one message for their library
         photo(session, waiting, n, state=PhotoState.PENDING, created_at=LONG_AGO)
     photo(session, fresh, 2, state=PhotoState.PENDING)
