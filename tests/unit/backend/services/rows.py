@@ -1,13 +1,17 @@
-"""Libraries, photos and collage jobs as rows, for the service tests."""
+"""Teams, libraries, photos and collage jobs as rows, and encoded images, for the
+service tests."""
 
 from __future__ import annotations
 
+import io
 from datetime import datetime
 from typing import Any
 
+from PIL import Image
 from sqlalchemy.orm import Session
 
 from backend.db.models import Collage, Library, Photo, PhotoState, Team
+from tests.conftest import synthetic_photo
 
 
 def teams(session: Session, *ids: str, **values: Any) -> list[Team]:
@@ -44,3 +48,10 @@ def job(session: Session, lib: Library, *, created_at: datetime | None = None,
     session.add(row)
     session.flush()
     return row
+
+
+def encoded(seed: int = 0, *, size: tuple[int, int] = (48, 64), format: str = "PNG") -> bytes:
+    """A distinct synthetic photo of ``size`` (height, width) per seed, encoded."""
+    out = io.BytesIO()
+    Image.fromarray(synthetic_photo(*size, seed=seed)).save(out, format=format)
+    return out.getvalue()
