@@ -13,6 +13,9 @@ from sqlalchemy.orm import Session
 from backend.db.models import Collage, Library, Photo, PhotoState, Team
 from tests.conftest import synthetic_photo
 
+#: A storage key of the form storage gives (content-addressed), for a job's target.
+TARGET_KEY = "ab/" + "c" * 62 + ".png"
+
 
 def teams(session: Session, *ids: str, **values: Any) -> list[Team]:
     """Teams ``ids`` (named as their id), each with ``values`` (quotas)."""
@@ -43,7 +46,7 @@ def photo(session: Session, lib: Library, n: int, *, size: int = 1, key: str | N
 def job(session: Session, lib: Library, *, created_at: datetime | None = None,
         **values: Any) -> Collage:
     """A collage job of ``lib`` (queued unless ``state`` says otherwise)."""
-    row = Collage(library_id=lib.id, params={}, target_key=values.pop("target_key", "t.png"),
+    row = Collage(library_id=lib.id, params={}, target_key=values.pop("target_key", TARGET_KEY),
                   **({"created_at": created_at} if created_at else {}), **values)
     session.add(row)
     session.flush()
