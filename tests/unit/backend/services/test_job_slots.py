@@ -3,8 +3,6 @@ install, collages and print renders alike, and held under concurrency."""
 
 from __future__ import annotations
 
-import threading
-
 import pytest
 from sqlalchemy.orm import Session
 
@@ -13,8 +11,9 @@ from backend.db.session import session_factory
 from backend.services import job_slots
 from backend.services.errors import TooManyJobs
 from backend.settings import Settings
+from tests.unit.backend.services.at_once import at_once
 from tests.unit.backend.services.people import person
-from tests.unit.backend.services.rows import job, library, teams
+from tests.unit.backend.services.rows import TARGET_KEY, job, library, teams
 
 
 def test_a_teams_slots_count_its_queued_and_running_collages_and_prints(
@@ -83,25 +82,16 @@ def test_requests_at_once_get_exactly_the_quota(session: Session, tmp_path) -> N
     lib_id = library(session, team="a").id
     session.commit()
     sessions = session_factory(session.get_bind())
-    start, outcomes = threading.Barrier(6), []
 
-    def ask() -> None:
+    def ask(_: int) -> str:
         with sessions() as mine:
-            lib = mine.get(Library, lib_id)
-            start.wait()
             try:
-                job_slots.reserve(mine, settings, lib)
+                job_slots.reserve(mine, settings, mine.get(Library, lib_id))
             except TooManyJobs:
-                outcomes.append("refused")
-                return
-            mine.add(Collage(library_id=lib_id, params={}, target_key="t.png"))
+                return "refused"
+            mine.add(Collage(library_id=lib_id, params={}, target_key=TARGET_KEY))
             mine.commit()
-            outcomes.append("queued")
+            return "queued"
 
-    threads = [threading.Thread(target=ask) for _ in range(6)]
-    for thread in threads:
-        thread.start()
-    for thread in threads:
-        thread.join()
-    assert sorted(outcomes) == ["queued"] * 2 + ["refused"] * 4
+    assert sorted(at_once(6, ask)) == ["queued"] * 2 + ["refused"] * 4
     assert session.query(Collage).count() == 2
