@@ -33,7 +33,6 @@ Leased = Collage | PrintJob
 LeasedModel = type[Collage] | type[PrintJob]
 #: The task that runs each kind of job.
 _TASKS: tuple[tuple[LeasedModel, str], ...] = ((Collage, RUN_COLLAGE), (PrintJob, RENDER_PRINT))
-_ACTIVE = (CollageState.QUEUED, CollageState.RUNNING)
 
 
 def now() -> datetime:
@@ -41,12 +40,17 @@ def now() -> datetime:
     return datetime.now(UTC)
 
 
+def _lost(model: LeasedModel, stale: datetime) -> sa.ColumnElement[bool]:
+    """Rows of ``model`` running with a heartbeat older than ``stale``: their worker died."""
+    return sa.and_(model.state == CollageState.RUNNING,
+                   sa.or_(model.heartbeat_at.is_(None), model.heartbeat_at < stale))
+
+
 def _unheld(model: LeasedModel, stale: datetime, old: datetime) -> sa.ColumnElement[bool]:
     """Rows of ``model`` no worker holds: running with a stale heartbeat, or queued and
     sent before ``old``."""
     return sa.or_(
-        sa.and_(model.state == CollageState.RUNNING,
-                sa.or_(model.heartbeat_at.is_(None), model.heartbeat_at < stale)),
+        _lost(model, stale),
         sa.and_(model.state == CollageState.QUEUED,
                 sa.or_(model.enqueued_at.is_(None), model.enqueued_at < old)))
 
@@ -115,10 +119,7 @@ def fair_order(session: Session) -> list[Collage]:
 def _stale_jobs(session: Session, lease: timedelta) -> list[Collage]:
     """Running jobs whose worker stopped renewing the lease, longest silent first."""
     return list(session.scalars(
-        sa.select(Collage).where(Collage.state == CollageState.RUNNING,
-                                 sa.or_(Collage.heartbeat_at.is_(None),
-                                        Collage.heartbeat_at < now() - lease))
-        .order_by(Collage.heartbeat_at)))
+        sa.select(Collage).where(_lost(Collage, now() - lease)).order_by(Collage.heartbeat_at)))
 
 
 def claim(session: Session, collage_id: str, *, lease: timedelta = LEASE,
@@ -136,7 +137,7 @@ def claim(session: Session, collage_id: str, *, lease: timedelta = LEASE,
             mark_finished(candidate, CollageState.CANCELLED)
             events.publish(session, candidate.id, events.CancelledEvent())
             session.commit()
-        elif _take(session, candidate, worker):
+        elif _take(session, candidate, worker, lease):
             return candidate
     job = session.get(Collage, collage_id, populate_existing=True)
     if job is not None and job.state == CollageState.RUNNING:
@@ -155,13 +156,20 @@ def claim_print(session: Session, print_id: str, *, lease: timedelta = LEASE,
     fresh = job.heartbeat_at is not None and job.heartbeat_at >= now() - lease
     if job.state == CollageState.RUNNING and fresh:
         raise Busy(print_id)
-    return job if _take(session, job, worker) else None
+    return job if _take(session, job, worker, lease) else None
 
 
-def _take(session: Session, job: Leased, worker: str | None) -> bool:
-    """Compare-and-set on ``attempts``: True if this delivery now owns ``job``."""
+def _take(session: Session, job: Leased, worker: str | None, lease: timedelta = LEASE) -> bool:
+    """Compare-and-set on ``attempts``: True if this delivery now owns ``job``, which must
+    still be queued, or running with a heartbeat older than ``lease`` (its worker died).
+
+    The check is the update's own condition: ``job`` may have been read again since it was
+    chosen (a rollback expires it) and been taken by another delivery in between, so what
+    is loaded says nothing about whether a live worker holds it.
+    """
     model = type(job)
     seen = job.attempts
+    free = sa.or_(model.state == CollageState.QUEUED, _lost(model, now() - lease))
     values: dict[str, Any] = {"state": CollageState.RUNNING, "attempts": seen + 1,
                               "heartbeat_at": now(), "started_at": job.started_at or now(),
                               "error": None, "worker": worker}
@@ -169,7 +177,7 @@ def _take(session: Session, job: Leased, worker: str | None) -> bool:
         values["stage"] = "starting"
     claimed = session.execute(
         sa.update(model)
-        .where(model.id == job.id, model.attempts == seen, model.state.in_(_ACTIVE))
+        .where(model.id == job.id, model.attempts == seen, free)
         .values(**values)
     ).rowcount
     if claimed != 1:
