@@ -12,11 +12,13 @@ import sqlalchemy as sa
 from sqlalchemy.orm import Session
 
 from backend.db.models import AuditEntry, Library, Photo
+from backend.db.session import session_factory
 from backend.services import uploads
 from backend.services.uploads import FileResult
 from backend.settings import Settings
 from backend.storage import LocalStorage
 from tests.unit.backend.services import rows
+from tests.unit.backend.services.at_once import at_once
 from tests.unit.backend.services.people import person
 
 
@@ -132,6 +134,24 @@ def test_the_storage_quota_and_the_librarys_size_are_limits_too(
                                                    ("2.png", photos[2])])
     assert statuses(results) == [("1.png", "accepted"), ("2.png", "rejected")]
     assert results[1].reason == "the library is full (2 photos)"
+
+
+def test_uploads_at_once_to_one_space_never_pass_its_quota(
+        session: Session, storage: LocalStorage, settings: Settings) -> None:
+    rows.teams(session, "q", max_photos=3)
+    ids = [rows.library(session, team="q").id for _ in range(3)]
+    session.commit()
+    sessions = session_factory(session.get_bind())
+
+    def upload(i: int) -> int:
+        with sessions() as mine:
+            files = [(f"{i}-{n}.png", rows.encoded(10 * i + n)) for n in range(3)]
+            results = add(mine, storage, settings, mine.get(Library, ids[i]), files)
+            mine.commit()
+            return sum(r.status == "accepted" for r in results)
+
+    assert sum(at_once(3, upload)) == 3
+    assert session.scalar(sa.select(sa.func.count()).select_from(Photo)) == 3
 
 
 @pytest.mark.parametrize(("sent", "kept"), [
