@@ -13,13 +13,7 @@ from backend.services import access, shares
 from backend.services.access import Principal
 from backend.services.errors import Conflict, Forbidden, NotFound
 from tests.unit.backend.services.people import person
-
-
-def library(session: Session, *, team: str | None = None, owner: str | None = None) -> Library:
-    row = Library(name="L", team_id=team, owner_id=owner)
-    session.add(row)
-    session.flush()
-    return row
+from tests.unit.backend.services.rows import library
 
 
 def accepted_share(session: Session, lib: Library, team_id: str) -> None:
