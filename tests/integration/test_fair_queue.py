@@ -14,6 +14,7 @@ from backend.db.migrate import upgrade
 from backend.db.models import Collage, CollageState, Library, PrintJob, Team, User
 from backend.db.session import create_engine_for, session_factory
 from backend.services import job_lease
+from tests.at_once import at_once
 
 TEAMS = "ABCD"
 PER_TEAM = 5
@@ -144,6 +145,26 @@ def test_a_dead_workers_job_is_taken_over_before_queued_ones(sessions) -> None:
     with sessions() as session:  # its lease ran out: taken over, attempt 2
         job = job_lease.claim(session, b, worker="w2")
         assert (job.id, job.attempts, job.worker) == (a, 2, "w2")
+
+
+def test_deliveries_at_once_each_take_a_different_job(sessions) -> None:
+    """Five deliveries at the same moment, four queued jobs: each job is taken once, at
+    attempt 1 (none is taken from the delivery that has just claimed it)."""
+    letter_of = queue_jobs(sessions, "AB", 2)
+    messages = fifo(letter_of)
+
+    def deliver(i: int) -> str | None:
+        with sessions() as session:
+            try:
+                job = job_lease.claim(session, messages[i % len(messages)], worker=f"w{i}")
+            except job_lease.Busy:
+                return None
+            return job.id if job else None
+
+    taken = [job_id for job_id in at_once(5, deliver) if job_id]
+    assert sorted(taken) == sorted(letter_of)
+    with sessions() as session:
+        assert set(session.scalars(sa.select(Collage.attempts))) == {1}
 
 
 def test_a_cancelled_job_whose_worker_died_ends_cancelled(sessions) -> None:

@@ -14,7 +14,6 @@ from backend.db.models import Collage, CollageState, JobEvent, PhotoState, Print
 from backend.db.session import session_factory
 from backend.queue import INDEX_LIBRARY, RENDER_PRINT, RUN_COLLAGE
 from backend.services import job_lease
-from tests.unit.backend.services.at_once import at_once
 from tests.unit.backend.services.people import person
 from tests.unit.backend.services.rows import job, library, photo, teams
 
@@ -144,26 +143,6 @@ def test_a_delivery_never_takes_a_job_a_live_worker_holds_even_seen_afresh(
         assert not job_lease._take(other, held, "second")
     row = session.get(Collage, queued_job.id, populate_existing=True)
     assert (row.attempts, row.worker) == (1, "first")
-
-
-def test_workers_claiming_at_once_each_take_a_different_job(session: Session) -> None:
-    a, b = libraries(session, "A", "B")
-    jobs = queued(session, a, 2) + queued(session, b, 1, start=2)
-    session.commit()
-    sessions = session_factory(session.get_bind())
-
-    def deliver(i: int) -> str | None:
-        with sessions() as mine:
-            try:
-                taken = job_lease.claim(mine, jobs[i % 3].id, worker=f"w{i}")
-            except job_lease.Busy:
-                return None
-            return taken.id if taken else None
-
-    taken = [ident for ident in at_once(5, deliver) if ident]
-    assert sorted(taken) == sorted(j.id for j in jobs)  # each once, none left
-    assert {j.attempts for j in session.scalars(
-        sa.select(Collage).execution_options(populate_existing=True))} == {1}
 
 
 def test_a_cancelled_job_whose_worker_died_is_ended_and_the_delivery_runs_the_next(

@@ -11,7 +11,7 @@ from backend.db.session import session_factory
 from backend.services import job_slots
 from backend.services.errors import TooManyJobs
 from backend.settings import Settings
-from tests.unit.backend.services.at_once import at_once
+from tests.at_once import at_once
 from tests.unit.backend.services.people import person
 from tests.unit.backend.services.rows import TARGET_KEY, job, library, teams
 

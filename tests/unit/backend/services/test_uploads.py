@@ -17,8 +17,8 @@ from backend.services import uploads
 from backend.services.uploads import FileResult
 from backend.settings import Settings
 from backend.storage import LocalStorage
+from tests.at_once import at_once
 from tests.unit.backend.services import rows
-from tests.unit.backend.services.at_once import at_once
 from tests.unit.backend.services.people import person
 
 
