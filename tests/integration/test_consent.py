@@ -53,8 +53,8 @@ class Person:
         if photos:
             files = [("files", (f"p{i}.jpg", jpeg_bytes(next(_unique)), "image/jpeg"))
                      for i in range(photos)]
-            assert self.http.post(f"/libraries/{library}/images", files=files).json()[
-                "accepted"] == photos
+            uploaded = self.http.post(f"/libraries/{library}/images", files=files)
+            assert uploaded.is_success and uploaded.json()["accepted"] == photos, uploaded.text
         return library
 
     def invites(self) -> list[dict]:
