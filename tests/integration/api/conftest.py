@@ -41,6 +41,26 @@ def settings(request: pytest.FixtureRequest, tmp_path: Path) -> Settings:
 
 PASSWORD = "correct horse battery"
 
+#: Clients a test opened outside a ``with`` block (:func:`opened`): closed after it, so
+#: that their app's lifespan ends, its database pool and reconciler with it (left open
+#: they outlive the test's database and hold PostgreSQL connections to the end).
+_OPENED: list[TestClient] = []
+
+
+def opened(app) -> TestClient:
+    """A TestClient inside ``app``'s lifespan until the end of the test."""
+    client = TestClient(app)
+    client.__enter__()
+    _OPENED.append(client)
+    return client
+
+
+@pytest.fixture(autouse=True)
+def _close_opened() -> Iterator[None]:
+    yield
+    while _OPENED:
+        _OPENED.pop().__exit__(None, None, None)
+
 
 def sign_up(client: TestClient, email: str, **extra) -> dict:
     """Sign up on ``client`` (which keeps the session cookie); returns the answer."""

@@ -12,7 +12,7 @@ from __future__ import annotations
 import io
 import itertools
 import json
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -58,7 +58,7 @@ def _client(app, token: str | None) -> TestClient:
 
 
 @pytest.fixture(scope="module")
-def world(tmp_path_factory) -> World:
+def world(tmp_path_factory) -> Iterator[World]:
     from backend.db.migrate import upgrade
 
     tmp = tmp_path_factory.mktemp("access")
@@ -87,7 +87,9 @@ def world(tmp_path_factory) -> World:
     w.ids["library"] = make_library(w)
     w.ids["image"] = make_image(w, w.ids["library"])
     w.ids["collage"], w.ids["target"] = make_finished_collage(w)
-    return w
+    yield w
+    for client in clients.values():  # the app's lifespan ends with the last of them
+        client.__exit__(None, None, None)
 
 
 def _make_admin(w: World) -> None:

@@ -14,7 +14,14 @@ from fastapi.testclient import TestClient
 from backend.db.models import ApiToken
 from backend.db.session import create_engine_for, session_factory
 from backend.settings import Settings
-from tests.integration.api.conftest import PASSWORD, as_token, jpeg_bytes, sign_up, token_for
+from tests.integration.api.conftest import (
+    PASSWORD,
+    as_token,
+    jpeg_bytes,
+    sign_up,
+    token_for,
+)
+from tests.integration.api.conftest import opened as new_client
 from tests.integration.api.test_libraries import error_of
 
 
@@ -26,12 +33,6 @@ def sqlite_settings(tmp_path: Path) -> Settings:
     upgrade(url)
     return Settings(data_dir=tmp_path / "data", database_url=url,
                     broker_url=f"sqla+sqlite:///{tmp_path / 'broker.db'}", sample_library=False)
-
-
-def new_client(app) -> TestClient:
-    client = TestClient(app)
-    client.__enter__()
-    return client
 
 
 def csrf(client: TestClient) -> dict[str, str]:

@@ -13,7 +13,14 @@ from backend.db.models import Collage, CollagePass, CollageState, PrintJob
 from backend.db.session import create_engine_for, session_factory
 from backend.settings import Settings
 from backend.storage import LocalStorage
-from tests.integration.api.conftest import as_token, jpeg_bytes, png_bytes, sign_up, token_for
+from tests.integration.api.conftest import (
+    as_token,
+    jpeg_bytes,
+    opened,
+    png_bytes,
+    sign_up,
+    token_for,
+)
 from tests.integration.api.test_access import accept_invite_to
 from tests.integration.api.test_libraries import error_of
 
@@ -124,8 +131,7 @@ def test_a_read_only_token_and_a_stranger_may_not_delete(
 
 def _team_with_viewer(app, client: TestClient) -> tuple[str, TestClient]:
     """A team of alice's (the ``client``) with bob as its viewer (by token)."""
-    bob = TestClient(app)
-    bob.__enter__()
+    bob = opened(app)
     sign_up(bob, "bob@example.com")
     bob = as_token(bob, token_for(bob))
     team = client.post("/teams", json={"name": "Family"}).json()["id"]
