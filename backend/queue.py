@@ -96,5 +96,18 @@ class TaskQueue:
         result = self._app.send_task(name, args=list(args), queue=QUEUES[name], **options)
         return result.id
 
+    def declare(self) -> None:
+        """Make every queue on the broker now, from one process before the others start.
+
+        kombu's SQLAlchemy transport (the embedded default's broker) makes a queue's row
+        the first time the queue is used, without a lock: an API sending a first task
+        while a starting worker declares the same queue collide on the row's unique name
+        (a 500 on a fresh install's first upload). Declared beforehand, both find it.
+        """
+        with self._app.connection_for_write() as connection:
+            channel = connection.default_channel
+            for queue in ALL_QUEUES:
+                channel.queue_declare(queue=queue, durable=True, auto_delete=False)
+
     def close(self) -> None:
         self._app.close()

@@ -61,9 +61,18 @@ def _environment(settings) -> dict[str, str]:
 
 
 def _migrate(settings) -> None:
+    """The database's migrations, then (with the SQL broker of the embedded default)
+    every queue made before an API or a worker uses one (:meth:`TaskQueue.declare`)."""
     from backend.db.migrate import upgrade
+    from backend.queue import TaskQueue
 
     upgrade(settings.resolved_database_url)
+    if settings.resolved_broker_url.startswith("sqla+"):
+        queue = TaskQueue(settings)
+        try:
+            queue.declare()
+        finally:
+            queue.close()
 
 
 def create_sample_library(settings) -> str | None:
