@@ -76,7 +76,9 @@ def test_create_a_library_and_upload_photos(admin, page, screenshot, tmp_path, s
     page.wait_for_function("() => document.querySelectorAll('.thumb.state-indexed img')"
                            ".length === 15",
                            timeout=TIMEOUT)
-    assert "15 indexed" in page.locator("#library-summary").inner_text()
+    # the summary is the library's counts, read just before the grid: it may say one
+    # refresh (1.5 s) longer that photos are waiting
+    expect(page.locator("#library-summary")).to_contain_text("15 indexed", timeout=TIMEOUT)
     screenshot("library")
     assert page.console_errors == []
 
