@@ -239,6 +239,15 @@ class Params:
                                 label="Correct small tiles at their own size",
                                 help="How closely the small tiles follow the target's colours "
                                      "at their own size: 0 all tiles alike, 1 fully.")
+    shape_repair: float = _p(0.0, 0.0, 1.0,
+                             "Share of the colour correction remade at half its scale, with "
+                             "the whole new base, where the corrected collage still misses "
+                             "the target's shapes below the tiles' size (a dark flipper, an "
+                             "eye); 0 never, as the thesis does.", "postprocess",
+                             label="Draw the target's missing shapes",
+                             help="Where the corrected collage still lacks a shape of the "
+                                  "target smaller than its tiles, the colours there follow "
+                                  "the target more closely: 0 never, 1 fully.")
 
     def __post_init__(self) -> None:
         self.validate()
@@ -275,19 +284,21 @@ class Params:
 PRESETS: dict[str, dict[str, Any]] = {
     # few, large tiles; most of each photo kept; gentle correction
     # (its few large tiles are recognised without the keypoint check: 95% of the dev set's
-    # area without it; with it 98% but 0.2 dB past the accuracy budget; README, issue 14)
+    # area without it; with it 98% but 0.2 dB past the accuracy budget; README, issue 14;
+    # the shape repair would add 1.0 dB but take a rocket tile: 94.5%, at 0.5 as at 1)
     "discernible": {"initial_tiles": 7.0, "s_roi": 1.3, "levels": 2, "refine_fraction": 0.12,
                     "post_strength": 0.8, "detail_amount": 0.3, "w_content": 6.0,
                     "keep_contrast": 0.3, "w_recognisable": 0.0},
     # the refinement's structure error wins accuracy back: fewer, larger refinement tiles
     # and the content term spend it on photos people recognise (README, issue 14); small
-    # tiles corrected at their own size would cost 1.4 points of discernibility for 0.14 dB
+    # tiles corrected at their own size would cost 1.4 points of discernibility for 0.14 dB;
+    # the shape repair adds 0.71 dB at the same discernible area (sixth round)
     "balanced": {"w_content": 6.0, "refine_fraction": 0.16, "keep_contrast": 0.5,
-                 "fine_correction": 0.0},
+                 "fine_correction": 0.0, "shape_repair": 1.0},
     # more tiles, more positions to choose from, more refinement
     "accurate": {"initial_tiles": 14.0, "s_roi": 2.0, "levels": 3, "refine_fraction": 0.25,
                  "tile_growth": 5.0, "detail_amount": 0.7, "w_content": 4.0,
-                 "keep_contrast": 0.25},
+                 "keep_contrast": 0.25, "shape_repair": 1.0},
 }
 
 

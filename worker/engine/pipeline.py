@@ -303,7 +303,8 @@ def iter_events(
                                      detail_amount=params.detail_amount,
                                      keep_contrast=params.keep_contrast,
                                      fill_structure=params.fill_structure,
-                                     fine_weight=_fine_weight(labels, radius, params))
+                                     fine_weight=_fine_weight(labels, radius, params),
+                                     shape_repair=params.shape_repair)
     lap("postprocess")
     yield from _finish(run, result, labels, visible)
 

@@ -81,6 +81,7 @@ __all__ = [
     "guided_in_bands",
     "new_base",
     "postprocess",
+    "repair_weight",
     "structure_fill",
     "validate_settings",
     "texture_simplify",
@@ -414,6 +415,56 @@ def fine_weight(labels: np.ndarray, prominent_radius: float, *,
     return np.clip(cv2.GaussianBlur(weight, (0, 0), _FINE_SOFTEN), 0.0, 1.0)
 
 
+#: shape_repair (issue 14): the corrected collage's luminance is compared with the
+#: target's seen at this share of the correction's scale (a sigma: below the prominent
+#: tiles, above the photos' texture grain) ...
+_REPAIR_SIGMA = 0.25
+#: ... and where it still misses by more than this luminance ...
+_REPAIR_FLOOR = 0.06
+#: ... the correction is remade, fully from this much more on (the weight's ramp) ...
+_REPAIR_RAMP = 0.1
+#: ... at this share of the scale, with the whole new base and none of the photos' contrast.
+_REPAIR_SCALE = 0.5
+
+
+def repair_weight(target: np.ndarray, corrected: np.ndarray, *, scale: float) -> np.ndarray:
+    """Per pixel, the share of the correction to remake finer where the corrected collage
+    still misses the target's shapes (issue 14, not in the thesis), an (M, N) float32 map:
+    ``w = G_s(clip((|G_s(Y(T) - Y(P))| - a) / b, 0, 1))`` with ``s = scale / 4``,
+    ``a`` = :data:`_REPAIR_FLOOR` and ``b`` = :data:`_REPAIR_RAMP`.
+
+    The thesis's new base (eq 6.6) follows the target only at the prominent tiles'
+    scale and keeps a third of the collage's base (7.2.14); a shape of the target
+    between that scale and the photos' grain (a penguin's flipper, a dark window, an
+    eye) that no tile draws stays missing in ``P``. Seen at ``s`` the photos' texture
+    cancels, so ``w`` is 0 wherever the corrected collage already reads as the target
+    there and rises only where a person would see the target's shape missing (the 7 dev
+    collages at ``balanced``: mean weight 0.9-8.6%, above 0.5 on at most 1.4% of the
+    area)."""
+    target_rgb, corrected_rgb = check_float_rgb_pair(target, corrected, ("target", "corrected"))
+    check_positive(scale, "scale")
+    sigma = max(1.0, _REPAIR_SIGMA * scale)
+    miss = cv2.GaussianBlur(luminance(target_rgb) - luminance(corrected_rgb), (0, 0), sigma)
+    ramp = np.clip((np.abs(miss) - np.float32(_REPAIR_FLOOR)) * np.float32(1.0 / _REPAIR_RAMP),
+                   0.0, 1.0)
+    return np.clip(cv2.GaussianBlur(ramp, (0, 0), sigma), 0.0, 1.0).astype(np.float32)
+
+
+def _repaired(collage: np.ndarray, target: np.ndarray, change: np.ndarray, scale: float,
+              amount: float, settings: dict) -> np.ndarray:
+    """``change`` blended, by ``amount`` times :func:`repair_weight`, with the correction
+    remade at ``scale`` * :data:`_REPAIR_SCALE` with ``base_blend`` 1 and no kept
+    contrast: where the target's shape is missing, the new base of eq 6.6 at that finer
+    scale, in full (the photos' texture ``C_D`` still passes through)."""
+    weight = repair_weight(target, np.clip(collage + change, 0.0, 1.0), scale=scale)
+    if not weight.any():
+        return change
+    finer = _correction_change(collage, target, scale=scale * _REPAIR_SCALE,
+                               **(settings | {"base_blend": 1.0, "keep_contrast": 0.0,
+                                              "fill_structure": 0.0}))
+    return change + (np.float32(amount) * weight)[..., None] * (finer - change)
+
+
 def postprocess(
     collage: np.ndarray,
     target: np.ndarray,
@@ -427,6 +478,7 @@ def postprocess(
     keep_contrast: float = 0.0,
     fill_structure: float = 0.0,
     fine_weight: np.ndarray | None = None,
+    shape_repair: float = 0.0,
 ) -> np.ndarray:
     """Colour-correct a collage towards its target, ``P_final = P_B' + C_D + P_0`` (eq 6.9).
 
@@ -441,7 +493,10 @@ def postprocess(
     photo's object contrast, a smear; ``k = 0.5`` leaves two thirds);
     ``fill_structure = f`` adds the target's strong sub-tile shapes the result lacks
     (:func:`structure_fill`); ``fine_weight = w`` (:func:`fine_weight`) makes the change
-    ``(1 - w) D(scale) + w D(scale / FINE_RATIO)``, small tiles at their own scale.
+    ``(1 - w) D(scale) + w D(scale / FINE_RATIO)``, small tiles at their own scale;
+    ``shape_repair = r`` then remakes a share ``r w'`` of it at half the scale with the
+    whole new base, ``w'`` = :func:`repair_weight` (where the target's shapes are
+    still missing).
     Every detail of the result comes from the collage's photos: the target
     enters only smoothed at tile scale across the photos' objects (``P_B``) and
     bent into the photos' own texture (``P_0``), never as an overlay.
@@ -475,6 +530,9 @@ def postprocess(
     fine_weight : (M, N) ndarray, optional
         In [0, 1] per pixel: the share of the correction made at ``scale / FINE_RATIO``
         (default: none, one scale as in the thesis).
+    shape_repair : float
+        In [0, 1]: weight of the finer correction where :func:`repair_weight` finds the
+        target's shapes missing (0 off, the thesis's correction).
 
     Returns
     -------
@@ -487,11 +545,14 @@ def postprocess(
                 "detail_radius": detail_radius, "range_sigma": range_sigma,
                 "keep_contrast": keep_contrast, "fill_structure": fill_structure}
     validate_settings(scale=scale, **settings)
+    check_unit(shape_repair, "shape_repair")
     if fine_weight is not None:
         fine_weight = _checked_fine_weight(fine_weight, collage_rgb.shape[:2])
     if strength == 0:
         return collage.copy()
     change = _scaled_change(collage_rgb, target_rgb, scale, fine_weight, settings)
+    if shape_repair > 0:
+        change = _repaired(collage_rgb, target_rgb, change, scale, shape_repair, settings)
     result = collage + collage.dtype.type(strength) * change.astype(collage.dtype)
     return np.clip(result, 0.0, 1.0)
 

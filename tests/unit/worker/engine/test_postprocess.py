@@ -16,6 +16,7 @@ from worker.engine.postprocess import (
     guided_in_bands,
     new_base,
     postprocess,
+    repair_weight,
     structure_fill,
     texture_simplify,
 )
@@ -268,6 +269,8 @@ def test_detail_enhancement_adds_nothing_to_a_flat_collage(scene) -> None:
         ({"range_sigma": 0.0}, "range_sigma"),
         ({"fill_structure": 1.5}, "fill_structure"),
         ({"fill_structure": -0.5}, "fill_structure"),
+        ({"shape_repair": 1.5}, "shape_repair"),
+        ({"shape_repair": -0.1}, "shape_repair"),
     ],
 )
 def test_postprocess_rejects_bad_options(scene, options, name) -> None:
@@ -411,3 +414,57 @@ def test_the_new_base_in_bands_is_the_whole_images_filter(band_rows: int) -> Non
     banded = guided_in_bands(guide, source, 12, 0.01, band_pixels=512 * band_rows)
     assert banded.dtype == np.float32 and banded.shape == whole.shape
     np.testing.assert_allclose(banded, whole, atol=1e-6)
+
+
+# --- shape repair (issue 14: the target's shapes the corrected collage still lacks) -----
+
+
+def _flipper_scene(size: int = 200) -> tuple[np.ndarray, np.ndarray, tuple[slice, slice]]:
+    """A flat mid ground with a dark bar 16 px wide (a flipper) in the target; the
+    collage is a photo-like texture with no bar."""
+    target = np.full((size, size, 3), 0.55, np.float32)
+    bar = (slice(60, 140), slice(92, 108))
+    target[bar] = 0.05
+    return target, _photo_texture(size), bar
+
+
+def test_repair_weight_marks_the_missing_shape_and_nothing_else() -> None:
+    target, collage, bar = _flipper_scene()
+    scale = 40.0
+    corrected = postprocess(collage, target, scale=scale)
+    weight = repair_weight(target, corrected, scale=scale)
+    assert weight.dtype == np.float32 and weight.shape == target.shape[:2]
+    assert weight.min() >= 0.0 and weight.max() <= 1.0
+    # the bar the correction left pale (0.44 against 0.05): remade, most along its middle
+    assert weight[bar].mean() > 0.3 and weight[100, 100] > 0.5
+    # far from the bar the corrected collage reads as the flat ground: untouched
+    assert np.abs(weight[:, :40]).max() < 1e-6
+    assert np.abs(weight[:20]).max() < 1e-6
+    # a collage that already shows the target's shapes needs no repair
+    assert np.abs(repair_weight(target, target, scale=scale)).max() < 1e-6
+
+
+def test_shape_repair_draws_the_missing_shape_and_keeps_the_photos_texture() -> None:
+    target, collage, bar = _flipper_scene()
+    scale = 40.0
+    plain = postprocess(collage, target, scale=scale)
+    repaired = postprocess(collage, target, scale=scale, shape_repair=1.0)
+    y_plain, y_repaired = luminance(plain)[bar].mean(), luminance(repaired)[bar].mean()
+    # the thesis's correction at the tiles' scale leaves the bar pale; the repair darkens it
+    assert y_repaired < y_plain - 0.05
+    assert psnr_2pct(repaired, target) > psnr_2pct(plain, target) + 1.0
+    # the photo's texture still passes through (only its shading bends)
+    assert correlation(high_pass(repaired), high_pass(collage)) > 0.9
+    # away from the bar the result is the thesis's, bit for bit
+    np.testing.assert_array_equal(repaired[:, :30], plain[:, :30])
+
+
+def test_shape_repair_off_is_the_thesis_correction_and_grows_with_its_weight(scene) -> None:
+    target, collage, _ = scene
+    plain = postprocess(collage, target, scale=SCALE)
+    np.testing.assert_array_equal(postprocess(collage, target, scale=SCALE, shape_repair=0.0),
+                                  plain)
+    half = postprocess(collage, target, scale=SCALE, shape_repair=0.5)
+    full = postprocess(collage, target, scale=SCALE, shape_repair=1.0)
+    errors = [psnr_2pct(image, target) for image in (plain, half, full)]
+    assert errors[0] < errors[1] < errors[2]
