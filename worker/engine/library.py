@@ -46,6 +46,8 @@ class PhotoLibrary(PhotoSource, Protocol):
     map_versions: Mapping[str, int]
 
     def __len__(self) -> int: ...
+    def preview_pixels(self, i: int) -> np.ndarray:
+        """``(M, N, 3)`` uint8 RGB of the preview; ``preview(i)`` is it times 1/255."""
     def features_u8(self, i: int, level: int) -> np.ndarray:
         """``(h, w, 4)`` uint8 quantised Y, I, Q, tau of pyramid ``level``."""
     def content(self, i: int) -> np.ndarray:

@@ -26,7 +26,6 @@ from .color import rgb_to_yiq
 from .events import Event, Finished, PassDone, Progress, StageStarted
 from .faces import keep_faces_whole
 from .features import edge_maps, salience_map, texture_contrast
-from .io import to_uint8
 from .library import PhotoLibrary
 from .matching import (
     COARSE_FACTOR,
@@ -225,8 +224,8 @@ class _Photos:
     def render(self, photo: int, size: tuple[int, int]) -> np.ndarray:
         pixels = self.cache.get(photo)
         if pixels is None:
-            # the previews are 8-bit JPEGs decoded as v / 255: to_uint8 gives v back
-            pixels = self.cache[photo] = to_uint8(self.library.preview(photo))
+            # the previews are 8-bit JPEGs decoded as v / 255: the same v, undivided
+            pixels = self.cache[photo] = self.library.preview_pixels(photo)
         preview = pixels.astype(np.float32) * np.float32(1.0 / 255.0)
         h, w = size
         interp = cv2.INTER_AREA if h < preview.shape[0] else cv2.INTER_LINEAR

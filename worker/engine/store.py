@@ -54,9 +54,9 @@ from worker.engine.content import CONTENT_VERSION, content_map
 from worker.engine.io import (
     atomic_open,
     atomic_write_bytes,
+    decode_image,
     fsync_directory,
     read_image,
-    to_uint8,
 )
 
 __all__ = [
@@ -694,7 +694,7 @@ class Library:
             if entry.get("content", 0) >= CONTENT_VERSION:
                 found = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
             if found is None:
-                found = content_map(to_uint8(self.preview(i)))
+                found = content_map(self.preview_pixels(i))
             self._content[i] = found
         return found
 
@@ -715,6 +715,12 @@ class Library:
     def preview(self, i: int) -> np.ndarray:
         """The preview decoded to ``(M, N, 3)`` float32 RGB in [0, 1]."""
         return read_image(self.preview_path(i))
+
+    def preview_pixels(self, i: int) -> np.ndarray:
+        """The preview's 8-bit pixels, ``(M, N, 3)`` uint8 RGB: :meth:`preview` is exactly
+        ``preview_pixels(i) * (1 / 255)`` in float32, for a quarter of its memory and
+        without the conversion (issue 15)."""
+        return decode_image(self.preview_path(i), as_uint8=True).pixels
 
     def missing_map(self, name: str) -> list[int]:
         """Indices of the photos without the per-photo map ``name`` (see :class:`StoreWriter`)."""

@@ -30,3 +30,13 @@ def test_an_opened_store_has_every_member_the_protocols_name(sample_store: Path)
     assert library.features_u8(0, 0).dtype == np.uint8
     assert library.faces(0).shape[1] == 4
     assert library.index_of(library.sha256[0]) == 0
+
+
+def test_preview_pixels_are_the_previews_8_bit_values_exactly(sample_store: Path) -> None:
+    library = Library.open(sample_store)
+    for i in range(len(library)):
+        pixels = library.preview_pixels(i)
+        assert pixels.dtype == np.uint8 and pixels.ndim == 3 and pixels.shape[2] == 3
+        # the pipeline's cache turns them back into the float preview, bit for bit
+        np.testing.assert_array_equal(pixels.astype(np.float32) * np.float32(1.0 / 255.0),
+                                      library.preview(i))
