@@ -18,7 +18,9 @@ Coordinates are ``(row, col)``; boxes are ``(r0, c0, r1, c1)`` with exclusive en
 from __future__ import annotations
 
 import math
+from collections import deque
 from collections.abc import Sequence
+from concurrent.futures import Future, ThreadPoolExecutor
 
 import cv2
 import numpy as np
@@ -50,6 +52,9 @@ __all__ = [
 
 # Most folds of the corner map per scale in the edge weights (see edge_weight).
 DEFAULT_CORNER_ITERATIONS = 3
+#: Photos whose edge weights :func:`combined_edge_weight` computes at once (issue 15:
+#: the compositing's largest single-process step; a core each on this 2-core machine).
+EDGE_THREADS = 2
 
 
 def photo_bboxes(photos: Sequence[np.ndarray], offsets: np.ndarray) -> np.ndarray:
@@ -273,6 +278,7 @@ def combined_edge_weight(
     corner_radius: int = 3,
     corner_iterations: int = DEFAULT_CORNER_ITERATIONS,
     regions: Sequence[Sequence[int]] | np.ndarray | None = None,
+    threads: int = EDGE_THREADS,
 ) -> np.ndarray:
     """Edge-weight map ``e_final = max_k e(I_k) * v`` of a set of placed photos (eq 5.2 / 7.9).
 
@@ -317,6 +323,10 @@ def combined_edge_weight(
         Per photo the collage box ``(r0, c0, r1, c1)`` (exclusive ends, may stick out of
         the canvas, may be empty) where it can win pixels, e.g. its tile's bounding box
         grown by ``ceil(R + feather / 2)``. None: everywhere it covers.
+    threads : int
+        Photos whose ``e(I_k)`` is computed at once, >= 1 (OpenCV's filters release the
+        GIL): the maximum is taken in the photos' order whatever the count, so the map
+        is the same bit for bit.
 
     Returns
     -------
@@ -326,19 +336,32 @@ def combined_edge_weight(
     photos, offsets = check_placements(photos, offsets)
     shape, (scales, corner_radius, corner_iterations) = _check_edge_inputs(
         labels_shape, proximity, scales, corner_radius, corner_iterations)
+    threads = check_count(threads, "threads")
     boxes = None if regions is None else check_regions(regions, len(photos))
     # Context kept around the wanted part so that blurs and medians see real content.
     margin = _scale_context(scales - 1, corner_radius)
-    out = np.zeros(shape, dtype=np.float32)
-    for k, (photo, offset) in enumerate(zip(photos, offsets, strict=True)):
-        found = _photo_window(photo.shape[:2], offset, shape, None if boxes is None else boxes[k],
-                              margin, 2 ** (scales - 1))
+
+    def one(k: int) -> tuple[tuple[int, int, int, int], np.ndarray] | None:
+        found = _photo_window(photos[k].shape[:2], offsets[k], shape,
+                              None if boxes is None else boxes[k], margin, 2 ** (scales - 1))
         if found is None:
-            continue
-        (r0, c0, r1, c1), (p0, q0, p1, q1), inner = found
-        edges = _edge_weight_box(luminance(photo[p0:p1, q0:q1]), inner, scales, corner_radius,
-                                 corner_iterations)
-        np.maximum(out[r0:r1, c0:c1], edges, out=out[r0:r1, c0:c1])
+            return None
+        box, (p0, q0, p1, q1), inner = found
+        return box, _edge_weight_box(luminance(photos[k][p0:p1, q0:q1]), inner, scales,
+                                     corner_radius, corner_iterations)
+
+    out = np.zeros(shape, dtype=np.float32)
+    with ThreadPoolExecutor(max_workers=threads) as pool:
+        # at most 2 photos a thread in flight: a few windows held, not every photo's
+        pending: deque[Future] = deque()
+        for k in range(len(photos) + 2 * threads):
+            if k < len(photos):
+                pending.append(pool.submit(one, k))
+            if len(pending) > 2 * threads or (k >= len(photos) and pending):
+                found = pending.popleft().result()
+                if found is not None:
+                    (r0, c0, r1, c1), edges = found
+                    np.maximum(out[r0:r1, c0:c1], edges, out=out[r0:r1, c0:c1])
     if proximity is not None:
         out *= proximity.astype(np.float32)
     return out

@@ -100,6 +100,20 @@ def test_combined_edge_weight_pastes_at_offset_and_takes_the_maximum():
     np.testing.assert_allclose(half, 0.5 * one, atol=1e-6)
 
 
+def test_combined_edge_weight_is_the_same_bit_for_bit_on_any_number_of_threads():
+    rng = np.random.default_rng(5)
+    photos = [_step_photo(shape=(int(rng.integers(20, 60)), int(rng.integers(20, 80))),
+                          column=int(rng.integers(5, 19))) for _ in range(11)]
+    offsets = rng.integers(-20, 60, size=(11, 2))
+    serial = combined_edge_weight(photos, offsets, (H, W), None, threads=1)
+    assert serial.max() > 0.1
+    for threads in (2, 3, 8):
+        np.testing.assert_array_equal(
+            combined_edge_weight(photos, offsets, (H, W), None, threads=threads), serial)
+    with pytest.raises(ValueError, match="threads"):
+        combined_edge_weight(photos, offsets, (H, W), None, threads=0)
+
+
 def test_combined_edge_weight_clips_photos_outside_the_canvas():
     photo = _step_photo(shape=(100, 200), column=80)
     e = combined_edge_weight([photo], np.array([[-30, -40]]), (H, W), None)
