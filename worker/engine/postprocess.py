@@ -57,6 +57,9 @@ A radius ``r`` means a spatial sigma of ``r / 2``, the convention of ``G_r`` in
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
+
 import cv2
 import numpy as np
 
@@ -450,18 +453,24 @@ def repair_weight(target: np.ndarray, corrected: np.ndarray, *, scale: float) ->
     return np.clip(cv2.GaussianBlur(ramp, (0, 0), sigma), 0.0, 1.0).astype(np.float32)
 
 
+def _repair_job(scale: float, settings: dict) -> tuple[float, dict]:
+    """The finer correction of the shape repair: at ``scale`` * :data:`_REPAIR_SCALE`
+    with ``base_blend`` 1 and no kept contrast (the new base of eq 6.6 there, in full)."""
+    return scale * _REPAIR_SCALE, settings | {"base_blend": 1.0, "keep_contrast": 0.0,
+                                              "fill_structure": 0.0}
+
+
 def _repaired(collage: np.ndarray, target: np.ndarray, change: np.ndarray, scale: float,
-              amount: float, settings: dict) -> np.ndarray:
+              amount: float, settings: dict, finer: np.ndarray | None = None) -> np.ndarray:
     """``change`` blended, by ``amount`` times :func:`repair_weight`, with the correction
-    remade at ``scale`` * :data:`_REPAIR_SCALE` with ``base_blend`` 1 and no kept
-    contrast: where the target's shape is missing, the new base of eq 6.6 at that finer
-    scale, in full (the photos' texture ``C_D`` still passes through)."""
+    of :func:`_repair_job` (``finer``, made here if not given and needed): where the
+    target's shape is missing, the new base at that finer scale, in full (the photos'
+    texture ``C_D`` still passes through)."""
     weight = repair_weight(target, np.clip(collage + change, 0.0, 1.0), scale=scale)
     if not weight.any():
         return change
-    finer = _correction_change(collage, target, scale=scale * _REPAIR_SCALE,
-                               **(settings | {"base_blend": 1.0, "keep_contrast": 0.0,
-                                              "fill_structure": 0.0}))
+    if finer is None:
+        finer = _changes(collage, target, [_repair_job(scale, settings)])[0]
     return change + (np.float32(amount) * weight)[..., None] * (finer - change)
 
 
@@ -550,9 +559,18 @@ def postprocess(
         fine_weight = _checked_fine_weight(fine_weight, collage_rgb.shape[:2])
     if strength == 0:
         return collage.copy()
-    change = _scaled_change(collage_rgb, target_rgb, scale, fine_weight, settings)
+    fine = fine_weight is not None and bool(fine_weight.max() > 0)
+    jobs = [(scale, settings)] + ([(scale / FINE_RATIO, settings)] if fine else [])
+    concurrent = collage_rgb.shape[0] * collage_rgb.shape[1] <= _CONCURRENT_PIXELS
+    if shape_repair > 0 and concurrent:
+        jobs.append(_repair_job(scale, settings))
+    changes = _changes(collage_rgb, target_rgb, jobs)
+    change = changes[0]
+    if fine:
+        change += fine_weight[..., None] * (changes[1] - change)
     if shape_repair > 0:
-        change = _repaired(collage_rgb, target_rgb, change, scale, shape_repair, settings)
+        change = _repaired(collage_rgb, target_rgb, change, scale, shape_repair, settings,
+                           finer=changes[-1] if concurrent else None)
     result = collage + collage.dtype.type(strength) * change.astype(collage.dtype)
     return np.clip(result, 0.0, 1.0)
 
@@ -571,15 +589,25 @@ def validate_settings(*, scale: float, base_blend: float, detail_amount: float,
     check_unit(fill_structure, "fill_structure")
 
 
-def _scaled_change(collage: np.ndarray, target: np.ndarray, scale: float,
-                   fine_weight: np.ndarray | None, settings: dict) -> np.ndarray:
-    """:func:`_correction_change` at ``scale``, blended by ``fine_weight`` with the one at
-    ``scale / FINE_RATIO`` where the weight is given and not all zero."""
-    change = _correction_change(collage, target, scale=scale, **settings)
-    if fine_weight is not None and fine_weight.max() > 0:
-        fine = _correction_change(collage, target, scale=scale / FINE_RATIO, **settings)
-        change += fine_weight[..., None] * (fine - change)
-    return change
+#: Up to this many pixels (a 1,400 px square) the corrections a collage needs at several
+#: scales (``fine_weight``, ``shape_repair``) are made at once on threads (OpenCV's filters
+#: release the GIL; issue 15); above it one after the other, so that only one
+#: correction's working maps are held at a time (memory first at large sizes).
+_CONCURRENT_PIXELS = _BAND_PIXELS
+
+
+def _changes(collage: np.ndarray, target: np.ndarray,
+             jobs: Sequence[tuple[float, dict]]) -> list[np.ndarray]:
+    """:func:`_correction_change` for each ``(scale, settings)`` of ``jobs``, in order: on
+    a thread each up to :data:`_CONCURRENT_PIXELS`, else one after the other. The
+    same arrays either way."""
+    def one(job: tuple[float, dict]) -> np.ndarray:
+        return _correction_change(collage, target, scale=job[0], **job[1])
+
+    if len(jobs) == 1 or collage.shape[0] * collage.shape[1] > _CONCURRENT_PIXELS:
+        return [one(job) for job in jobs]
+    with ThreadPoolExecutor(max_workers=len(jobs)) as pool:
+        return list(pool.map(one, jobs))
 
 
 def _checked_fine_weight(weight: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:

@@ -468,3 +468,17 @@ def test_shape_repair_off_is_the_thesis_correction_and_grows_with_its_weight(sce
     full = postprocess(collage, target, scale=SCALE, shape_repair=1.0)
     errors = [psnr_2pct(image, target) for image in (plain, half, full)]
     assert errors[0] < errors[1] < errors[2]
+
+
+def test_corrections_at_several_scales_are_the_same_made_at_once_or_in_turn(
+        scene, monkeypatch) -> None:
+    import worker.engine.postprocess as module
+
+    target, collage, labels = scene
+    weight = fine_weight(labels + np.eye(SIZE, dtype=np.int64) * 9, SCALE)  # thin tiles
+    kwargs = {"scale": SCALE, "fine_weight": weight, "shape_repair": 1.0}
+    at_once = postprocess(collage, target, **kwargs)  # 3 corrections, on threads
+    monkeypatch.setattr(module, "_CONCURRENT_PIXELS", 0)
+    in_turn = postprocess(collage, target, **kwargs)
+    np.testing.assert_array_equal(at_once, in_turn)
+    assert np.abs(at_once - postprocess(collage, target, scale=SCALE)).max() > 0.01
