@@ -244,7 +244,7 @@ class Params:
                              "the whole new base, where the corrected collage still misses "
                              "the target's shapes below the tiles' size (a dark flipper, an "
                              "eye); 0 never, as the thesis does.", "postprocess",
-                             label="Follow the target where shapes are missing",
+                             label="Fill in shapes the tiles miss",
                              help="Where the corrected collage still lacks a shape of the "
                                   "target smaller than its tiles, the colours there follow "
                                   "the target more closely: 0 never, 1 fully.")
