@@ -71,13 +71,19 @@ def stop_workers(workers: list[subprocess.Popen]) -> None:
     log(f"{len(workers)} worker(s) stopped in {time.perf_counter() - start:.1f} s")
 
 
-def wait_job(api, job_id: str, timeout: float = 600) -> dict[str, Any]:
+def wait_job(api, job_id: str, posted: float, timeout: float = 600
+             ) -> tuple[dict[str, Any], float | None]:
+    """The job once it has ended, and the seconds from ``posted`` (``perf_counter``) until
+    its first pass showed in the job's JSON (polled every 50 ms; None if it showed none)."""
     deadline = time.monotonic() + timeout
+    first = None
     while time.monotonic() < deadline:
         job = api.get(f"/collages/{job_id}").json()
+        if first is None and job.get("passes"):
+            first = time.perf_counter() - posted
         if job["state"] in ("succeeded", "failed", "cancelled"):
-            return job
-        time.sleep(0.1)
+            return job, first
+        time.sleep(0.05)
     raise TimeoutError(job_id)
 
 
@@ -92,25 +98,29 @@ def seconds(job: dict[str, Any]) -> float:
 def run_jobs(api, label: str, *, library: str, target: tuple[str, bytes], size: int,
              runs: int, warmup: bool) -> dict[str, Any]:
     """A warm-up job (if ``warmup``), then ``runs`` timed jobs on the running workers."""
-    times, chunks, stages = [], [], []
+    times, chunks, stages, firsts, dones = [], [], [], [], []
     for run in range(0 if warmup else 1, runs + 1):
         posted = time.perf_counter()
         job = api.post("/collages", data={
             "library_id": library, "seed": str(run), "params": json.dumps({"size": size})},
             files={"target": (*target, "image/png")}).json()
-        done = wait_job(api, job["id"])
+        done, first = wait_job(api, job["id"], posted)
         if done["state"] != "succeeded":
             raise RuntimeError(done["error"])
-        log(f"{label}: job {run} done {time.perf_counter() - posted:.1f} s after it was "
+        after = time.perf_counter() - posted
+        log(f"{label}: job {run} first pass {first:.2f} s, done {after:.1f} s after it was "
             "posted" + (" (warm-up)" if run == 0 else ""))
         if run == 0:
             continue  # warm-up: opens the library, fills feature caches
+        firsts.append(first)
+        dones.append(after)
         times.append(seconds(done))
         plan = api.get(done["urls"]["plan"]).json()
         chunks.append(plan["matching"]["chunks_by_worker"])
         stages.append(done["timings"])
         log(f"{label}: job {run} {times[-1]:.2f} s, chunks {chunks[-1]}, stages {stages[-1]}")
-    return {"seconds": summary(times), "chunks_by_worker": chunks, "stages": stages}
+    return {"seconds": summary(times), "chunks_by_worker": chunks, "stages": stages,
+            "first_pass_after_post": summary(firsts), "done_after_post": summary(dones)}
 
 
 def render_markdown(report: dict[str, Any]) -> str:
@@ -128,15 +138,17 @@ def render_markdown(report: dict[str, Any]) -> str:
         + (" after a warm-up job" if report["warmup"] else " **without a warm-up job**")
         + " (the 2 workers indexed the library first; the 1 worker is fresh)",
         "",
-        "| workers | job (s) | matching (s) | compositing (s) | chunks per worker (last job) |",
-        "|---|---|---|---|---|",
+        "| workers | job (s) | first pass after POST (s) | done after POST (s) | "
+        "matching (s) | compositing (s) | chunks per worker (last job) |",
+        "|---|---|---|---|---|---|---|",
     ]
     for label, job in report["jobs"].items():
-        sec = job["seconds"]
+        sec, first, done = job["seconds"], job["first_pass_after_post"], job["done_after_post"]
         stage = {k: statistics.median(s.get(k, 0.0) for s in job["stages"])
                  for k in ("matching", "compositing")}
         chunks = " / ".join(str(c) for c in job["chunks_by_worker"][-1].values())
         lines.append(f"| {label} | {sec['median']:.2f} ({sec['min']:.2f}-{sec['max']:.2f}) | "
+                     f"{first['median']:.2f} | {done['median']:.2f} | "
                      f"{stage['matching']:.2f} | {stage['compositing']:.2f} | {chunks} |")
     lines += ["", f"Speed-up 2 vs 1 workers: {report['speedup']:.2f}x.", ""]
     return "\n".join(lines)
