@@ -108,6 +108,8 @@ def run_jobs(api, label: str, *, library: str, target: tuple[str, bytes], size: 
         if done["state"] != "succeeded":
             raise RuntimeError(done["error"])
         after = time.perf_counter() - posted
+        if first is None:
+            raise RuntimeError(f"job {job['id']} succeeded without a pass in its JSON")
         log(f"{label}: job {run} first pass {first:.2f} s, done {after:.1f} s after it was "
             "posted" + (" (warm-up)" if run == 0 else ""))
         if run == 0:

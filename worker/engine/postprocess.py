@@ -460,17 +460,14 @@ def _repair_job(scale: float, settings: dict) -> tuple[float, dict]:
                                               "fill_structure": 0.0}
 
 
-def _repaired(collage: np.ndarray, target: np.ndarray, change: np.ndarray, scale: float,
-              amount: float, settings: dict, finer: np.ndarray | None = None) -> np.ndarray:
-    """``change`` blended, by ``amount`` times :func:`repair_weight`, with the correction
-    of :func:`_repair_job` (``finer``, made here if not given and needed): where the
-    target's shape is missing, the new base at that finer scale, in full (the photos'
-    texture ``C_D`` still passes through)."""
+def _repaired(collage: np.ndarray, target: np.ndarray, change: np.ndarray,
+              finer: np.ndarray, scale: float, amount: float) -> np.ndarray:
+    """``change`` blended, by ``amount`` times :func:`repair_weight`, with ``finer``, the
+    correction of :func:`_repair_job`: where the target's shape is missing, the new base
+    at that finer scale, in full (the photos' texture ``C_D`` still passes through)."""
     weight = repair_weight(target, np.clip(collage + change, 0.0, 1.0), scale=scale)
     if not weight.any():
         return change
-    if finer is None:
-        finer = _changes(collage, target, [_repair_job(scale, settings)])[0]
     return change + (np.float32(amount) * weight)[..., None] * (finer - change)
 
 
@@ -561,16 +558,14 @@ def postprocess(
         return collage.copy()
     fine = fine_weight is not None and bool(fine_weight.max() > 0)
     jobs = [(scale, settings)] + ([(scale / FINE_RATIO, settings)] if fine else [])
-    concurrent = collage_rgb.shape[0] * collage_rgb.shape[1] <= _CONCURRENT_PIXELS
-    if shape_repair > 0 and concurrent:
+    if shape_repair > 0:
         jobs.append(_repair_job(scale, settings))
     changes = _changes(collage_rgb, target_rgb, jobs)
     change = changes[0]
     if fine:
         change += fine_weight[..., None] * (changes[1] - change)
     if shape_repair > 0:
-        change = _repaired(collage_rgb, target_rgb, change, scale, shape_repair, settings,
-                           finer=changes[-1] if concurrent else None)
+        change = _repaired(collage_rgb, target_rgb, change, changes[-1], scale, shape_repair)
     result = collage + collage.dtype.type(strength) * change.astype(collage.dtype)
     return np.clip(result, 0.0, 1.0)
 

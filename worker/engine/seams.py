@@ -351,17 +351,22 @@ def combined_edge_weight(
                                      corner_radius, corner_iterations)
 
     out = np.zeros(shape, dtype=np.float32)
+
+    def merge(future: Future) -> None:
+        found = future.result()
+        if found is not None:
+            (r0, c0, r1, c1), edges = found
+            np.maximum(out[r0:r1, c0:c1], edges, out=out[r0:r1, c0:c1])
+
     with ThreadPoolExecutor(max_workers=threads) as pool:
         # at most 2 photos a thread in flight: a few windows held, not every photo's
         pending: deque[Future] = deque()
-        for k in range(len(photos) + 2 * threads):
-            if k < len(photos):
-                pending.append(pool.submit(one, k))
-            if len(pending) > 2 * threads or (k >= len(photos) and pending):
-                found = pending.popleft().result()
-                if found is not None:
-                    (r0, c0, r1, c1), edges = found
-                    np.maximum(out[r0:r1, c0:c1], edges, out=out[r0:r1, c0:c1])
+        for k in range(len(photos)):
+            pending.append(pool.submit(one, k))
+            if len(pending) > 2 * threads:
+                merge(pending.popleft())
+        while pending:
+            merge(pending.popleft())
     if proximity is not None:
         out *= proximity.astype(np.float32)
     return out
